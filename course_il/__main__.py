@@ -1,0 +1,5 @@
+import sys
+
+from course_il.cli import main
+
+sys.exit(main())
