@@ -1,0 +1,10 @@
+"""Networks and the wrappers that turn them into agents.
+
+The policy *heads* of the later notebooks (GMM, autoregressive, diffusion) take
+the exercise functions as plug-ins; notebook 01 needs only the deterministic
+MLP policy, ``a = pi_theta(s)``.
+"""
+
+from course_il.policies.mlp import MLP, MLPPolicy, TorchAgent, policy_for_env
+
+__all__ = ["MLP", "MLPPolicy", "TorchAgent", "policy_for_env"]
