@@ -227,11 +227,12 @@ def reproduce(impl: str | Path = "solutions", out_dir: str | Path = "results", f
     started = time.perf_counter()
 
     if tour:
-        from course_il.tour import expert_tour
+        from course_il.tour import TABLE_COLUMNS, expert_tour
 
         print("== Expert tour: the environments and their demonstrators ==")
         tour_rows = expert_tour(out_dir=out_dir, fast=fast)
-        ctx.sections.append("## The environments and their scripted experts\n\n" + _md_table(tour_rows) + "\n\n"
+        ctx.sections.append("## The environments and their scripted experts\n\n"
+                            + format_table(tour_rows, TABLE_COLUMNS, markdown=True) + "\n\n"
                             + "\n".join(f"![{p.stem}]({p.name})" for p in sorted(out_dir.glob("tour_*.png"))) + "\n")
 
     claims: list[Claim] = []

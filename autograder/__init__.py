@@ -1,0 +1,7 @@
+"""What is graded: one checks module per notebook (``checks_NN``), the exercise
+contract (``contract``), and the reference data the judges compare with
+(``expected/*.json``, generated from ``solutions/`` by ``course-il assign``).
+
+Nothing in this package contains an answer: a student who installs it can read
+every check. ``pytest autograder --submission PATH`` grades a notebook.
+"""

@@ -1,0 +1,102 @@
+"""pytest front end of the grader: ``pytest autograder --submission PATH``.
+
+``--submission`` takes a notebook file or a folder holding ``NN_name.ipynb``
+files (repeat it for several). Each exercise is a test, graded by the same
+sandboxed runner as ``course-il grade``; the run ends with a points summary.
+Without ``--submission`` the solutions in ``solutions/`` are graded, when this
+is the instructor's copy of the repository, or the tests are skipped.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+_RESULTS = pytest.StashKey[list]()
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    group = parser.getgroup("course_il", "course_il autograder")
+    group.addoption("--submission", action="append", default=None, metavar="PATH", type=Path,
+                    help="a notebook to grade, or a folder of NN_name.ipynb notebooks (may be repeated)")
+    group.addoption("--grade-timeout", type=float, default=None, metavar="S",
+                    help="wall-clock seconds per exercise (default: course-il grade's)")
+    group.addoption("--grade-memory-mb", type=int, default=None, metavar="N",
+                    help="memory limit per exercise in MB (default: course-il grade's)")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.stash[_RESULTS] = []
+
+
+def _candidates(config: pytest.Config, notebook: str) -> list[Path]:
+    paths = config.getoption("--submission")
+    if not paths:
+        for root in (Path.cwd(), Path(__file__).resolve().parent.parent):
+            default = root / "solutions" / f"{notebook}.ipynb"
+            if default.exists():
+                return [default]
+        return []
+    found = []
+    for path in paths:
+        if path.is_dir():
+            found += sorted(path.glob(f"{notebook}*.ipynb"))
+        elif not path.exists():
+            raise pytest.UsageError(f"--submission {path}: no such file or folder")
+        else:
+            found.append(path)
+    return found
+
+
+@pytest.fixture(scope="session")
+def submissions(request: pytest.FixtureRequest):
+    """``submissions(notebook) -> [Path]``: the files to grade for one notebook of the contract."""
+    from course_il.grading import GradingError, identify
+
+    def pick(notebook: str) -> list[Path]:
+        out = []
+        for path in _candidates(request.config, notebook):
+            try:
+                if identify(path) == notebook:
+                    out.append(path)
+            except GradingError as exc:
+                raise pytest.UsageError(str(exc)) from None
+        if not out:
+            pytest.skip(f"no submission of {notebook} to grade: pass --submission PATH "
+                        f"(a {notebook}.ipynb file, or a folder holding one)")
+        return out
+
+    return pick
+
+
+@pytest.fixture(scope="session")
+def grade_exercise(request: pytest.FixtureRequest):
+    """``grade_exercise(path, exercise) -> ExerciseResult``, recorded for the points summary."""
+    from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, grade_notebook
+
+    timeout = request.config.getoption("--grade-timeout") or DEFAULT_TIMEOUT
+    memory = request.config.getoption("--grade-memory-mb") or DEFAULT_MEMORY_MB
+
+    def grade(path: Path, exercise):
+        result = grade_notebook(path, timeout=timeout, memory_mb=memory, exercise_ids=[exercise.id]).results[0]
+        request.config.stash[_RESULTS].append((path, result))
+        return result
+
+    return grade
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Config) -> None:
+    results = config.stash.get(_RESULTS, [])
+    if not results:
+        return
+    terminalreporter.section("points")
+    by_file: dict[Path, list] = {}
+    for path, result in results:
+        by_file.setdefault(path, []).append(result)
+    for path, rows in by_file.items():
+        terminalreporter.write_line(str(path))
+        for r in rows:
+            terminalreporter.write_line(f"  {r.exercise.id:<20} {r.score:>4g} / {r.max_score:<4g} {r.summary[:90]}")
+        score, best = sum(r.score for r in rows), sum(r.max_score for r in rows)
+        terminalreporter.write_line(f"  {'total':<20} {score:>4g} / {best:<4g}")

@@ -1,0 +1,98 @@
+"""The exercise contract: which notebook asks for which functions, for how many points.
+
+One ``Exercise`` per nbgrader autograder-test cell. Its ``points`` equal that
+cell's points in ``solutions/`` (a test asserts it), so ``course-il grade`` and
+``nbgrader autograde`` hand out the same points. An exercise is all-or-nothing,
+like an nbgrader test cell: its visible and (for grading) hidden cases must all
+pass. ``course-il grade --list`` prints this table; ``docs/exercises.md``
+documents the signatures.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from types import ModuleType
+
+from autograder.core import Check
+
+
+@dataclass(frozen=True)
+class Exercise:
+    """One graded exercise.
+
+    ``id`` (``01.mse_bc_loss``), ``notebook`` (stem of the notebook file and name
+    of its nbgrader assignment), ``functions`` (what the student writes, in the
+    order the check takes them), ``points``, ``grade_id`` (of the nbgrader test
+    cell), ``checks`` (module) and ``check`` (key into its ``CHECKS``).
+    """
+
+    id: str
+    notebook: str
+    functions: tuple[str, ...]
+    points: float
+    grade_id: str
+    checks: str
+    check: str
+    title: str
+
+    @property
+    def function(self) -> str:
+        """The function name(s) as one string: ``fit`` or ``mse_bc_loss + fit``."""
+        return " + ".join(self.functions)
+
+    def module(self) -> ModuleType:
+        return importlib.import_module(self.checks)
+
+    def get_check(self) -> Check:
+        return self.module().CHECKS[self.check]
+
+    @property
+    def cases(self) -> tuple[str, ...]:
+        """``visible`` (the notebook's own test) and, where there is one, ``hidden``."""
+        return self.get_check().cases
+
+
+NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
+    "01_behavior_cloning": (
+        Exercise("01.mse_bc_loss", "01_behavior_cloning", ("mse_bc_loss",), 3, "test_mse_bc_loss",
+                 "autograder.checks_01", "mse_bc_loss", "the behavior-cloning loss"),
+        Exercise("01.fit", "01_behavior_cloning", ("fit",), 4, "test_fit",
+                 "autograder.checks_01", "fit", "the training loop"),
+        Exercise("01.bc_integration", "01_behavior_cloning", ("mse_bc_loss", "fit"), 3, "test_bc_integration",
+                 "autograder.checks_01", "bc_integration", "BC on one demonstrator reaches the goal"),
+    ),
+}
+
+
+def exercises(notebook: str | None = None) -> list[Exercise]:
+    """All exercises, or those of one notebook (by stem, e.g. ``01_behavior_cloning``)."""
+    if notebook is None:
+        return [ex for group in NOTEBOOKS.values() for ex in group]
+    if notebook not in NOTEBOOKS:
+        raise KeyError(f"no graded notebook {notebook!r}; graded notebooks: {', '.join(NOTEBOOKS)}")
+    return list(NOTEBOOKS[notebook])
+
+
+def get(exercise_id: str) -> Exercise:
+    """The exercise with this id (``01.fit``)."""
+    for ex in exercises():
+        if ex.id == exercise_id:
+            return ex
+    raise KeyError(f"no exercise {exercise_id!r}; exercises: {', '.join(e.id for e in exercises())}")
+
+
+def total_points(notebook: str) -> float:
+    return float(sum(ex.points for ex in exercises(notebook)))
+
+
+def format_table(notebook: str | None = None) -> str:
+    """The contract as a text table: id, notebook, function, points, nbgrader test cell."""
+    rows = [(ex.id, ex.notebook, ex.function, f"{ex.points:g}", ex.grade_id) for ex in exercises(notebook)]
+    head = ("id", "notebook", "function", "points", "nbgrader cell")
+    widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
+    line = lambda r: "  ".join(str(v).ljust(w) if i != 3 else str(v).rjust(w) for i, (v, w) in enumerate(zip(r, widths)))
+    out = [line(head), "  ".join("-" * w for w in widths), *map(line, rows)]
+    for nb in ([notebook] if notebook else list(NOTEBOOKS)):
+        out.append(f"{'':{widths[0]}}  {nb}: {total_points(nb):g} points auto-graded")
+    return "\n".join(out)

@@ -1,0 +1,216 @@
+"""What every checks module shares: the probe/judge pair, messages, expected data.
+
+A *check* has two halves:
+
+* a **probe** ``probe(*student_functions, hidden=False) -> dict`` calls the
+  student's functions on inputs it chooses and returns plain data only (numbers,
+  strings, lists, dicts — JSON types), never an object the student made, so the
+  data can cross a process boundary and the judging never runs student code;
+* a **judge** ``judge(data, expected, hidden=False) -> None`` raises
+  ``AssertionError`` with a message a student can act on (what was expected,
+  what came back, a hint), or returns.
+
+``expected`` is the probe's data for the reference solution, computed by
+``course-il assign`` from ``solutions/`` and stored in
+``autograder/expected/<notebook>.json``; a judge compares with it or with
+properties, and never holds the answer code itself.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+EXPECTED_DIR = Path(__file__).resolve().parent / "expected"
+CASES = ("visible", "hidden")
+
+
+@dataclass(frozen=True)
+class Check:
+    """One exercise's check: ``probe`` (student code -> data), ``judge`` (data -> verdict).
+
+    ``functions`` names the notebook functions the probe takes, in order;
+    ``uses_expected`` says whether the judge needs the stored reference data
+    (then ``course-il assign`` computes it for every case in ``cases``).
+    """
+
+    name: str
+    functions: tuple[str, ...]
+    probe: Callable[..., dict[str, Any]]
+    judge: Callable[[dict[str, Any], dict[str, Any] | None, bool], None]
+    cases: tuple[str, ...] = CASES
+    uses_expected: bool = True
+
+
+# ------------------------------------------------------------------ messages
+
+
+def fail(problem: str, expected: Any = None, got: Any = None, hint: str | None = None) -> None:
+    """Raise the ``AssertionError`` every judge raises: problem, expected, got, hint (one per line)."""
+    lines = [problem]
+    if expected is not None:
+        lines.append(f"  expected: {_show(expected)}")
+    if got is not None:
+        lines.append(f"  got:      {_show(got)}")
+    if hint:
+        lines.append(f"  hint: {hint}")
+    raise AssertionError("\n".join(lines))
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)) and value and all(isinstance(v, float) for v in value):
+        shown = ", ".join(f"{v:.5g}" for v in value[:6])
+        return f"[{shown}{', ...' if len(value) > 6 else ''}]"
+    return str(value)
+
+
+def close(a: float | None, b: float | None, rtol: float = 1e-5, atol: float = 1e-7) -> bool:
+    """``|a - b| <= atol + rtol * |b|`` for finite numbers; None or NaN never close."""
+    if a is None or b is None:
+        return False
+    a, b = float(a), float(b)
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return False
+    return abs(a - b) <= atol + rtol * abs(b)
+
+
+def allclose(a: Any, b: Any, rtol: float = 1e-5, atol: float = 1e-7) -> bool:
+    """Elementwise ``close`` for nested lists of equal shape (False on a shape mismatch or NaN)."""
+    try:
+        x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    if x.shape != y.shape or not np.all(np.isfinite(x)):
+        return False
+    return bool(np.allclose(x, y, rtol=rtol, atol=atol))
+
+
+def type_name(value: Any) -> str:
+    """``torch.Tensor``, ``numpy.ndarray``, ``float``, ...: a name a student recognises."""
+    cls = type(value)
+    module = cls.__module__
+    if module in ("builtins", "__builtin__"):
+        return cls.__qualname__
+    if module.startswith("torch"):
+        module = "torch"
+    elif module.startswith("numpy"):
+        module = "numpy"
+    return f"{module}.{cls.__qualname__}"
+
+
+# ------------------------------------------------------------------ plain data
+
+
+def plain(value: Any) -> Any:
+    """Convert numpy / torch values to JSON types (lists, floats); raise on anything else."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - the kit always has torch
+        torch = None
+    if torch is not None and isinstance(value, torch.Tensor):
+        value = value.detach().cpu().numpy()
+    if isinstance(value, np.ndarray):
+        return value.astype(np.float64).tolist() if value.dtype.kind == "f" else value.tolist()
+    if isinstance(value, (np.floating,)):
+        return float(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    raise TypeError(f"probe data must be plain (numbers, strings, lists, dicts), got {type_name(value)}")
+
+
+def round_floats(value: Any, digits: int = 9) -> Any:
+    """Round every float to ``digits`` significant digits: stable bytes for stored expected data."""
+    if isinstance(value, float):
+        return float(f"{value:.{digits}g}") if math.isfinite(value) else value
+    if isinstance(value, dict):
+        return {k: round_floats(v, digits) for k, v in value.items()}
+    if isinstance(value, list):
+        return [round_floats(v, digits) for v in value]
+    return value
+
+
+# ------------------------------------------------------------------ expected data
+
+
+def expected_path(notebook: str, directory: Path | None = None) -> Path:
+    return (directory or EXPECTED_DIR) / f"{notebook}.json"
+
+
+def load_expected(notebook: str, directory: Path | None = None) -> dict[str, Any]:
+    """``{check name: {case: probe data of the solution}}`` for a notebook, from ``autograder/expected``."""
+    path = expected_path(notebook, directory)
+    if not path.exists():
+        raise FileNotFoundError(
+            f"no expected data for notebook {notebook} at {path}: the instructor generates it with "
+            "`course-il assign` (it ships with the course_il package)"
+        )
+    with path.open(encoding="utf-8") as f:
+        data = json.load(f)
+    return data.get("checks", data)
+
+
+def expected_for(notebook: str, check: str, case: str, directory: Path | None = None) -> dict[str, Any]:
+    """The stored reference data of one check and case; a clear error when it is missing."""
+    checks = load_expected(notebook, directory)
+    try:
+        return checks[check][case]
+    except KeyError:
+        raise KeyError(
+            f"{expected_path(notebook, directory)} has no expected data for check {check!r}, case {case!r}: "
+            "regenerate it with `course-il assign`"
+        ) from None
+
+
+def dumps_expected(notebook: str, checks: dict[str, dict[str, Any]]) -> str:
+    """The byte-stable JSON text of an expected-data file (sorted keys, rounded floats, final newline)."""
+    doc = {
+        "notebook": notebook,
+        "generated_by": "course-il assign (from solutions/; do not edit by hand)",
+        "checks": round_floats(plain(checks)),
+    }
+    return json.dumps(doc, indent=1, sort_keys=True, allow_nan=True) + "\n"
+
+
+# ------------------------------------------------------------------ running
+
+
+def run_in_process(
+    check: Check,
+    functions: tuple[Callable[..., Any], ...],
+    notebook: str,
+    hidden: bool = False,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """Probe and judge in the caller's process (notebook test cells, nbgrader); returns the probe data.
+
+    Raises the judge's ``AssertionError`` when the check fails, or whatever the
+    student's function raised.
+    """
+    case = "hidden" if hidden else "visible"
+    if case not in check.cases:
+        raise ValueError(f"check {check.name!r} has no {case} case (it has: {', '.join(check.cases)})")
+    for name, fn in zip(check.functions, functions):
+        if not callable(fn):
+            raise TypeError(f"check_{check.name} needs the function `{name}`, got {type_name(fn)}: pass the function itself")
+    expected = expected_for(notebook, check.name, case) if check.uses_expected else None
+    data = check.probe(*functions, hidden=hidden)
+    check.judge(data, expected, hidden)
+    if not quiet:
+        print(f"check_{check.name}: all {case} checks passed")
+    return data

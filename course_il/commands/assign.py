@@ -1,0 +1,86 @@
+"""``course-il assign``: the student release and the expected data, generated from ``solutions/``."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+HELP = "generate the student release (notebooks/) and the autograder's expected data from solutions/"
+DESCRIPTION = """\
+Generate the student release from the solution notebooks with nbgrader, and the
+reference data the autograder compares with.
+
+For each solutions/NN_name.ipynb this builds a temporary nbgrader course
+directory (one assignment per notebook, named NN_name), runs
+`nbgrader generate_assignment`, and writes the release to notebooks/NN_name.ipynb
+(solutions and hidden tests removed, outputs cleared, nbgrader metadata and
+checksums kept). It then runs the autograder's probes on the solutions and
+writes autograder/expected/NN_name.json. The output is deterministic.
+
+--check regenerates everything into a temporary folder and fails (exit 1) if
+anything differs from the committed notebooks/ and autograder/expected/, or if
+notebooks/ contains a solution or hidden-test marker. CI runs it.
+
+examples:
+  course-il assign
+  course-il assign --check
+  course-il assign --solutions solutions --out release/
+"""
+
+
+def _repo_default(name: str) -> Path:
+    return Path.cwd() / name
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--solutions", type=Path, default=None, metavar="DIR",
+                        help="folder of the nbgrader source notebooks (default: ./solutions)")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="folder for the student release (default: ./notebooks)")
+    parser.add_argument("--expected", type=Path, default=None, metavar="DIR",
+                        help="folder for the expected data (default: the installed autograder/expected)")
+    parser.add_argument("--check", action="store_true",
+                        help="regenerate into a temporary folder and fail on any difference or leaked marker")
+
+
+def run(args: argparse.Namespace) -> int:
+    from autograder.core import EXPECTED_DIR
+    from course_il.grading.release import (ReleaseError, build_release, compare_trees, compute_expected,
+                                           marker_problems)
+
+    solutions = args.solutions or _repo_default("solutions")
+    out = args.out or _repo_default("notebooks")
+    expected = args.expected or EXPECTED_DIR
+    try:
+        if not args.check:
+            written = build_release(solutions, out)
+            written += compute_expected(solutions, expected)
+            for path in written:
+                print(f"wrote {path}")
+            leaks = marker_problems(out)
+            if leaks:
+                print("\n".join(leaks), file=sys.stderr)
+                return 1
+            return 0
+        with tempfile.TemporaryDirectory(prefix="course_il_assign_check_") as tmp:
+            fresh_nb = build_release(solutions, Path(tmp) / "notebooks")
+            fresh_exp = compute_expected(solutions, Path(tmp) / "expected")
+            problems = marker_problems(out) if out.is_dir() else [f"{out}: the release folder does not exist"]
+            problems += compare_trees({f"{out.name}/{p.name}": p for p in fresh_nb},
+                                      {f"{out.name}/{p.name}": p for p in sorted(out.glob("*.ipynb"))})
+            problems += compare_trees({f"expected/{p.name}": p for p in fresh_exp},
+                                      {f"expected/{p.name}": p for p in sorted(Path(expected).glob("*.json"))})
+    except ReleaseError as exc:
+        print(f"course-il assign: {exc}", file=sys.stderr)
+        return 2
+    if problems:
+        print("course-il assign --check: the committed release is not what solutions/ generate:", file=sys.stderr)
+        for line in problems:
+            print(f"  - {line}", file=sys.stderr)
+        print("run `course-il assign` and commit notebooks/ and autograder/expected/", file=sys.stderr)
+        return 1
+    print(f"course-il assign --check: {out}/ and {expected}/ are up to date with {solutions}/")
+    return 0

@@ -1,0 +1,457 @@
+"""Highway: a three-lane road with a slower car ahead (the lecture's own example).
+
+Some drivers stay behind the slow car, some overtake it on the left, some on the
+right. Averaging their actions (half "keep the lane and brake", half "steer left
+and accelerate") steers onto the lane line and into the slow car: the picture of
+why mean-squared-error behavior cloning fails on multimodal demonstrations.
+
+World units are metres and seconds. ``x`` runs along the road (driving
+direction), ``y`` across it, positive to the left. Lane 0 is the right lane,
+lane 1 the middle lane (where both cars start), lane 2 the left lane.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+from gymnasium import spaces
+
+# --- road and cars -------------------------------------------------------------
+DT = 0.1  # s per step
+HORIZON = 400  # steps (40 s); equals max_episode_steps in the registration
+N_LANES = 3
+LANE_WIDTH = 3.5  # m
+LANE_CENTERS = (-LANE_WIDTH, 0.0, LANE_WIDTH)  # lane 0 right, 1 middle, 2 left
+START_LANE = 1  # the ego and the lead car start in the middle lane
+LEAD_Y = LANE_CENTERS[START_LANE]  # the lead car keeps its lane
+ROAD_HALF_WIDTH = 0.5 * N_LANES * LANE_WIDTH  # 5.25 m: road edges at y = +-5.25
+CAR_LENGTH = 4.5  # m, both cars
+CAR_WIDTH = 2.0  # m, both cars
+WHEELBASE = 2.7  # m; the bicycle's axles sit WHEELBASE / 2 ahead of and behind the centre
+MAX_STEER = 0.1  # rad of front-wheel angle at steering action +-1
+MAX_ACCEL = 5.0  # m/s^2 at acceleration action +-1 (braking and throttle alike)
+V_MAX = 40.0  # m/s; speed is kept in [0, V_MAX] (no reversing)
+
+# --- episode end ----------------------------------------------------------------
+# "Between lanes": the car's centre is more than BETWEEN_LANES_OFFSET from every
+# lane centre (its body then covers a lane line by at least 0.25 m) for
+# BETWEEN_LANES_STEPS consecutive steps (1.5 s). A clean lane change crosses that
+# band in about 0.5 s; a policy that averages two lanes sits on the line.
+BETWEEN_LANES_OFFSET = 1.0  # m
+BETWEEN_LANES_STEPS = 15  # steps = 1.5 s
+FAILURE_REWARD = -10.0  # reward of a step that ends in collision / off_road / between_lanes
+
+# --- disturbance: a slowly varying crosswind (Ornstein-Uhlenbeck lateral drift) --
+# Without feedback a car steered straight drifts several metres in an episode,
+# so lane keeping needs closed-loop corrections and small policy errors compound.
+WIND_STD = 0.25  # m/s, stationary standard deviation of the lateral drift
+WIND_TAU = 5.0  # s, correlation time
+WIND_MAX = 0.6  # m/s, the drift is clipped to +-WIND_MAX
+
+# --- starting state (uniform ranges) ----------------------------------------------
+EGO_SPEED_RANGE = (22.0, 26.0)  # m/s
+LEAD_SPEED_RANGE = (16.0, 20.0)  # m/s: always slower than the ego
+LEAD_GAP_RANGE = (40.0, 60.0)  # m, centre to centre, lead ahead of the ego
+START_OFFSET_MAX = 0.3  # m, ego lateral offset from the middle lane's centre
+START_HEADING_MAX = 0.02  # rad
+
+# --- observation scaling: obs = clip(quantity / scale, -1, 1) ---------------------
+OBS_DIM = 5
+PSI_SCALE = 0.5  # rad
+DX_SCALE = 100.0  # m
+DV_SCALE = 20.0  # m/s
+V_HALF = 0.5 * V_MAX  # speed obs = v / V_HALF - 1
+
+MODES = ("stay", "overtake_left", "overtake_right", "none")
+END_REASONS = ("collision", "off_road", "between_lanes", "time_limit")
+
+# collision types of the pymunk shapes
+_EGO, _CAR = 1, 2
+# matplotlib / render colours
+_ROAD_RGB = (96, 96, 100)
+_GRASS_RGB = (74, 128, 66)
+_LINE_RGB = (235, 235, 235)
+_EGO_RGB = (40, 110, 220)
+_LEAD_RGB = (210, 50, 45)
+DRAW_X_RANGE = (-20.0, 1300.0)  # m: default extent of draw(); an overtaker covers ~1250 m
+
+
+def _clip1(value: float) -> float:
+    return -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
+
+
+def nearest_lane(y: float) -> int:
+    """Index (0 right, 1 middle, 2 left) of the lane whose centre is nearest to ``y`` (m)."""
+    lane = int(round(y / LANE_WIDTH)) + 1
+    return 0 if lane < 0 else (N_LANES - 1 if lane >= N_LANES else lane)
+
+
+class HighwayEnv(gym.Env):
+    """A three-lane highway with a slower car ahead: stay behind it or overtake.
+
+    ## Description
+
+    The ego car starts in the middle lane of a straight three-lane road behind a
+    slower lead car that keeps the middle lane at constant speed. The ego is a
+    kinematic bicycle model (referenced at its centre, axles 1.35 m ahead and
+    behind) integrated with explicit Euler steps of ``DT = 0.1`` s; a slowly varying crosswind (an Ornstein-Uhlenbeck
+    lateral drift, std 0.25 m/s, correlation time 5 s) pushes it sideways, so
+    keeping a lane needs feedback. Both cars are pymunk 7 boxes (4.5 m x 2 m);
+    contact is detected by pymunk (``Space.on_collision``). Drivers differ in
+    what they do about the lead car: stay behind it ("stay"), or pass it on the
+    left or the right; ``info["mode"]`` tells which, for any policy.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``:
+
+    | index | action | -1 | +1 |
+    |---|---|---|---|
+    | 0 | steering: front-wheel angle ``steer * MAX_STEER`` (0.1 rad) | full right | full left |
+    | 1 | acceleration ``accel * MAX_ACCEL`` (5 m/s^2) | full brake | full throttle |
+
+    Values outside [-1, 1] are clipped to it. NaN or infinite values, or an
+    action that is not two numbers, raise ``ValueError``. Speed stays in
+    [0, 40] m/s (no reversing).
+
+    ## Observation Space
+
+    ``Box(-1, 1, (5,), float32)``, each entry clipped to [-1, 1]:
+
+    | index | observation | scaling |
+    |---|---|---|
+    | 0 | ego lateral position ``y`` (0 = middle-lane centre, + left) | ``y / 5.25 m`` (+-1 = road edge) |
+    | 1 | ego heading relative to the road, + left | ``psi / 0.5 rad`` |
+    | 2 | ego speed ``v`` | ``v / 20 m/s - 1`` (-1 = standing, +1 = 40 m/s) |
+    | 3 | lead car's position ahead of the ego, centre to centre | ``dx / 100 m`` (negative once passed) |
+    | 4 | lead car's speed minus the ego's | ``dv / 20 m/s`` |
+
+    The lead car is always in the middle lane, so ``-obs[0] * 5.25`` is also
+    its lateral position relative to the ego. The crosswind is not observed.
+
+    ## Rewards
+
+    ``v / V_MAX`` per step (progress, in [0, 1]); a step that ends the episode
+    in a collision, off the road or between lanes gives ``FAILURE_REWARD = -10``
+    instead.
+
+    ## Starting State
+
+    Drawn from ``self.np_random``: ego at ``x = 0``, lateral offset
+    U(-0.3, 0.3) m, heading U(-0.02, 0.02) rad, speed U(22, 26) m/s; lead car
+    U(40, 60) m ahead (centre to centre) in the middle lane at U(16, 20) m/s;
+    crosswind from its stationary distribution.
+
+    ## Episode End
+
+    Terminated (``success=False``) when
+
+    - ``"collision"``: the ego's box touches the lead car's box;
+    - ``"off_road"``: the ego's centre is beyond a road edge (``|y| > 5.25`` m);
+    - ``"between_lanes"``: the ego's centre has been more than 1.0 m from every
+      lane centre for 15 consecutive steps (1.5 s), i.e. it straddles a lane
+      line (or the road edge line) instead of driving in a lane.
+
+    Truncated with ``end_reason="time_limit"`` and ``success=True`` after
+    ``HORIZON = 400`` steps (40 s) without any of those. A failure on the last
+    step counts as the failure.
+
+    ``info`` on every reset and step: ``success`` (bool), ``end_reason``
+    (None while running, else one of ``END_REASONS``), ``agent_pos`` (ego
+    centre ``(x, y)`` in m, the units of ``draw``), ``lead_pos`` (lead centre),
+    ``lane`` (index of the lane nearest to the ego's centre), ``lane_offset``
+    (m from that lane's centre), ``ttc`` (time to collision with the lead in s:
+    bumper gap / closing speed while the lead is ahead, laterally overlapping
+    and slower, else ``inf``), and ``mode``, one of ``MODES``:
+
+    - ``"overtake_left"`` / ``"overtake_right"``: the ego has passed the lead
+      car (its centre got ``CAR_LENGTH`` ahead of the lead's, i.e. its rear
+      cleared the lead's front) while its centre was left / right of the
+      lead's. The first pass decides; the mode then stays.
+    - ``"stay"``: not passed, and the ego's centre is in the lead car's lane.
+    - ``"none"``: not passed and not in the lead's lane (changing lanes,
+      driving beside it, or stranded on a lane line).
+
+    ## Arguments
+
+    ``gym.make("course_il/Highway-v0", render_mode=None, wind_std=0.25)``:
+    ``render_mode`` ``"rgb_array"`` for ``render()``; ``wind_std`` the
+    crosswind's standard deviation in m/s (0 for a calm day).
+
+    ## Version History
+
+    - v0: initial version (course_il 0.1).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / DT))}
+    MODES = MODES
+
+    # render(): a top-down view that follows the ego (numpy only)
+    RENDER_PX_PER_M = 8.0
+    RENDER_SIZE = (128, 640)  # (H, W) pixels: 16 m across, 80 m along the road
+    RENDER_BEHIND = 20.0  # m of road shown behind the ego's centre
+
+    def __init__(self, render_mode: str | None = None, wind_std: float = WIND_STD) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"HighwayEnv: render_mode must be None or 'rgb_array', got {render_mode!r}")
+        is_number = isinstance(wind_std, (int, float, np.integer, np.floating)) and not isinstance(wind_std, bool)
+        if not (is_number and math.isfinite(wind_std) and wind_std >= 0):
+            raise ValueError(f"HighwayEnv: wind_std must be a finite number >= 0 (m/s), got {wind_std!r}")
+        self.render_mode = render_mode
+        self.wind_std = float(wind_std)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
+
+        # One pymunk space for the env's lifetime; reset() only moves the bodies.
+        # Both bodies are kinematic (positions are set from the bicycle model),
+        # and the ego's shape is a sensor: pymunk reports the contact, no impulse.
+        self._space = pymunk.Space()
+        self._ego_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self._lead_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        ego_shape = pymunk.Poly.create_box(self._ego_body, (CAR_LENGTH, CAR_WIDTH))
+        lead_shape = pymunk.Poly.create_box(self._lead_body, (CAR_LENGTH, CAR_WIDTH))
+        ego_shape.collision_type, lead_shape.collision_type = _EGO, _CAR
+        ego_shape.sensor = True
+        self._space.add(self._ego_body, ego_shape, self._lead_body, lead_shape)
+        self._space.on_collision(_EGO, _CAR, begin=self._on_collision)
+
+        # OU discretisation: w' = a w + b n, n ~ N(0, 1) keeps std wind_std
+        self._wind_decay = math.exp(-DT / WIND_TAU)
+        self._wind_kick = self.wind_std * math.sqrt(1.0 - self._wind_decay**2)
+        self._ended = True  # step() before reset() is an error
+        self._started = False  # render() before reset() is an error
+
+    # --- gymnasium API -------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode; returns ``(obs (5,) float32, info)``. Takes no options."""
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"HighwayEnv.reset takes no options, got {sorted(options)}")
+        rng = self.np_random
+        u = rng.random(6)
+        self._x = 0.0
+        self._y = LANE_CENTERS[START_LANE] + START_OFFSET_MAX * (2.0 * u[0] - 1.0)
+        self._psi = START_HEADING_MAX * (2.0 * u[1] - 1.0)
+        self._v = EGO_SPEED_RANGE[0] + (EGO_SPEED_RANGE[1] - EGO_SPEED_RANGE[0]) * u[2]
+        self._xl = LEAD_GAP_RANGE[0] + (LEAD_GAP_RANGE[1] - LEAD_GAP_RANGE[0]) * u[3]
+        self._vl = LEAD_SPEED_RANGE[0] + (LEAD_SPEED_RANGE[1] - LEAD_SPEED_RANGE[0]) * u[4]
+        # one draw per episode: the wind's whole noise sequence (keeps step() lean)
+        noise = rng.standard_normal(HORIZON + 1)
+        self._wind = min(max(self.wind_std * float(noise[0]), -WIND_MAX), WIND_MAX)
+        self._noise = (self._wind_kick * noise[1:]).tolist()
+        self._started = True
+        self._t = 0
+        self._between = 0
+        self._collided = False
+        self._passed_mode: str | None = None
+        self._ended = False
+        self._ego_body.position = (self._x, self._y)
+        self._ego_body.angle = self._psi
+        self._lead_body.position = (self._xl, LEAD_Y)
+        return self._obs(), self._info(None, False)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Advance ``DT``; ``action`` (2,) = (steering, acceleration) in [-1, 1] (clipped)."""
+        if self._ended:
+            raise RuntimeError("HighwayEnv.step() called before reset() or after the episode ended: call reset()")
+        steer, accel = self._check_action(action)
+
+        # kinematic bicycle, rear-axle reference at the car's centre line
+        v, psi = self._v, self._psi
+        beta = math.atan(0.5 * math.tan(steer * MAX_STEER))  # slip angle, l_r = WHEELBASE / 2
+        self._x += v * math.cos(psi + beta) * DT
+        self._y += (v * math.sin(psi + beta) + self._wind) * DT
+        psi += v * math.sin(beta) / (0.5 * WHEELBASE) * DT
+        if psi > math.pi or psi < -math.pi:
+            psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+        self._psi = psi
+        v += accel * MAX_ACCEL * DT
+        self._v = 0.0 if v < 0.0 else (V_MAX if v > V_MAX else v)
+        wind = self._wind * self._wind_decay + self._noise[self._t]
+        self._wind = -WIND_MAX if wind < -WIND_MAX else (WIND_MAX if wind > WIND_MAX else wind)
+        self._xl += self._vl * DT
+        self._t += 1
+
+        # contact detection only: the space moves nothing itself
+        self._ego_body.position = (self._x, self._y)
+        self._ego_body.angle = psi
+        self._lead_body.position = (self._xl, LEAD_Y)
+        self._space.step(DT)
+
+        y = self._y
+        lane = nearest_lane(y)
+        self._between = self._between + 1 if abs(y - LANE_CENTERS[lane]) > BETWEEN_LANES_OFFSET else 0
+        if self._passed_mode is None and self._x - self._xl >= CAR_LENGTH:
+            self._passed_mode = "overtake_left" if y > LEAD_Y else "overtake_right"
+
+        terminated = truncated = False
+        reason = None
+        if self._collided:
+            reason = "collision"
+        elif abs(y) > ROAD_HALF_WIDTH:
+            reason = "off_road"
+        elif self._between >= BETWEEN_LANES_STEPS:
+            reason = "between_lanes"
+        if reason is not None:
+            terminated = True
+            reward = FAILURE_REWARD
+        else:
+            reward = self._v / V_MAX
+            if self._t >= HORIZON:
+                truncated = True
+                reason = "time_limit"
+        self._ended = terminated or truncated
+        return self._obs(), reward, terminated, truncated, self._info(reason, truncated)
+
+    def _check_action(self, action: Any) -> tuple[float, float]:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"HighwayEnv action must be two numbers (steering, acceleration), got {action!r}"
+            ) from None
+        if a.shape != (2,):
+            raise ValueError(
+                f"HighwayEnv action must have shape (2,) = (steering, acceleration), got shape {a.shape}: {action!r}"
+            )
+        steer, accel = float(a[0]), float(a[1])
+        if not (math.isfinite(steer) and math.isfinite(accel)):
+            raise ValueError(f"HighwayEnv action must be finite, got {action!r}: check the policy for NaN/inf")
+        return _clip1(steer), _clip1(accel)
+
+    def _on_collision(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        self._collided = True
+
+    def _obs(self) -> np.ndarray:
+        return np.array(
+            (
+                _clip1(self._y / ROAD_HALF_WIDTH),
+                _clip1(self._psi / PSI_SCALE),
+                _clip1(self._v / V_HALF - 1.0),
+                _clip1((self._xl - self._x) / DX_SCALE),
+                _clip1((self._vl - self._v) / DV_SCALE),
+            ),
+            dtype=np.float32,
+        )
+
+    def _info(self, reason: str | None, success: bool) -> dict:
+        y = self._y
+        lane = nearest_lane(y)
+        if self._passed_mode is not None:
+            mode = self._passed_mode
+        else:
+            mode = "stay" if abs(y - LEAD_Y) < 0.5 * LANE_WIDTH else "none"
+        dx = self._xl - self._x
+        closing = self._v - self._vl
+        if dx > 0.0 and closing > 0.0 and abs(y - LEAD_Y) < CAR_WIDTH:
+            ttc = max(dx - CAR_LENGTH, 0.0) / closing
+        else:
+            ttc = math.inf
+        return {
+            "success": success,
+            "end_reason": reason,
+            "agent_pos": np.array((self._x, y)),
+            "lead_pos": np.array((self._xl, LEAD_Y)),
+            "lane": lane,
+            "lane_offset": y - LANE_CENTERS[lane],
+            "ttc": ttc,
+            "mode": mode,
+        }
+
+    # --- pictures ------------------------------------------------------------------
+
+    def draw(self, ax: Any, x_range: tuple[float, float] | None = None) -> Any:
+        """Draw the road on a matplotlib axis, in the world units of ``info["agent_pos"]``; returns ``ax``.
+
+        Road, lane lines, the zone where the lead car starts (its centre is
+        drawn from ``LEAD_GAP_RANGE``; the box covers the car's length too) and
+        its path along the middle lane. The same for every episode.
+        ``x_range`` (m) defaults to ``DRAW_X_RANGE``, enough for a whole
+        episode, and sets the axis limits; the road is long and narrow, so the
+        aspect is left free ("auto").
+        """
+        from matplotlib.patches import Rectangle
+
+        x0, x1 = DRAW_X_RANGE if x_range is None else x_range
+        if not x1 > x0:
+            raise ValueError(f"draw: x_range must be (x_min, x_max) with x_max > x_min, got {x_range!r}")
+        grass, road, lead = (tuple(ch / 255 for ch in c) for c in (_GRASS_RGB, _ROAD_RGB, _LEAD_RGB))
+        margin = 1.5
+        ax.add_patch(Rectangle((x0, -ROAD_HALF_WIDTH - margin), x1 - x0, 2 * (ROAD_HALF_WIDTH + margin),
+                               facecolor=grass, alpha=0.35, edgecolor="none", zorder=0))
+        ax.add_patch(Rectangle((x0, -ROAD_HALF_WIDTH), x1 - x0, 2 * ROAD_HALF_WIDTH,
+                               facecolor=road, alpha=0.35, edgecolor="none", zorder=0))
+        for edge in (-ROAD_HALF_WIDTH, ROAD_HALF_WIDTH):
+            ax.plot([x0, x1], [edge, edge], color="0.2", lw=1.5, zorder=1)
+        for k in range(1, N_LANES):
+            y_line = -ROAD_HALF_WIDTH + k * LANE_WIDTH
+            ax.plot([x0, x1], [y_line, y_line], color="0.35", lw=1.0, ls=(0, (6, 6)), zorder=1)
+        start_lo = LEAD_GAP_RANGE[0] - CAR_LENGTH / 2
+        start_hi = LEAD_GAP_RANGE[1] + CAR_LENGTH / 2
+        ax.add_patch(Rectangle((start_lo, LEAD_Y - CAR_WIDTH / 2), start_hi - start_lo, CAR_WIDTH,
+                               facecolor=lead, alpha=0.45, edgecolor=lead, lw=1.0, zorder=2))
+        ax.plot([start_hi, max(x1, start_hi)], [LEAD_Y, LEAD_Y], color=lead, lw=1.0, ls=":", zorder=1)
+        ax.text(0.5 * (start_lo + start_hi), LEAD_Y + CAR_WIDTH / 2 + 0.2, "lead car", color=lead,
+                ha="center", va="bottom", fontsize=8, zorder=2, clip_on=True)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(-ROAD_HALF_WIDTH - margin, ROAD_HALF_WIDTH + margin)
+        ax.set_xlabel("x along the road (m)")
+        ax.set_ylabel("y across (m), + left")
+        return ax
+
+    def render(self) -> np.ndarray:
+        """A top-down view following the ego: (128, 640, 3) uint8, 8 px per m, road to the right."""
+        if self.render_mode != "rgb_array":
+            raise RuntimeError(
+                'HighwayEnv.render() needs render_mode="rgb_array": gym.make(..., render_mode="rgb_array")'
+            )
+        if not self._started:
+            raise RuntimeError("HighwayEnv.render() called before reset(): call reset() first")
+        h, w = self.RENDER_SIZE
+        ppm = self.RENDER_PX_PER_M
+        x_left = self._x - self.RENDER_BEHIND
+        # world coordinates of the pixel centres: rows go from +y (top) to -y
+        xs = x_left + (np.arange(w) + 0.5) / ppm  # (W,)
+        ys = 0.5 * h / ppm - (np.arange(h) + 0.5) / ppm  # (H,)
+        img = np.empty((h, w, 3), dtype=np.uint8)
+        img[:] = _GRASS_RGB
+        on_road = np.abs(ys) <= ROAD_HALF_WIDTH
+        img[on_road] = _ROAD_RGB
+        half_px = 0.6 / ppm  # lines ~1.2 px wide, at least one row
+        for k in range(N_LANES + 1):
+            y_line = -ROAD_HALF_WIDTH + k * LANE_WIDTH
+            rows = np.abs(ys - y_line) <= max(half_px, 0.075)
+            if not rows.any():
+                rows[np.argmin(np.abs(ys - y_line))] = True
+            if k in (0, N_LANES):
+                img[rows] = _LINE_RGB
+            else:  # 3 m dashes every 12 m, fixed to the road so they scroll
+                dash = np.mod(xs, 12.0) < 3.0
+                img[np.ix_(rows, dash)] = _LINE_RGB
+        self._paint_car(img, xs, ys, self._xl, LEAD_Y, 0.0, _LEAD_RGB)
+        self._paint_car(img, xs, ys, self._x, self._y, self._psi, _EGO_RGB)
+        return img
+
+    @staticmethod
+    def _paint_car(img: np.ndarray, xs: np.ndarray, ys: np.ndarray, cx: float, cy: float, psi: float,
+                   rgb: tuple[int, int, int]) -> None:
+        reach = 0.5 * math.hypot(CAR_LENGTH, CAR_WIDTH)
+        cols = np.nonzero(np.abs(xs - cx) <= reach)[0]
+        rows = np.nonzero(np.abs(ys - cy) <= reach)[0]
+        if cols.size == 0 or rows.size == 0:
+            return
+        dx = xs[cols][None, :] - cx  # (h, w) offsets in the car's bounding box
+        dy = ys[rows][:, None] - cy
+        c, s = math.cos(psi), math.sin(psi)
+        along = dx * c + dy * s
+        across = -dx * s + dy * c
+        inside = (np.abs(along) <= CAR_LENGTH / 2) & (np.abs(across) <= CAR_WIDTH / 2)
+        block = img[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+        block[inside] = rgb
+        # a dark windscreen shows which way the car points
+        block[inside & (along > 0.15 * CAR_LENGTH) & (along < 0.3 * CAR_LENGTH)] = (30, 30, 30)

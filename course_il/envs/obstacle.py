@@ -1,0 +1,482 @@
+"""ObstacleAvoid: a disk under velocity control runs a course of forks.
+
+The stage of mode averaging. Round obstacles sit on the straight line from the
+start to the goal; each can be passed on the left or on the right, and walls
+funnel the two ways back together before the next fork, so that the position
+no longer tells which way a demonstrator went and every fork is a fresh
+ambiguity (like the pipes of Flappy Bird). The mean of "go left" and "go right"
+points straight at the obstacle.
+
+World frame (the units of ``info["agent_pos"]`` and of ``draw(ax)``): ``x``
+runs along the course from the start (small ``x``) to the goal (large ``x``),
+``y`` is lateral with ``y = 0`` the straight line through every obstacle.
+The agent travels towards +x, so **left** of the direction of travel is
+**+y** (up in ``draw`` and ``render``) and right is -y.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+from gymnasium import spaces
+
+MODES = ("left", "right", "mixed", "none")
+
+# collision types of the pymunk shapes
+_AGENT, _OBSTACLE, _WALL = 1, 2, 3
+
+
+@dataclass(frozen=True)
+class Course:
+    """The static geometry of the course, in world units.
+
+    The corridor's half-width ``h(x)`` is piecewise linear through
+    ``(wall_x[i], wall_h[i])``; the walls are the lines ``y = +-h(x)``, plus a
+    back wall at ``x = 0`` and an end wall at ``x = length``. Fork ``k`` is the
+    obstacle at ``(fork_x[k], 0)``; the pinches at ``pinch_x[k]`` and
+    ``pinch_x[k + 1]`` (corridor half-width ``pinch_half_width``) close the
+    chamber around it.
+    """
+
+    n_forks: int
+    agent_radius: float
+    obstacle_radius: float
+    fork_spacing: float  # distance between consecutive pinches (= between obstacles)
+    plateau: float  # half-length of the wide part of a chamber, around its obstacle
+    chamber_half_width: float
+    pinch_half_width: float
+    start_x: float
+    start_noise: float  # start y ~ U(-start_noise, start_noise)
+    goal_x: float  # success once the agent's centre reaches x >= goal_x
+    length: float
+    pinch_x: tuple[float, ...]
+    fork_x: tuple[float, ...]
+    wall_x: tuple[float, ...]
+    wall_h: tuple[float, ...]
+
+    @property
+    def half_height(self) -> float:
+        """Largest corridor half-width: the y-extent of the world is [-half_height, half_height]."""
+        return max(self.wall_h)
+
+    def half_width_at(self, x: np.ndarray | float) -> np.ndarray:
+        """Corridor half-width h(x) at ``x`` (any shape)."""
+        return np.interp(x, self.wall_x, self.wall_h)
+
+
+def make_course(
+    n_forks: int,
+    *,
+    agent_radius: float = 0.25,
+    obstacle_radius: float = 1.0,
+    fork_spacing: float = 6.0,
+    plateau: float = 1.0,
+    chamber_half_width: float = 2.0,
+    pinch_half_width: float = 0.6,
+    start_noise: float = 0.3,
+) -> Course:
+    """Lay out a course of ``n_forks`` forks (see :class:`Course`)."""
+    start_chamber = 0.9  # flat start area of half-width start_half
+    start_half = pinch_half_width + start_noise
+    pinch0 = start_chamber + 0.8
+    pinch_x = tuple(pinch0 + k * fork_spacing for k in range(n_forks + 1))
+    fork_x = tuple(p + 0.5 * fork_spacing for p in pinch_x[:-1])
+    wall_x = [0.0, start_chamber, pinch0]
+    wall_h = [start_half, start_half, pinch_half_width]
+    for xk, p_next in zip(fork_x, pinch_x[1:]):
+        wall_x += [xk - plateau, xk + plateau, p_next]
+        wall_h += [chamber_half_width, chamber_half_width, pinch_half_width]
+    # after the last pinch: a short exit chamber holding the goal region
+    goal_x = pinch_x[-1] + 1.2
+    length = goal_x + 1.0
+    wall_x += [pinch_x[-1] + 0.8, length]
+    wall_h += [start_half, start_half]
+    return Course(
+        n_forks=n_forks,
+        agent_radius=agent_radius,
+        obstacle_radius=obstacle_radius,
+        fork_spacing=fork_spacing,
+        plateau=plateau,
+        chamber_half_width=chamber_half_width,
+        pinch_half_width=pinch_half_width,
+        start_x=0.55,
+        start_noise=start_noise,
+        goal_x=goal_x,
+        length=length,
+        pinch_x=pinch_x,
+        fork_x=fork_x,
+        wall_x=tuple(wall_x),
+        wall_h=tuple(wall_h),
+    )
+
+
+class ObstacleAvoidEnv(gym.Env):
+    """Reach the goal through a course of forks without touching an obstacle.
+
+    ## Description
+
+    A disk agent (radius 0.25) under velocity control starts at the left end
+    of a corridor and must reach the goal region at the right end. On the way
+    lie ``n_forks`` round obstacles (radius 1.0) on the centre line ``y = 0``;
+    each sits in a wide chamber and can be passed on the left (+y) or on the
+    right (-y). Between chambers the walls narrow to a pinch, which funnels
+    both ways back onto the centre line: after a pinch the position says
+    nothing about the side taken before it, so every fork is a new ambiguity
+    for a learner. The physics is pymunk 7: a dynamic body for the agent,
+    static circles for the obstacles and static segments for the walls.
+
+    Touching an obstacle ends the episode ("collision"). The walls only
+    block: the agent slides along them (frictionless), which is what makes
+    them a funnel. Left and right are relative to the direction of travel
+    (+x): left is +y, up in ``draw`` and ``render``.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,), float32)``: the desired velocity ``(vx, vy) / V_MAX``
+    (``V_MAX`` = 2.0 world units per second). The body takes this velocity at
+    the start of each step (0.1 s, 5 physics substeps); contact with a wall
+    removes the velocity component into it for the rest of the step.
+    Out-of-range values are clipped to [-1, 1] per component; NaN, inf or a
+    shape other than (2,) raise ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(-1, 1, (2,), float32)``, the agent's normalised position:
+
+    | index | meaning | world value |
+    |---|---|---|
+    | 0 | ``2 x / length - 1``: progress along the course, -1 at the back wall, +1 at the end wall | ``x`` in [0, length] |
+    | 1 | ``y / half_height``: lateral offset, +1 at the widest left wall, -1 at the right | ``y`` in [-2, 2] |
+
+    Position alone is Markov: velocity is commanded every step, so nothing
+    else carries over. ``obs_to_pos`` / ``pos_to_obs`` convert.
+
+    ## Rewards
+
+    The progress along the course each step, ``(x_new - x_old) / (goal_x -
+    start_x)`` (a run to the goal collects about 1), and -1 on a collision.
+
+    ## Starting State
+
+    The agent rests at ``x = start_x`` (0.55), ``y ~ U(-start_noise,
+    start_noise)`` drawn from ``self.np_random``.
+
+    ## Episode End
+
+    * terminated, ``end_reason="collision"``: the agent touched an obstacle;
+    * terminated, ``end_reason="goal"``, ``success=True``: the agent's centre
+      reached ``x >= goal_x`` (the green region);
+    * truncated, ``end_reason="time_limit"``: ``max_steps`` steps went by
+      (the env's own horizon, equal to the registered ``max_episode_steps``).
+
+    ``info`` on every reset and step: ``success`` (bool), ``end_reason``
+    (None while running), ``agent_pos`` (world ``(x, y)``, float64 (2,)),
+    ``fork_sides`` (one letter per fork passed so far, "L" or "R", from the
+    sign of ``y`` when the centre first crosses the obstacle's ``x``; for any
+    policy) and ``mode`` in ``MODES``: "left" if every fork passed so far was
+    passed on the left, "right" likewise, "mixed" otherwise, "none" before
+    the first.
+
+    ## Arguments
+
+    ``gym.make("course_il/ObstacleAvoid-v0", render_mode=None, n_forks=N_FORKS,
+    start_noise=0.3, max_steps=MAX_STEPS)``. ``n_forks`` and ``start_noise``
+    change the course (the lecture's numbers are calibrated for the defaults);
+    ``render_mode="rgb_array"`` makes ``render()`` return an (H, W, 3) uint8
+    image drawn with numpy.
+
+    ## Version History
+
+    * v0: initial version (course of 4 forks calibrated so that an MSE
+      behavior-cloning policy trained on left/right demos fails).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    V_MAX = 2.0  # world units per second at |action| = 1
+    DT = 0.1  # seconds per env step
+    SUBSTEPS = 5
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        n_forks: int = 4,
+        start_noise: float = 0.3,
+        action_noise: float = 0.0,
+        max_steps: int = 300,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if isinstance(n_forks, bool) or not isinstance(n_forks, (int, np.integer)) or not 1 <= n_forks <= 20:
+            raise ValueError(f"n_forks must be an int in [1, 20], got {n_forks!r}")
+        if not (isinstance(start_noise, (int, float)) and 0.0 <= start_noise <= 0.3):
+            # beyond 0.3 the start chamber no longer funnels the agent into the first pinch
+            raise ValueError(f"start_noise must be a number in [0, 0.3], got {start_noise!r}")
+        if not (isinstance(action_noise, (int, float)) and 0.0 <= action_noise <= 1.0):
+            raise ValueError(f"action_noise must be a number in [0, 1], got {action_noise!r}")
+        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        self.render_mode = render_mode
+        self.max_steps = int(max_steps)
+        self.action_noise = float(action_noise)
+        self.course = make_course(int(n_forks), start_noise=float(start_noise))
+        c = self.course
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        # obs[:2] = pos * _scale + _offset
+        self._scale = np.array([2.0 / c.length, 1.0 / c.half_height])
+        self._offset = np.array([-1.0, 0.0])
+        self._fork_x = np.array(c.fork_x)
+        self._half_spacing = 0.5 * c.fork_spacing
+        self._reward_scale = 1.0 / (c.goal_x - c.start_x)
+
+        self._space, self._body = self._build_space()
+        self._background: np.ndarray | None = None
+        self._started = False
+        self._over = False
+
+    # ------------------------------------------------------------------ physics
+
+    def _build_space(self) -> tuple[pymunk.Space, pymunk.Body]:
+        c = self.course
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        # small slop: the walls are a tight funnel, visible overlap would read as cheating
+        space.collision_slop = 0.005
+        static = space.static_body
+        shapes: list[pymunk.Shape] = []
+        wall_r = 0.02
+        pts = list(zip(c.wall_x, c.wall_h))
+        for (x0, h0), (x1, h1) in zip(pts[:-1], pts[1:]):
+            shapes.append(pymunk.Segment(static, (x0, h0), (x1, h1), wall_r))
+            shapes.append(pymunk.Segment(static, (x0, -h0), (x1, -h1), wall_r))
+        h_first, h_last = c.wall_h[0], c.wall_h[-1]
+        shapes.append(pymunk.Segment(static, (0.0, -h_first), (0.0, h_first), wall_r))
+        shapes.append(pymunk.Segment(static, (c.length, -h_last), (c.length, h_last), wall_r))
+        for s in shapes:
+            s.collision_type = _WALL
+            s.friction = 0.0
+            s.elasticity = 0.0
+        for xk in c.fork_x:
+            obstacle = pymunk.Circle(static, c.obstacle_radius, (xk, 0.0))
+            obstacle.collision_type = _OBSTACLE
+            obstacle.friction = 0.0
+            shapes.append(obstacle)
+        # infinite moment: the disk never spins, velocity control sets only its translation
+        body = pymunk.Body(1.0, math.inf)
+        body.position = (c.start_x, 0.0)
+        agent = pymunk.Circle(body, c.agent_radius)
+        agent.collision_type = _AGENT
+        agent.friction = 0.0
+        agent.elasticity = 0.0
+        space.add(body, agent, *shapes)
+        space.on_collision(_AGENT, _OBSTACLE, begin=self._on_obstacle_contact)
+        return space, body
+
+    def _on_obstacle_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        self._hit = True
+
+    # --------------------------------------------------------------- conversions
+
+    def fork_phase(self, x: np.ndarray) -> np.ndarray:
+        """Position along the current chamber: (x - x_fork) / (spacing / 2), clipped to [-1, 1].
+
+        -1 at the pinch before the obstacle, 0 level with it, +1 at the pinch
+        after; the chamber is the one between the pinches around ``x``.
+        """
+        c = self.course
+        k = np.clip(np.floor((x - c.pinch_x[0]) / c.fork_spacing), 0, c.n_forks - 1).astype(int)
+        return np.clip((x - self._fork_x[k]) / self._half_spacing, -1.0, 1.0)
+
+    def pos_to_obs(self, pos: np.ndarray) -> np.ndarray:
+        """World positions (..., 2) -> observations (..., 3) float32 in [-1, 1]."""
+        pos = np.asarray(pos, dtype=np.float64)
+        if pos.shape[-1:] != (2,):
+            raise ValueError(f"positions have shape (2,) or (B, 2), got {pos.shape}")
+        xy = np.clip(pos * self._scale + self._offset, -1.0, 1.0)
+        phase = self.fork_phase(pos[..., 0])
+        return np.concatenate([xy, phase[..., None]], axis=-1).astype(np.float32)
+
+    def obs_to_pos(self, obs: np.ndarray) -> np.ndarray:
+        """Observations (..., 3) -> world positions (..., 2) float64."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.shape[-1:] != (3,):
+            raise ValueError(f"ObstacleAvoid observations have shape (3,) or (B, 3), got {obs.shape}")
+        return (obs[..., :2] - self._offset) / self._scale
+
+    # ------------------------------------------------------------------- gym API
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        c = self.course
+        y0 = float(self.np_random.uniform(-c.start_noise, c.start_noise)) if c.start_noise > 0 else 0.0
+        # a fresh space per episode would cost ~1 ms; moving the body and clearing velocity suffices
+        self._body.position = (c.start_x, y0)
+        self._body.velocity = (0.0, 0.0)
+        self._space.reindex_shapes_for_body(self._body)
+        self._hit = False
+        self._steps = 0
+        self._next_fork = 0
+        self._fork_sides = ""
+        self._mode = "none"
+        self._started = True
+        self._over = False
+        self._pos = np.array([c.start_x, y0])
+        return self._obs(), self._info(False, None)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if not self._started:
+            raise RuntimeError("ObstacleAvoidEnv.step() called before reset(); call env.reset(seed=...) first")
+        if self._over:
+            raise RuntimeError("ObstacleAvoidEnv.step() called after the episode ended; call env.reset() first")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"ObstacleAvoid action must have shape (2,) (vx, vy) in [-1, 1], got shape {a.shape}: {action!r}")
+        ax, ay = float(a[0]), float(a[1])
+        if not (math.isfinite(ax) and math.isfinite(ay)):
+            raise ValueError(f"ObstacleAvoid action must be finite, got {action!r}")
+        ax = -1.0 if ax < -1.0 else (1.0 if ax > 1.0 else ax)
+        ay = -1.0 if ay < -1.0 else (1.0 if ay > 1.0 else ay)
+
+        body = self._body
+        if self.action_noise > 0.0:
+            nx, ny = self.np_random.normal(0.0, self.action_noise, 2)
+            ax, ay = ax + nx, ay + ny
+        body.velocity = (ax * self.V_MAX, ay * self.V_MAX)
+        h = self.DT / self.SUBSTEPS
+        for _ in range(self.SUBSTEPS):
+            self._space.step(h)
+            if self._hit:
+                break
+        x_old = self._pos[0]
+        x, y = body.position
+        self._pos = np.array([x, y])
+        self._steps += 1
+
+        # forks crossed this step: the side is the sign of y at the crossing
+        c = self.course
+        while self._next_fork < c.n_forks and x >= c.fork_x[self._next_fork]:
+            self._fork_sides += "L" if y > 0.0 else "R"
+            self._next_fork += 1
+            s = self._fork_sides
+            self._mode = "left" if "R" not in s else ("right" if "L" not in s else "mixed")
+
+        reward = (x - x_old) * self._reward_scale
+        terminated = truncated = success = False
+        end_reason = None
+        if self._hit:
+            terminated, end_reason, reward = True, "collision", reward - 1.0
+        elif x >= c.goal_x:
+            terminated = success = True
+            end_reason = "goal"
+        elif self._steps >= self.max_steps:
+            truncated, end_reason = True, "time_limit"
+        self._over = terminated or truncated
+        return self._obs(), float(reward), terminated, truncated, self._info(success, end_reason)
+
+    def _obs(self) -> np.ndarray:
+        x, y = self._pos
+        c = self.course
+        k = min(max(int((x - c.pinch_x[0]) // c.fork_spacing), 0), c.n_forks - 1)
+        phase = (x - c.fork_x[k]) / self._half_spacing
+        obs = np.array([x * self._scale[0] - 1.0, y * self._scale[1], phase], dtype=np.float32)
+        # the contact solver may let the disk sink a hair into a wall; stay inside the Box
+        return np.clip(obs, -1.0, 1.0, out=obs)
+
+    def _info(self, success: bool, end_reason: str | None) -> dict:
+        return {
+            "success": success,
+            "end_reason": end_reason,
+            "agent_pos": self._pos.copy(),
+            "fork_sides": self._fork_sides,
+            "mode": self._mode,
+        }
+
+    # ----------------------------------------------------------------- drawing
+
+    def draw(self, ax: Any, *, agent: bool = False) -> Any:
+        """Draw the course on a matplotlib axis in world units; returns ``ax``.
+
+        Walls (grey), obstacles (red), the start area (blue outline) and the
+        goal region (green). ``agent=True`` also draws the agent where it is.
+        """
+        from matplotlib.patches import Circle, Rectangle
+
+        c = self.course
+        H = c.half_height + 0.3
+        xs = np.array(c.wall_x)
+        hs = np.array(c.wall_h)
+        wall_kw = dict(color="0.55", linewidth=0)
+        ax.fill_between(xs, hs, H, **wall_kw)
+        ax.fill_between(xs, -H, -hs, **wall_kw)
+        ax.add_patch(Rectangle((-0.3, -H), 0.3, 2 * H, **wall_kw))
+        ax.add_patch(Rectangle((c.length, -H), 0.3, 2 * H, **wall_kw))
+        ax.add_patch(Rectangle((c.goal_x, -hs[-1]), c.length - c.goal_x, 2 * hs[-1], color="tab:green", alpha=0.35, linewidth=0))
+        ax.add_patch(
+            Rectangle((c.start_x - c.agent_radius, -c.start_noise - c.agent_radius), 2 * c.agent_radius,
+                      2 * (c.start_noise + c.agent_radius), fill=False, edgecolor="tab:blue", linestyle="--", linewidth=1)
+        )
+        for xk in c.fork_x:
+            ax.add_patch(Circle((xk, 0.0), c.obstacle_radius, color="tab:red"))
+        if agent and self._started:
+            ax.add_patch(Circle(tuple(self._pos), c.agent_radius, color="tab:blue"))
+        ax.set_xlim(-0.3, c.length + 0.3)
+        ax.set_ylim(-H, H)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (towards the goal)")
+        ax.set_ylabel("y (left +)")
+        return ax
+
+    _PX_PER_UNIT = 20
+
+    def render(self) -> np.ndarray | None:
+        """(H, W, 3) uint8 top view of the course and the agent (numpy only)."""
+        if self.render_mode is None:
+            gym.logger.warn("ObstacleAvoidEnv.render() called without render_mode; use render_mode='rgb_array'")
+            return None
+        if self._background is None:
+            self._background = self._draw_background()
+        img = self._background.copy()
+        if self._started:
+            self._stamp_disk(img, self._pos, self.course.agent_radius, (40, 90, 200))
+        return img
+
+    def _pixel_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        c = self.course
+        s = self._PX_PER_UNIT
+        W = int(math.ceil(c.length * s))
+        H = int(math.ceil(2 * c.half_height * s))
+        # pixel centres in world units; row 0 is the top (largest y)
+        px = (np.arange(W) + 0.5) / s
+        py = c.half_height - (np.arange(H) + 0.5) / s
+        return px, py
+
+    def _draw_background(self) -> np.ndarray:
+        c = self.course
+        px, py = self._pixel_grid()
+        X, Y = np.meshgrid(px, py)
+        img = np.empty(X.shape + (3,), dtype=np.uint8)
+        img[:] = (245, 245, 240)
+        img[np.abs(Y) > c.half_width_at(X)] = (140, 140, 140)
+        img[(X >= c.goal_x) & (np.abs(Y) <= c.half_width_at(X))] = (170, 220, 170)
+        for xk in c.fork_x:
+            img[(X - xk) ** 2 + Y**2 <= c.obstacle_radius**2] = (210, 60, 50)
+        return img
+
+    def _stamp_disk(self, img: np.ndarray, center: np.ndarray, radius: float, color: tuple[int, int, int]) -> None:
+        c = self.course
+        s = self._PX_PER_UNIT
+        col = (center[0] * s) - 0.5
+        row = (c.half_height - center[1]) * s - 0.5
+        rad = radius * s
+        r0, r1 = max(int(row - rad), 0), min(int(row + rad) + 2, img.shape[0])
+        c0, c1 = max(int(col - rad), 0), min(int(col + rad) + 2, img.shape[1])
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        mask = (rr - row) ** 2 + (cc - col) ** 2 <= rad**2
+        img[r0:r1, c0:c1][mask] = color

@@ -1,0 +1,401 @@
+"""Load the exercise functions of a notebook: the solutions' or a student's.
+
+``load(notebook)`` reads an ``.ipynb`` file as JSON and executes, in a fresh
+namespace and in notebook order, only
+
+* the code cells tagged ``setup`` (imports, constants), and
+* the nbgrader *solution* code cells (``metadata.nbgrader.solution == True``),
+
+never the experiment, plotting or test cells. It returns the functions the
+solution cells define, by name::
+
+    ex = load("notebooks/01_behavior_cloning.ipynb")
+    loss = ex.mse_bc_loss(policy, obs, act)      # or ex["mse_bc_loss"]
+
+The same loader serves ``course-il grade`` (in a sandboxed child process), the
+``autograder`` and the later notebooks' plug-ins (``GMMPolicy(log_prob_fn=ex.gmm_log_prob)``).
+
+Every cell is compiled under a file name of its own (``<cell 3 'fit' of
+01_behavior_cloning.ipynb>``) whose source is registered with ``linecache``, so a
+traceback from a student's function shows the student's line, and
+``student_line(exc)`` can name it.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import linecache
+import re
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+__all__ = [
+    "CellInfo",
+    "ExerciseLoadError",
+    "Exercises",
+    "StudentLine",
+    "defined_functions",
+    "exercise_cells",
+    "list_exercises",
+    "load",
+    "read_notebook",
+    "student_line",
+]
+
+SETUP_TAG = "setup"
+
+# File names given to compiled cells; the pattern lets tracebacks be mapped back to cells.
+_CELL_FILENAME = "<cell {index} '{grade_id}' of {name}>"
+_CELL_FILENAME_RE = re.compile(r"^<cell (?P<index>\d+) '(?P<grade_id>[^']*)' of (?P<name>.+)>$")
+# IPython syntax a student may leave in a cell (``%timeit``, ``!pip``): not Python.
+_MAGIC_RE = re.compile(r"^(\s*)([%!].*)$")
+
+
+class ExerciseLoadError(Exception):
+    """A notebook's exercises could not be loaded: the message says where and what to do.
+
+    Attributes: ``notebook`` (path), ``cell_index`` and ``grade_id`` of the cell at
+    fault (None when no cell is), ``lineno`` (line in that cell) and ``line`` (its text).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        notebook: str | Path,
+        cell_index: int | None = None,
+        grade_id: str | None = None,
+        lineno: int | None = None,
+        line: str | None = None,
+    ):
+        super().__init__(message)
+        self.notebook = str(notebook)
+        self.cell_index = cell_index
+        self.grade_id = grade_id
+        self.lineno = lineno
+        self.line = line
+
+
+@dataclass(frozen=True)
+class CellInfo:
+    """One graded or loaded cell of a notebook.
+
+    ``kind`` is ``"setup"`` (tagged setup cell), ``"solution"`` (nbgrader solution
+    code cell), ``"test"`` (nbgrader autograder-test code cell) or ``"manual"``
+    (manually graded answer: a solution cell that is also graded, usually markdown).
+    ``functions`` are the top-level ``def`` names of a code cell, ``points`` the
+    cell's nbgrader points (0 when it has none).
+    """
+
+    index: int
+    kind: str
+    grade_id: str | None
+    cell_type: str
+    points: float
+    functions: tuple[str, ...]
+    source: str
+
+
+@dataclass(frozen=True)
+class StudentLine:
+    """Where in a notebook an exception arose: cell index, grade_id, line number and text."""
+
+    cell_index: int
+    grade_id: str
+    lineno: int
+    line: str
+    notebook: str
+
+    @property
+    def location(self) -> str:
+        """``cell 'fit' (#6) line 12``."""
+        return f"cell '{self.grade_id}' (#{self.cell_index}) line {self.lineno}"
+
+    def describe(self) -> str:
+        """``cell 'fit' (#6) line 12: `raise NotImplementedError()```."""
+        return f"{self.location}: `{self.line.strip()}`"
+
+
+@dataclass
+class Exercises(Mapping[str, Callable[..., Any]]):
+    """The functions a notebook's solution cells define: a read-only mapping, with attribute access.
+
+    ``namespace`` is the whole namespace the cells ran in (setup imports included).
+    """
+
+    notebook: Path
+    functions: dict[str, Callable[..., Any]]
+    namespace: dict[str, Any] = field(repr=False, default_factory=dict)
+
+    def __getitem__(self, name: str) -> Callable[..., Any]:
+        try:
+            return self.functions[name]
+        except KeyError:
+            raise KeyError(_missing_message(self.notebook, name, self.functions)) from None
+
+    def __getattr__(self, name: str) -> Callable[..., Any]:
+        if name.startswith("__") or name in ("notebook", "functions", "namespace"):
+            raise AttributeError(name)
+        try:
+            return self.functions[name]
+        except KeyError:
+            raise AttributeError(_missing_message(self.notebook, name, self.functions)) from None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.functions)
+
+    def __len__(self) -> int:
+        return len(self.functions)
+
+    def __repr__(self) -> str:
+        return f"Exercises({self.notebook.name}: {', '.join(self.functions) or 'no functions'})"
+
+
+# ------------------------------------------------------------------ reading
+
+
+def read_notebook(notebook: str | Path) -> dict[str, Any]:
+    """The notebook as a JSON dict (nbformat 4); raises ``ExerciseLoadError`` if it is not one."""
+    path = Path(notebook)
+    if not path.exists():
+        raise ExerciseLoadError(f"notebook {path} does not exist: check the path (e.g. notebooks/01_behavior_cloning.ipynb)", path)
+    if path.is_dir():
+        raise ExerciseLoadError(f"{path} is a directory, not a notebook: give the .ipynb file inside it", path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ExerciseLoadError(f"cannot read notebook {path}: {exc}", path) from None
+    try:
+        nb = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ExerciseLoadError(
+            f"{path} is not a notebook: it is not valid JSON ({exc.msg} at line {exc.lineno}). "
+            "Was it saved from Jupyter? A half-written or hand-edited file can be recovered from its checkpoint "
+            "(.ipynb_checkpoints/) or by downloading it again.",
+            path,
+        ) from None
+    if not isinstance(nb, dict) or not isinstance(nb.get("cells"), list):
+        raise ExerciseLoadError(f"{path} is not a Jupyter notebook: its JSON has no 'cells' list", path)
+    if nb.get("nbformat", 4) < 4:
+        raise ExerciseLoadError(
+            f"{path} is in the old notebook format {nb.get('nbformat')}; open and save it with a current Jupyter", path
+        )
+    return nb
+
+
+def _source(cell: dict[str, Any]) -> str:
+    src = cell.get("source", "")
+    return "".join(src) if isinstance(src, list) else str(src)
+
+
+def _nbgrader(cell: dict[str, Any]) -> dict[str, Any]:
+    meta = cell.get("metadata") or {}
+    nbg = meta.get("nbgrader") or {}
+    return nbg if isinstance(nbg, dict) else {}
+
+
+def _tags(cell: dict[str, Any]) -> list[str]:
+    tags = (cell.get("metadata") or {}).get("tags") or []
+    return list(tags) if isinstance(tags, list) else []
+
+
+def _cell_kind(cell: dict[str, Any]) -> str | None:
+    nbg = _nbgrader(cell)
+    code = cell.get("cell_type") == "code"
+    if code and SETUP_TAG in _tags(cell):
+        return "setup"
+    if nbg.get("solution") and nbg.get("grade"):
+        return "manual" if not code else "solution"
+    if nbg.get("solution") and code:
+        return "solution"
+    if nbg.get("grade") and code:
+        return "test"
+    return None
+
+
+def defined_functions(source: str) -> tuple[str, ...]:
+    """Names of the top-level functions a cell defines (empty when it does not parse)."""
+    try:
+        tree = ast.parse(_strip_magics(source))
+    except SyntaxError:
+        return ()
+    return tuple(n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)))
+
+
+def exercise_cells(notebook: str | Path | dict[str, Any]) -> list[CellInfo]:
+    """The setup, solution, test and manually graded cells of a notebook, in order."""
+    nb = notebook if isinstance(notebook, dict) else read_notebook(notebook)
+    cells = []
+    for index, cell in enumerate(nb["cells"]):
+        kind = _cell_kind(cell)
+        if kind is None:
+            continue
+        nbg = _nbgrader(cell)
+        source = _source(cell)
+        code = cell.get("cell_type") == "code"
+        cells.append(
+            CellInfo(
+                index=index,
+                kind=kind,
+                grade_id=nbg.get("grade_id"),
+                cell_type=str(cell.get("cell_type")),
+                points=float(nbg.get("points", 0) or 0) if nbg.get("grade") else 0.0,
+                functions=defined_functions(source) if code and kind in ("setup", "solution") else (),
+                source=source,
+            )
+        )
+    return cells
+
+
+def list_exercises(notebook: str | Path) -> dict[str, str]:
+    """Exercise functions a notebook defines in its solution cells: ``{function: grade_id of its cell}``."""
+    return {
+        fn: (cell.grade_id or f"cell {cell.index}")
+        for cell in exercise_cells(notebook)
+        if cell.kind == "solution"
+        for fn in cell.functions
+    }
+
+
+# ------------------------------------------------------------------ loading
+
+
+def _strip_magics(source: str) -> str:
+    # Line magics and shell escapes are IPython, not Python: comment them out, keeping line numbers.
+    return "\n".join(_MAGIC_RE.sub(r"\1pass  # \2", line) for line in source.split("\n"))
+
+
+def _cell_filename(index: int, grade_id: str | None, notebook: Path) -> str:
+    return _CELL_FILENAME.format(index=index, grade_id=grade_id or f"cell{index}", name=notebook.name)
+
+
+def _register_source(filename: str, source: str) -> None:
+    lines = [line + "\n" for line in source.split("\n")]
+    # mtime None: linecache.checkcache keeps the entry although no such file exists.
+    linecache.cache[filename] = (len(source), None, lines, filename)
+
+
+def _where(index: int, grade_id: str | None) -> str:
+    return f"cell #{index} (grade_id '{grade_id}')" if grade_id else f"cell #{index}"
+
+
+def student_line(exc: BaseException, notebook: str | Path | None = None) -> StudentLine | None:
+    """The innermost traceback frame of ``exc`` that lies in a loaded notebook cell, or None.
+
+    ``notebook`` restricts the search to cells of that notebook (by file name).
+    """
+    tb: TracebackType | None = exc.__traceback__
+    found: StudentLine | None = None
+    want = Path(notebook).name if notebook is not None else None
+    for frame, lineno in traceback.walk_tb(tb):
+        m = _CELL_FILENAME_RE.match(frame.f_code.co_filename)
+        if m and (want is None or m["name"] == want):
+            text = linecache.getline(frame.f_code.co_filename, lineno)
+            found = StudentLine(int(m["index"]), m["grade_id"], lineno, text.rstrip("\n"), m["name"])
+    if found is None and isinstance(exc, SyntaxError) and exc.filename:
+        m = _CELL_FILENAME_RE.match(exc.filename)
+        if m and exc.lineno:
+            found = StudentLine(int(m["index"]), m["grade_id"], exc.lineno, (exc.text or "").rstrip("\n"), m["name"])
+    return found
+
+
+def _missing_message(notebook: Path, name: str, defined: Iterable[str]) -> str:
+    defined = sorted(defined)
+    have = f"its solution cells define {', '.join(f'`{d}`' for d in defined)}" if defined else "its solution cells define no functions"
+    return (
+        f"notebook {notebook.name} defines no function `{name}`: did you rename it or delete its cell? "
+        f"({have}; keep the name and signature the exercise cell gives)"
+    )
+
+
+def load(notebook: str | Path, names: Iterable[str] | None = None) -> Exercises:
+    """Execute a notebook's setup and solution cells in a fresh namespace; return its functions.
+
+    Args:
+        notebook: path of an ``.ipynb`` file (a ``solutions/`` source or a student's copy).
+        names: the functions required (e.g. ``["mse_bc_loss", "fit"]``); ``None``
+            returns every function the solution cells define.
+
+    Returns:
+        ``Exercises``: a mapping name -> function (``ex["fit"]`` or ``ex.fit``).
+
+    Raises:
+        ExerciseLoadError: the file is missing or not a notebook; a cell has a
+            syntax error or raises while it runs (the message names the cell by
+            grade_id and index and shows the line); a required function is not
+            defined. A stub that raises ``NotImplementedError`` *when called*
+            loads fine.
+    """
+    path = Path(notebook)
+    nb = read_notebook(path)
+    wanted = list(names) if names is not None else None
+    if wanted is not None:
+        bad = [n for n in wanted if not isinstance(n, str) or not n.isidentifier()]
+        if bad:
+            raise ValueError(f"names must be Python identifiers (function names), got {bad!r}")
+
+    module_name = "exercises_" + re.sub(r"\W", "_", path.stem)
+    namespace: dict[str, Any] = {"__name__": module_name}
+    defined: dict[str, Callable[..., Any]] = {}
+    for cell in exercise_cells(nb):
+        if cell.kind not in ("setup", "solution") or cell.cell_type != "code":
+            continue
+        filename = _cell_filename(cell.index, cell.grade_id, path)
+        source = _strip_magics(cell.source)
+        _register_source(filename, cell.source)
+        where = _where(cell.index, cell.grade_id)
+        try:
+            code = compile(source, filename, "exec", dont_inherit=True)
+        except SyntaxError as exc:
+            line = (exc.text or "").rstrip("\n")
+            col = f", column {exc.offset}" if exc.offset else ""
+            raise ExerciseLoadError(
+                f"{path.name}: {type(exc).__name__} in {where}, line {exc.lineno}{col}: {exc.msg}\n"
+                f"    {line.strip()}\n"
+                "Fix this line (in Jupyter, run the cell to see the same error) and save the notebook.",
+                path,
+                cell.index,
+                cell.grade_id,
+                exc.lineno,
+                line,
+            ) from None
+        try:
+            exec(code, namespace)
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # SystemExit too: a cell must not end the grader
+            where_line = student_line(exc, path)
+            at = f", line {where_line.lineno}:\n    {where_line.line.strip()}" if where_line else ""
+            kind = "called sys.exit()" if isinstance(exc, SystemExit) else f"raised {type(exc).__name__}: {exc}"
+            hint = (
+                "a cell that runs at import time must not exit"
+                if isinstance(exc, SystemExit)
+                else "run the setup cell and this cell in Jupyter to see the full error; a cell should only define functions"
+            )
+            raise ExerciseLoadError(
+                f"{path.name}: {where} {kind}{at}\n({hint})",
+                path,
+                cell.index,
+                cell.grade_id,
+                where_line.lineno if where_line else None,
+                where_line.line if where_line else None,
+            ) from exc
+        if cell.kind == "solution":
+            for fn in cell.functions:
+                obj = namespace.get(fn)
+                if callable(obj):
+                    defined[fn] = obj
+
+    if wanted is None:
+        return Exercises(path, defined, namespace)
+    functions: dict[str, Callable[..., Any]] = {}
+    for name in wanted:
+        obj = defined.get(name, namespace.get(name))
+        if not callable(obj):
+            raise ExerciseLoadError(_missing_message(path, name, defined), path)
+        functions[name] = obj
+    return Exercises(path, functions, namespace)

@@ -1,0 +1,119 @@
+"""The scripted expert of ObstacleAvoid: a path-tracking controller with a side per fork.
+
+Each style follows a reference path ``y*(x)``: the centre line through every
+pinch, a smooth swerve to ``y = +-PASS_Y`` (left = +y, right = -y) alongside
+each obstacle, and back to the centre line through the funnel. The command is
+a feedforward along the path's slope plus a proportional pull onto it:
+
+    vx = SPEED * slow(|y* - y|),   vy = vx * dy*/dx + GAIN * (y* - y)
+
+so ``label`` is a smooth function of the position (the observation), defined
+for any state, not only those on the path. Two guards make it a sensible
+oracle off the path: it slows down when far off its path (to have room to
+cross over before the obstacle), and once alongside or past an obstacle on
+the *other* side of it, it keeps that side rather than cut through.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from course_il.envs.obstacle import ObstacleAvoidEnv
+
+_SIDES = {"left": 1.0, "right": -1.0}
+
+
+class ObstacleAvoidExpert:
+    """Demonstrator and oracle for ``course_il/ObstacleAvoid-v0``.
+
+    Styles: ``"left"`` passes every obstacle on the left (+y), ``"right"`` on
+    the right, ``"coin"`` flips a fair coin for each fork, drawn in
+    ``reset(seed)`` from its own generator (``coins`` holds +1 left / -1 right
+    per fork). ``act`` and ``label`` are the same function of the observation:
+    for ``"coin"`` it follows the coins of the current episode.
+    """
+
+    STYLES = ("left", "right", "coin")
+    MIXES = {
+        "one": {"left": 1.0},
+        "many": {"left": 0.5, "right": 0.5},
+        "coin": {"coin": 1.0},
+    }
+
+    SPEED = 0.5  # forward speed on the path, as a fraction of V_MAX (action units)
+    GAIN = 1.5  # lateral pull onto the path, action units per world unit of error
+    PASS_CLEARANCE = 0.3  # gap between agent and obstacle when passing it
+    PLATEAU = 0.5  # the path is at +-pass_y for |x - x_fork| <= PLATEAU
+    SWERVE_IN = 1.3  # length of the swerve out of the centre line before the plateau
+    SWERVE_OUT = 2.5  # length of the way back to the centre line after it
+
+    def __init__(self, env: ObstacleAvoidEnv, style: str) -> None:
+        env = getattr(env, "unwrapped", env)
+        if not isinstance(env, ObstacleAvoidEnv):
+            raise TypeError(f"ObstacleAvoidExpert needs an ObstacleAvoidEnv (or a wrapper of one), got {type(env).__name__}")
+        if style not in self.STYLES:
+            raise ValueError(f"ObstacleAvoid has no demonstrator style {style!r}; styles: {', '.join(self.STYLES)}")
+        self.env = env
+        self.style = style
+        c = env.course
+        self.course = c
+        self.pass_y = c.obstacle_radius + c.agent_radius + self.PASS_CLEARANCE
+        self._fork_x = np.array(c.fork_x)
+        self.coins = np.ones(c.n_forks) if style != "right" else -np.ones(c.n_forks)
+        if style == "coin":
+            self.reset(None)
+
+    def reset(self, seed: int | None = None) -> None:
+        """New episode; the "coin" style draws one coin per fork from ``seed``."""
+        if self.style == "coin":
+            rng = np.random.default_rng(seed)
+            self.coins = np.where(rng.random(self.course.n_forks) < 0.5, 1.0, -1.0)
+
+    @property
+    def fork_sides(self) -> str:
+        """The sides this expert's coins choose, e.g. "LRL" (one letter per fork)."""
+        return "".join("L" if s > 0 else "R" for s in self.coins)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The action (2,) float32 of this demonstrator at ``obs`` (2,)."""
+        return self.label(obs)
+
+    def label(self, obs: np.ndarray) -> np.ndarray:
+        """Oracle actions: obs (2,) -> (2,) or (B, 2) -> (B, 2), float32 in [-1, 1]."""
+        obs = np.asarray(obs)
+        if obs.ndim not in (1, 2) or obs.shape[-1] != 3:
+            raise ValueError(f"ObstacleAvoid observations have shape (3,) or (B, 3), got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("ObstacleAvoidExpert.label got a non-finite observation")
+        pos = self.env.obs_to_pos(obs.reshape(-1, 3))
+        act = self._command(pos[:, 0], pos[:, 1])
+        return act.reshape(obs.shape[:-1] + (2,)).astype(np.float32)
+
+    # ------------------------------------------------------------------ control
+
+    def _command(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """World positions x, y (B,) -> actions (B, 2)."""
+        c = self.course
+        # the fork whose chamber holds x (-1 before the first pinch, n_forks after the last)
+        k = np.floor((x - c.pinch_x[0]) / c.fork_spacing).astype(int)
+        inside = (k >= 0) & (k < c.n_forks)
+        kk = np.clip(k, 0, c.n_forks - 1)
+        d = x - self._fork_x[kk]  # signed distance past the obstacle
+        side = self.coins[kk]
+        # alongside or past the obstacle on the other side: keep to that side, never cut through
+        committed = (d > -(c.obstacle_radius + c.agent_radius + 0.2)) & (side * y < -0.3)
+        side = np.where(committed, np.sign(y), side)
+
+        # smooth bump: flat at pass_y along the plateau, raised-cosine ramps to 0 at the pinches
+        ramp = np.where(d < 0.0, self.SWERVE_IN, self.SWERVE_OUT)
+        u = np.clip((np.abs(d) - self.PLATEAU) / ramp, 0.0, 1.0)
+        shape = 0.5 * (1.0 + np.cos(np.pi * u))
+        dshape = -0.5 * np.pi * np.sin(np.pi * u) / ramp * np.sign(d)
+        y_ref = np.where(inside, side * self.pass_y * shape, 0.0)
+        slope = np.where(inside, side * self.pass_y * dshape, 0.0)
+
+        err = y_ref - y
+        # far off the path: slow down to make room for the lateral correction (floor 0.5x)
+        vx = self.SPEED * np.clip(1.25 - 0.5 * np.abs(err), 0.5, 1.0)
+        vy = vx * slope + self.GAIN * err
+        return np.clip(np.stack([vx, vy], axis=-1), -1.0, 1.0)

@@ -1,0 +1,101 @@
+"""The child process of ``course-il grade``: load a notebook, run one exercise's probes.
+
+``python -m course_il.grading.child SPEC.json RESULT.json``. SPEC names the
+notebook, the exercise id and the cases; RESULT receives JSON, rewritten after
+every case so that a crash later leaves the earlier cases readable::
+
+    {"cases": {"visible": {"status": "ok", "data": {...}}, ...}, "finished": true}
+    {"load_error": {"message": ..., "cell_index": ..., "grade_id": ..., "lineno": ..., "line": ...}}
+
+Only plain data crosses back (JSON, never pickle), so the parent never
+unpickles anything a student's code could have shaped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import traceback
+from pathlib import Path
+from typing import Any
+
+
+def _write(path: Path, payload: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(payload, allow_nan=True), encoding="utf-8")
+    os.replace(tmp, path)  # atomic: the parent sees the old or the new file, never half of one
+
+
+def _error_record(exc: BaseException, notebook: Path) -> dict[str, Any]:
+    from course_il.exercises import student_line
+
+    where = student_line(exc, notebook)
+    if isinstance(exc, SystemExit):
+        message = f"your code called sys.exit({exc.code!r})" if exc.code is not None else "your code called sys.exit()"
+    else:
+        message = str(exc)
+    memory = isinstance(exc, MemoryError) or "can't allocate memory" in message or "not enough memory" in message
+    # the student's frames only: the grader's own frames would only confuse
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename.startswith("<cell ")]
+    tb = "".join(traceback.format_list(frames)) + "".join(traceback.format_exception_only(type(exc), exc))
+    return {
+        "status": "error",
+        "exception": type(exc).__name__,
+        "message": message,
+        "memory": memory,
+        "student_line": where.location if where else None,
+        "student_source": where.line.strip() if where else None,
+        "traceback": tb,
+    }
+
+
+def main(argv: list[str]) -> int:
+    spec_path, result_path = Path(argv[1]), Path(argv[2])
+    spec = json.loads(spec_path.read_text(encoding="utf-8"))
+    notebook = Path(spec["notebook"])
+
+    import warnings
+
+    warnings.filterwarnings("ignore")
+    import torch
+
+    torch.set_num_threads(1)
+
+    from autograder import contract
+    from autograder.core import plain
+    from course_il.exercises import ExerciseLoadError, load
+
+    exercise = contract.get(spec["exercise"])
+    check = exercise.get_check()
+    payload: dict[str, Any] = {"cases": {}, "finished": False}
+    try:
+        functions = load(notebook, check.functions)
+    except ExerciseLoadError as exc:
+        _write(result_path, {"load_error": {"message": str(exc), "cell_index": exc.cell_index, "grade_id": exc.grade_id,
+                                            "lineno": exc.lineno, "line": exc.line}})
+        return 0
+    fns = tuple(functions[name] for name in check.functions)
+    for case in spec["cases"]:
+        try:
+            data = plain(check.probe(*fns, hidden=case == "hidden"))
+            json.dumps(data, allow_nan=True)  # fail here, not in the parent, if it is not JSON
+            payload["cases"][case] = {"status": "ok", "data": data}
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # SystemExit too: sys.exit() in student code is the student's error
+            payload["cases"][case] = _error_record(exc, notebook)
+            _write(result_path, payload)
+            break
+        _write(result_path, payload)
+    payload["finished"] = True
+    _write(result_path, payload)
+    return 0
+
+
+if __name__ == "__main__":
+    # os._exit: skip interpreter teardown (and any atexit hook a student registered)
+    code = main(sys.argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

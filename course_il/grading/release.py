@@ -1,0 +1,299 @@
+"""nbgrader glue: build the student release from ``solutions/`` and the expected data.
+
+One nbgrader *assignment* per notebook, named after the notebook's stem
+(``01_behavior_cloning``), in a course directory built in a temporary folder::
+
+    <tmp>/nbgrader_config.py
+    <tmp>/source/01_behavior_cloning/01_behavior_cloning.ipynb
+
+``nbgrader generate_assignment`` strips the solutions and hidden tests, clears
+the outputs, locks the test cells and records their checksums. The release is
+then normalised (each stub names its exercise) and written with a fixed JSON
+layout, so the same solutions always give the same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+COURSE_ID = "course_il"
+FORBIDDEN_MARKERS = ("BEGIN SOLUTION", "END SOLUTION", "HIDDEN TESTS")
+NBGRADER_STUB = "raise NotImplementedError()"
+
+NBGRADER_CONFIG = '''\
+# nbgrader configuration of a course_il course directory (written by course-il).
+c = get_config()
+c.CourseDirectory.course_id = "{course_id}"
+c.CourseDirectory.root = {root!r}
+c.CourseDirectory.db_url = "sqlite:///" + {db!r}
+# Execution during autograde: notebooks run their fast profile (NBGRADER_EXECUTION is set by
+# nbgrader itself); a cell may take a while on a laptop CPU.
+c.Execute.timeout = {timeout}
+c.Execute.interrupt_on_timeout = True
+c.ClearSolutions.code_stub = {{"python": "# YOUR CODE HERE\\n{stub}"}}
+'''
+
+
+class ReleaseError(RuntimeError):
+    """nbgrader failed, or a notebook cannot be released; the message says which and why."""
+
+
+def solution_notebooks(solutions: str | Path) -> list[Path]:
+    """The ``*.ipynb`` files of a solutions folder, sorted (checkpoints ignored)."""
+    solutions = Path(solutions)
+    if not solutions.is_dir():
+        raise ReleaseError(f"solutions folder {solutions} does not exist (give it with --solutions DIR)")
+    found = sorted(p for p in solutions.glob("*.ipynb") if not p.name.startswith("."))
+    if not found:
+        raise ReleaseError(f"no notebooks (*.ipynb) in {solutions}")
+    return found
+
+
+def nbgrader_env() -> dict[str, str]:
+    """The environment for nbgrader's commands: it calls ``alembic`` from PATH, so the
+    interpreter's own bin folder goes first even when the venv is not activated."""
+    env = dict(os.environ)
+    bindir = str(Path(sys.executable).parent)
+    env["PATH"] = os.pathsep.join([bindir, env.get("PATH", "")])
+    env.setdefault("OMP_NUM_THREADS", "1")
+    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    env.setdefault("MPLBACKEND", "Agg")
+    env.setdefault("COURSE_IL_FAST", "1")
+    return env
+
+
+def run_nbgrader(args: list[str], course_dir: Path, timeout: float | None = 1800) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m nbgrader ARGS`` in ``course_dir``; ``ReleaseError`` with its log on failure."""
+    cmd = [sys.executable, "-m", "nbgrader", *args]
+    proc = subprocess.run(cmd, cwd=course_dir, env=nbgrader_env(), capture_output=True, text=True, timeout=timeout)
+    log = proc.stdout + proc.stderr
+    if proc.returncode != 0 or "[ERROR]" in log or "| ERROR]" in log:
+        raise ReleaseError(f"nbgrader {' '.join(args)} failed (exit code {proc.returncode}):\n{log[-4000:]}")
+    return proc
+
+
+def make_course_dir(root: str | Path, notebooks: Iterable[str | Path], timeout: int = 600) -> Path:
+    """An nbgrader course directory at ``root`` with ``source/<stem>/<stem>.ipynb`` per notebook."""
+    root = Path(root).resolve()
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "nbgrader_config.py").write_text(
+        NBGRADER_CONFIG.format(course_id=COURSE_ID, root=str(root), db=str(root / "gradebook.db"), timeout=timeout,
+                               stub=NBGRADER_STUB)
+    )
+    for nb in notebooks:
+        nb = Path(nb)
+        dest = root / "source" / nb.stem
+        dest.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(nb, dest / nb.name)
+    return root
+
+
+def generate_assignment(course_dir: Path, assignment: str) -> Path:
+    """``nbgrader generate_assignment``; returns the release folder of the assignment."""
+    run_nbgrader(["generate_assignment", assignment, "--create", "--force"], course_dir)
+    out = course_dir / "release" / assignment
+    if not out.is_dir():
+        raise ReleaseError(f"nbgrader generate_assignment {assignment} wrote no release folder {out}")
+    return out
+
+
+def _stub_message(cell: dict[str, Any]) -> str | None:
+    from course_il.exercises import defined_functions  # the loader's own reading of a cell
+
+    src = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
+    names = defined_functions(src)
+    grade_id = cell.get("metadata", {}).get("nbgrader", {}).get("grade_id", "")
+    what = " and ".join(f"`{n}`" for n in names) if names else f"`{grade_id}`"
+    return f'raise NotImplementedError("exercise {what}: not done yet")'
+
+
+def normalise_release(nb: dict[str, Any]) -> dict[str, Any]:
+    """Outputs cleared, execution counts reset, stubs that name their exercise; nbgrader metadata kept."""
+    for cell in nb["cells"]:
+        if cell.get("cell_type") == "code":
+            cell["outputs"] = []
+            cell["execution_count"] = None
+        nbg = cell.get("metadata", {}).get("nbgrader", {})
+        # Only free solution code cells (neither graded nor locked) get the named stub: nbgrader
+        # restores and verifies the others against its gradebook.
+        if cell.get("cell_type") == "code" and nbg.get("solution") and not nbg.get("grade") and not nbg.get("locked"):
+            src = "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
+            if NBGRADER_STUB in src:
+                cell["source"] = src.replace(NBGRADER_STUB, _stub_message(cell))
+                if "checksum" in nbg:  # keep the metadata consistent with the new stub
+                    import nbformat
+                    from nbgrader.utils import compute_checksum
+
+                    nbg["checksum"] = compute_checksum(nbformat.from_dict(cell))
+    return nb
+
+
+def dumps_notebook(nb: dict[str, Any]) -> str:
+    """The notebook as nbformat writes it (sorted keys, indent 1), with a final newline."""
+    import nbformat
+
+    text = nbformat.writes(nbformat.from_dict(nb), version=4)
+    return text if text.endswith("\n") else text + "\n"
+
+
+def build_release(solutions: str | Path, out_dir: str | Path, work_dir: str | Path | None = None) -> list[Path]:
+    """Release every notebook of ``solutions`` through nbgrader into ``out_dir``; returns the files written."""
+    notebooks = solution_notebooks(solutions)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    with tempfile.TemporaryDirectory(prefix="course_il_nbgrader_") as tmp:
+        course = make_course_dir(Path(work_dir or tmp) / "course", notebooks)
+        for nb_path in notebooks:
+            release = generate_assignment(course, nb_path.stem)
+            released = json.loads((release / nb_path.name).read_text(encoding="utf-8"))
+            text = dumps_notebook(normalise_release(released))
+            for marker in FORBIDDEN_MARKERS:
+                if marker in text:
+                    raise ReleaseError(f"the release of {nb_path.name} still contains {marker!r}: is a "
+                                       "### BEGIN/END marker misspelt or missing its pair in the solutions notebook?")
+            dest = out_dir / nb_path.name
+            dest.write_text(text, encoding="utf-8")
+            written.append(dest)
+    return written
+
+
+# ------------------------------------------------------------------ expected data
+
+
+def compute_expected(solutions: str | Path, out_dir: str | Path) -> list[Path]:
+    """Run the probes on the solutions' functions; write ``<out_dir>/<notebook>.json`` per graded notebook."""
+    import torch
+
+    from autograder import contract
+    from autograder.core import dumps_expected
+    from course_il.exercises import load
+
+    torch.set_num_threads(1)
+    solutions, out_dir = Path(solutions), Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for stem in contract.NOTEBOOKS:
+        path = solutions / f"{stem}.ipynb"
+        if not path.exists():
+            raise ReleaseError(f"the contract grades {stem} but {path} does not exist")
+        checks: dict[str, dict[str, Any]] = {}
+        for ex in contract.exercises(stem):
+            check = ex.get_check()
+            if not check.uses_expected or check.name in checks:
+                continue
+            fns = load(path, check.functions)
+            checks[check.name] = {
+                case: check.probe(*(fns[n] for n in check.functions), hidden=case == "hidden") for case in check.cases
+            }
+        dest = out_dir / f"{stem}.json"
+        dest.write_text(dumps_expected(stem, checks), encoding="utf-8")
+        written.append(dest)
+    return written
+
+
+# ------------------------------------------------------------------ comparison
+
+
+def _numbers_close(a: Any, b: Any, rtol: float, atol: float) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_numbers_close(a[k], b[k], rtol, atol) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_numbers_close(x, y, rtol, atol) for x, y in zip(a, b))
+    if isinstance(a, float) or isinstance(b, float):
+        if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) or not isinstance(b, (int, float)):
+            return False
+        return abs(a - b) <= atol + rtol * abs(b) or (a != a and b != b)
+    return a == b
+
+
+def compare_trees(fresh: dict[str, Path], committed: dict[str, Path]) -> list[str]:
+    """Differences between freshly generated and committed files: one line per file.
+
+    Notebooks must match byte for byte; expected-data JSON must match with numbers
+    equal to 1e-6 relative (float32 arithmetic may differ in the last bits between
+    CPUs, which is no reason to fail).
+    """
+    problems = []
+    for name in sorted(set(fresh) | set(committed)):
+        if name not in committed:
+            problems.append(f"{name}: missing from the repository (run `course-il assign` and commit it)")
+            continue
+        if name not in fresh:
+            problems.append(f"{name}: not generated from solutions/ any more (delete it, or restore its source)")
+            continue
+        new, old = fresh[name].read_bytes(), committed[name].read_bytes()
+        if new == old:
+            continue
+        if name.endswith(".json"):
+            try:
+                if _numbers_close(json.loads(new), json.loads(old), rtol=1e-6, atol=1e-9):
+                    continue
+            except json.JSONDecodeError:
+                pass
+            problems.append(f"{name}: expected data differ from what the solutions give now")
+        else:
+            import difflib
+
+            diff = list(difflib.unified_diff(old.decode("utf-8", "replace").splitlines(),
+                                             new.decode("utf-8", "replace").splitlines(),
+                                             "committed", "regenerated", n=0, lineterm=""))
+            changed = [d for d in diff if d[:1] in "+-" and not d.startswith(("+++", "---"))]
+            shown = "\n      ".join(changed[:6])
+            problems.append(f"{name}: differs from the regenerated release ({len(changed)} changed lines)\n      {shown}")
+    return problems
+
+
+def marker_problems(notebooks_dir: str | Path) -> list[str]:
+    """Files in the release that still contain a solution or hidden-test marker."""
+    found = []
+    for path in sorted(Path(notebooks_dir).glob("*.ipynb")):
+        text = path.read_text(encoding="utf-8", errors="replace")
+        for marker in FORBIDDEN_MARKERS:
+            if marker in text:
+                found.append(f"{path}: contains {marker!r}: answers must never reach the release")
+    return found
+
+
+# ------------------------------------------------------------------ autograding with nbgrader
+
+
+def submit(course_dir: Path, assignment: str, student: str, notebook: str | Path) -> Path:
+    """Place ``notebook`` as ``submitted/<student>/<assignment>/<assignment>.ipynb`` (what ``nbgrader collect`` does)."""
+    dest = course_dir / "submitted" / student / assignment
+    dest.mkdir(parents=True, exist_ok=True)
+    target = dest / f"{assignment}.ipynb"
+    shutil.copyfile(notebook, target)
+    return target
+
+
+def autograde(course_dir: Path, assignment: str, timeout: float | None = 1800) -> subprocess.CompletedProcess[str]:
+    """``nbgrader autograde ASSIGNMENT --create``: executes every submission (notebooks run their fast profile)."""
+    return run_nbgrader(["autograde", assignment, "--create", "--force"], course_dir, timeout=timeout)
+
+
+def export_grades(course_dir: Path) -> list[dict[str, str]]:
+    """``nbgrader export`` to CSV, read back as one dict per (assignment, student)."""
+    import csv
+
+    out = course_dir / "grades.csv"
+    run_nbgrader(["export", "--to", str(out)], course_dir)
+    with out.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def cell_grades(course_dir: Path, assignment: str, student: str) -> dict[str, tuple[float | None, float]]:
+    """Per grade cell of one autograded submission: ``{grade_id: (score, max_score)}`` from the gradebook."""
+    from nbgrader.api import Gradebook
+
+    with Gradebook(f"sqlite:///{course_dir / 'gradebook.db'}") as gb:
+        sub = gb.find_submission(assignment, student)
+        return {g.name: (g.score, g.max_score) for nb in sub.notebooks for g in nb.grades}

@@ -1,0 +1,167 @@
+"""Grade notebooks: which assignment a file is, each exercise in its sandbox, the verdicts.
+
+``grade_notebook(path)`` runs every exercise of the notebook's contract
+(``autograder.contract``) in its own child process (``sandbox.run_probes``),
+judges the returned data here, in the parent, against the reference data of
+``autograder/expected``, and returns a ``NotebookResult``. An exercise is
+all-or-nothing, like the nbgrader test cell with the same points.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from autograder import contract
+from autograder.core import expected_for
+from course_il.exercises import ExerciseLoadError, exercise_cells, read_notebook
+from course_il.grading.sandbox import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, ProbeRun, run_probes
+
+
+class GradingError(Exception):
+    """The grader itself cannot go on (no such file, not a notebook, unknown assignment)."""
+
+
+@dataclass
+class ExerciseResult:
+    """The verdict on one exercise.
+
+    ``status`` is ``passed``, ``failed``, ``error``, ``timeout`` or ``crashed``;
+    ``summary`` is the one-line status the table shows (``failed: <first line>``),
+    ``message`` the full feedback.
+    """
+
+    exercise: contract.Exercise
+    score: float
+    status: str
+    summary: str
+    message: str = ""
+    seconds: float = 0.0
+
+    @property
+    def max_score(self) -> float:
+        return float(self.exercise.points)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.exercise.id, "function": self.exercise.function, "score": self.score,
+                "max_score": self.max_score, "status": self.status, "summary": self.summary,
+                "message": self.message, "seconds": round(self.seconds, 2)}
+
+
+@dataclass
+class NotebookResult:
+    """All exercise verdicts of one notebook file."""
+
+    path: Path
+    notebook: str
+    results: list[ExerciseResult] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def score(self) -> float:
+        return float(sum(r.score for r in self.results))
+
+    @property
+    def max_score(self) -> float:
+        return float(sum(r.max_score for r in self.results))
+
+
+def identify(path: str | Path) -> str:
+    """The contract notebook (assignment) a file is: by its name, else by its nbgrader test cells.
+
+    Raises ``GradingError`` when the file is missing, is not a notebook or matches no assignment.
+    """
+    path = Path(path)
+    try:
+        nb = read_notebook(path)
+    except ExerciseLoadError as exc:
+        raise GradingError(str(exc)) from None
+    if path.stem in contract.NOTEBOOKS:
+        return path.stem
+    # a renamed copy ("01_behavior_cloning (1).ipynb", "alice.ipynb") still has its test cells
+    grade_ids = {c.grade_id for c in exercise_cells(nb) if c.kind == "test"}
+    for stem, group in contract.NOTEBOOKS.items():
+        if {ex.grade_id for ex in group} <= grade_ids:
+            return stem
+    raise GradingError(
+        f"cannot tell which assignment {path} is: its name is not one of {', '.join(n + '.ipynb' for n in contract.NOTEBOOKS)} "
+        "and it has none of their nbgrader test cells. Grade the notebook file of the release "
+        "(e.g. notebooks/01_behavior_cloning.ipynb)."
+    )
+
+
+def _first_line(text: str) -> str:
+    return next((line.strip() for line in text.splitlines() if line.strip()), "")
+
+
+def _verdict(ex: contract.Exercise, run: ProbeRun, timeout: float, memory_mb: int | None) -> ExerciseResult:
+    points = float(ex.points)
+
+    def result(status: str, summary: str, message: str = "") -> ExerciseResult:
+        return ExerciseResult(ex, points if status == "passed" else 0.0, status, summary, message, run.seconds)
+
+    if run.status == "load_error":
+        msg = run.load_error["message"]
+        return result("error", f"error: {_first_line(msg)}", msg)
+    if run.status == "timeout":
+        done = ", ".join(run.cases) or "none"
+        return result("timeout", f"timeout after {timeout:g}s",
+                      f"the exercise did not finish within {timeout:g} s (cases finished: {done}). "
+                      "Look for a loop that never ends or far more work than the exercise asks for.")
+    check = ex.get_check()
+    for case in ex.cases:
+        rec = run.cases.get(case)
+        if rec is None:
+            out = (run.stderr_tail or run.stdout_tail).strip()
+            return result("crashed", f"crashed ({run.crash_description()})",
+                          f"the grading process ended ({run.crash_description()}) before the {case} checks finished: "
+                          "does your code call os._exit, crash the interpreter, or run out of memory?"
+                          + (f"\nlast output:\n{out[-1500:]}" if out else ""))
+        if rec["status"] == "error":
+            where = f" at {rec['student_line']}" if rec.get("student_line") else ""
+            exc = f"{rec['exception']}: {rec['message']}" if rec["message"] else rec["exception"]
+            if rec.get("memory") and memory_mb:
+                exc += f" (the memory limit is {memory_mb} MB)"
+            short = _first_line(exc)
+            short = short if len(short) <= 70 else short[:67] + "..."
+            return result("error", f"error: {short}{where}",
+                          f"{case} checks: your code raised {exc}{where}\n{rec.get('traceback', '').rstrip()}")
+        try:
+            expected = expected_for(ex.notebook, check.name, case) if check.uses_expected else None
+        except (FileNotFoundError, KeyError) as exc:
+            raise GradingError(str(exc)) from None
+        try:
+            check.judge(rec["data"], expected, case == "hidden")
+        except AssertionError as exc:
+            text = str(exc)
+            return result("failed", f"failed: {_first_line(text)}", f"{case} checks: {text}")
+        except Exception as exc:  # data of an unexpected shape: the student's answer, not a grader bug
+            return result("failed", f"failed: the results could not be judged ({type(exc).__name__}: {exc})",
+                          f"{case} checks: the probe data could not be judged: {type(exc).__name__}: {exc}")
+    return result("passed", "passed")
+
+
+def grade_notebook(
+    path: str | Path,
+    timeout: float = DEFAULT_TIMEOUT,
+    memory_mb: int | None = DEFAULT_MEMORY_MB,
+    exercise_ids: list[str] | None = None,
+) -> NotebookResult:
+    """Grade every exercise of one notebook file, each in its own sandboxed process.
+
+    ``exercise_ids`` restricts grading to some exercises (e.g. ``["01.fit"]``).
+    Raises ``GradingError`` only when the file cannot be graded at all.
+    """
+    path = Path(path)
+    notebook = identify(path)
+    out = NotebookResult(path, notebook)
+    t0 = time.perf_counter()
+    for ex in contract.exercises(notebook):
+        if exercise_ids is not None and ex.id not in exercise_ids:
+            continue
+        run = run_probes(path, ex.id, ex.cases, timeout=timeout, memory_mb=memory_mb)
+        out.results.append(_verdict(ex, run, timeout, memory_mb))
+    out.seconds = time.perf_counter() - t0
+    return out

@@ -1,0 +1,12 @@
+"""Plots and animations of environments, trajectories and rollouts (matplotlib, Pillow).
+
+- :func:`plot_trajectories`: the env's map (``env.unwrapped.draw(ax)``) with
+  trajectories overlaid, coloured by mode (or style, or success).
+- :func:`frames_of`: the rendered frames of one seeded episode.
+- :func:`save_gif` / :func:`save_png`: write frames with Pillow.
+"""
+
+from course_il.viz.media import frames_of, save_gif, save_png
+from course_il.viz.plots import color_map, map_aspect, plot_trajectories
+
+__all__ = ["color_map", "frames_of", "map_aspect", "plot_trajectories", "save_gif", "save_png"]

@@ -1,0 +1,146 @@
+"""Trajectories over an environment's map, coloured by the way they went."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from course_il.rollout import Trajectory, env_modes, resolve_env_id
+
+# Okabe-Ito: distinguishable with the common colour-vision deficiencies and in grey print
+PALETTE = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000")
+# the same mode names get the same colour in every env and figure: left blue, right orange
+_FIXED = {"left": "#0072B2", "right": "#E69F00", "mixed": "#CC79A7", "none": "#7F7F7F",
+          "success": "#009E73", "failure": "#D55E00"}
+_COLOR_BY = ("mode", "style", "success", None)
+
+
+def _key(traj: Trajectory, color_by: str | None) -> str:
+    if color_by == "mode":
+        return str(traj.mode)
+    if color_by == "style":
+        return str(traj.style)
+    if color_by == "success":
+        return "success" if traj.success else "failure"
+    return "trajectories"
+
+
+def _semantic_color(key: str) -> str | None:
+    if key in _FIXED:
+        return _FIXED[key]
+    words = key.lower().replace("-", "_").split("_")
+    for word in ("left", "right"):
+        if word in words:
+            return _FIXED[word]
+    return None
+
+
+def color_map(keys: Sequence[str], order: Sequence[str] = ()) -> dict[str, str]:
+    """A colour per distinct key, listed in ``order`` (e.g. the env's ``MODES``) first.
+
+    Names with a meaning keep their colour everywhere (``left``/``*_left`` blue,
+    ``right``/``*_right`` orange, ``mixed`` purple, ``none`` grey) unless two
+    keys would share it; the others take the remaining palette colours by their
+    place in ``order``, so a mode has the same colour in every figure of an env.
+    """
+    present = set(keys)
+    slots = list(dict.fromkeys(order)) + sorted(k for k in present if k not in order)
+    assigned: dict[str, str] = {}
+    # exact names first, so "left" keeps blue even if "overtake_left" also exists
+    for exact in (True, False):
+        for k in slots:
+            c = _FIXED.get(k) if exact else _semantic_color(k)
+            if k not in assigned and c is not None and c not in assigned.values():
+                assigned[k] = c
+    free = [c for c in PALETTE if c not in assigned.values()]
+    i = 0
+    for k in slots:
+        if k not in assigned:
+            assigned[k] = free[i % len(free)]
+            i += 1
+    return {k: assigned[k] for k in slots if k in present}
+
+
+def map_aspect(env: gym.Env) -> tuple[float, bool]:
+    """Width / height of the env's map as ``env.unwrapped.draw`` lays it out,
+    and whether ``draw`` fixed the aspect (drawn to scale) or left it free.
+    For choosing figure layouts: wide maps stack their panels."""
+    from matplotlib.figure import Figure
+
+    ax = Figure().subplots()
+    env.unwrapped.draw(ax)
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    return abs(x1 - x0) / max(abs(y1 - y0), 1e-9), ax.get_aspect() != "auto"
+
+
+def plot_trajectories(
+    env: gym.Env | str,
+    trajectories: Sequence[Trajectory],
+    ax: Any = None,
+    color_by: str | None = "mode",
+    title: str | None = None,
+    alpha: float = 0.55,
+    linewidth: float = 1.2,
+    jitter: float = 0.0,
+    legend: bool | str = True,
+    seed: int = 0,
+) -> Any:
+    """Draw the env's static layout and each trajectory's ``agent_pos`` (T+1, 2) on top.
+
+    ``color_by``: ``"mode"`` (default), ``"style"``, ``"success"`` or None. The
+    legend gives each colour's episode count; a black ``x`` marks where a failed
+    episode ended, a dot where episodes started. ``jitter`` (world units)
+    shifts each path by a small random offset, seeded by ``seed``, so that
+    identical paths on a grid stay countable. ``legend="outside"`` puts the
+    legend to the right of the axis (for wide, flat maps). Returns the axis.
+    """
+    if color_by not in _COLOR_BY:
+        raise ValueError(f"color_by must be one of {', '.join(map(repr, _COLOR_BY))}, got {color_by!r}")
+    made = isinstance(env, str)
+    if made:
+        env = gym.make(resolve_env_id(env))
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots(figsize=(6, 4.5))
+    env.unwrapped.draw(ax)
+
+    keys = [_key(t, color_by) for t in trajectories]
+    order = env_modes(env) if color_by == "mode" else ("success", "failure") if color_by == "success" else ()
+    colors = color_map(keys, order)
+    rng = np.random.default_rng(seed)
+    for traj, key in zip(trajectories, keys):
+        pos = np.asarray(traj.agent_pos, dtype=np.float64)
+        if jitter:
+            pos = pos + rng.uniform(-jitter, jitter, size=2)
+        ax.plot(pos[:, 0], pos[:, 1], color=colors[key], alpha=alpha, lw=linewidth, solid_capstyle="round", zorder=3)
+        if not traj.success:
+            ax.plot(pos[-1, 0], pos[-1, 1], marker="x", color="black", ms=6, mew=1.5, zorder=5)
+    if trajectories:
+        starts = np.stack([np.asarray(t.agent_pos[0]) for t in trajectories])
+        ax.scatter(starts[:, 0], starts[:, 1], s=12, color="black", zorder=4)
+
+    if legend and trajectories:
+        from matplotlib.lines import Line2D
+
+        counts = Counter(keys)
+        handles = [Line2D([], [], color=c, lw=2.5, label=f"{k} ({counts[k]})") for k, c in colors.items()]
+        n_fail = sum(not t.success for t in trajectories)
+        if n_fail:
+            handles.append(Line2D([], [], color="black", marker="x", ls="", mew=1.5, label=f"failed ({n_fail})"))
+        if legend == "outside":
+            ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+        else:
+            ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if made:
+        env.close()
+    return ax
+
+
+__all__ = ["PALETTE", "color_map", "map_aspect", "plot_trajectories"]

@@ -1,0 +1,153 @@
+"""Evaluation: Wilson intervals, what evaluate() counts, and the table helper."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from course_il.evaluate import EvalResult, evaluate, format_table, wilson_interval
+from course_il.rollout import FnAgent, episode_seed
+
+
+class ForkEnv(gym.Env):
+    """Action 1 three times reaches the goal (mode "right"); action 0 crashes (mode "left")."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+    MODES = ("left", "right", "none")
+
+    def __init__(self, render_mode: str | None = None) -> None:
+        self.render_mode = render_mode
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t, self.mode = 0, "none"
+        return np.array([self.np_random.uniform(-1, 1)], np.float32), self._info(False, None)
+
+    def _info(self, success, end_reason):
+        return {"success": success, "end_reason": end_reason, "mode": self.mode, "agent_pos": np.array([self.t, 0.0])}
+
+    def step(self, action):
+        self.t += 1
+        if self.mode == "none":
+            self.mode = "right" if action == 1 else "left"
+        if action == 0:
+            return np.zeros(1, np.float32), -1.0, True, False, self._info(False, "collision")
+        done = self.t == 3
+        return np.zeros(1, np.float32), 1.0 if done else 0.0, done, False, self._info(done, "goal" if done else None)
+
+
+class SeedParity:
+    """Goes right in episodes with an odd seed, left otherwise: tests that
+    evaluate hands each episode's seed to reset."""
+
+    def reset(self, seed=None):
+        self.right = seed % 2 == 1
+
+    def act(self, obs):
+        return 1 if self.right else 0
+
+
+# ---------------------------------------------------------------- Wilson interval
+
+
+@pytest.mark.parametrize(
+    "k, n, lo, hi",
+    [
+        (0, 10, 0.0, 0.27754),  # z^2 / (n + z^2)
+        (1, 10, 0.01788, 0.40416),
+        (5, 10, 0.23659, 0.76341),
+        (10, 10, 0.72246, 1.0),  # exactly 1.0, see below
+        (81, 263, 0.25529, 0.36621),  # Newcombe (1998), Stat. Med. 17:857, example
+        (97, 100, 0.91548, 0.98975),
+    ],
+)
+def test_wilson_interval_known_values(k: int, n: int, lo: float, hi: float) -> None:
+    got = wilson_interval(k, n)
+    assert got == pytest.approx((lo, hi), abs=5e-5)
+
+
+def test_wilson_interval_properties_and_errors() -> None:
+    lo, hi = wilson_interval(30, 100)
+    assert lo < 0.3 < hi and hi - lo == pytest.approx(0.17690, abs=1e-4)
+    assert wilson_interval(30, 100, z=2.576)[0] < lo  # 99 % is wider
+    assert wilson_interval(0, 7)[0] == 0.0 and wilson_interval(7, 7)[1] == 1.0  # exact, not 0.9999999999999999
+    for k, n in ((0, 0), (11, 10), (-1, 10), (1.5, 10)):
+        with pytest.raises(ValueError):
+            wilson_interval(k, n)
+
+
+# ---------------------------------------------------------------- evaluate
+
+
+def test_evaluate_counts_success_modes_and_end_reasons() -> None:
+    n = 40
+    odd = sum(episode_seed(1000, i) % 2 for i in range(n))
+    assert 0 < odd < n  # both kinds of episode occur
+    res = evaluate(ForkEnv(), SeedParity(), n_episodes=n, seed=1000)
+    assert isinstance(res, EvalResult)
+    assert res.n_episodes == n and res.n_success == odd
+    assert res.success_rate == pytest.approx(odd / n)
+    assert res.ci95 == pytest.approx(wilson_interval(odd, n))
+    assert res.mode_counts == {"left": n - odd, "right": odd}  # in the env's MODES order
+    assert res.end_reasons == {"collision": n - odd, "goal": odd}
+    assert res.mean_length == pytest.approx((3 * odd + (n - odd)) / n)
+    assert res.mean_return == pytest.approx((odd - (n - odd)) / n)
+    assert res.trajectories is None
+    assert res.mode_fractions()["right"] == pytest.approx(odd / n)
+    assert f"{100 * odd / n:.1f}%" in res.summary()
+    assert res.to_dict()["ci95"] == list(res.ci95)
+
+
+def test_evaluate_is_seeded_and_keeps_trajectories() -> None:
+    a = evaluate(ForkEnv(), SeedParity(), n_episodes=10, seed=5, keep_trajectories=True)
+    b = evaluate(ForkEnv(), SeedParity(), n_episodes=10, seed=5)
+    assert a.to_dict() == b.to_dict()
+    assert [t.seed for t in a.trajectories] == [episode_seed(5, i) for i in range(10)]
+    always = evaluate(ForkEnv(), FnAgent(lambda obs: 1), n_episodes=7)
+    assert always.success_rate == 1.0 and always.ci95 == pytest.approx(wilson_interval(7, 7))
+    capped = evaluate(ForkEnv(), FnAgent(lambda obs: 1), n_episodes=3, max_steps=2)
+    assert capped.end_reasons == {"max_steps": 3} and capped.success_rate == 0.0
+
+
+def test_evaluate_an_expert_by_env_name() -> None:
+    import gymnasium as gym
+
+    from course_il.experts import make_expert
+
+    expert = make_expert(gym.make("course_il/GridWorld-v0"), "right")
+    res = evaluate("GridWorld", expert, n_episodes=5)
+    assert res.success_rate == 1.0 and res.mode_counts == {"right": 5} and res.end_reasons == {"goal": 5}
+
+
+def test_evaluate_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="n_episodes"):
+        evaluate(ForkEnv(), SeedParity(), n_episodes=0)
+    with pytest.raises(ValueError, match="unknown environment"):
+        evaluate("Nowhere", SeedParity(), n_episodes=1)
+
+
+# ---------------------------------------------------------------- tables
+
+
+def test_format_table_aligns_columns() -> None:
+    rows = [
+        {"env": "GridWorld", "episodes": 100, "success": 0.97, "modes": {"left": 50, "right": 47}},
+        {"env": "Highway", "episodes": 20000, "success": None, "modes": {}},
+    ]
+    text = format_table(rows, ["env", "episodes", ("success", "success rate"), "modes"])
+    assert text.splitlines() == [
+        "env        episodes  success rate  modes",
+        "---------  --------  ------------  ------------------",
+        "GridWorld       100          0.97  left 50 / right 47",
+        "Highway      20,000             -  -",
+    ]
+    assert format_table(rows, ["success"], formats={"success": ".1%"}).splitlines()[2].strip() == "97.0%"
+    assert format_table([{"a": 1}]).splitlines()[0] == "a"  # columns default to the first row's keys
+    assert format_table(rows[:1], ["env", "episodes", "modes"], markdown=True).splitlines() == [
+        "| env | episodes | modes |",
+        "|---|---:|---|",
+        "| GridWorld | 100 | left 50 / right 47 |",
+    ]

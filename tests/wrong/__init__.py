@@ -1,0 +1,1 @@
+"""The wrong-implementation corpus: typical mistakes each check must reject."""
