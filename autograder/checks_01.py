@@ -406,7 +406,11 @@ def _unit_step_fraction(loss_fn: _RecordingLoss, lr: float) -> float | None:
 
 def probe_fit(fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Runs ``fit`` on a seeded regression problem with the check's Huber loss and a recording dataset."""
-    case = _FIT_CASES["hidden" if hidden else "visible"]
+    with _isolated_rng(0):  # the probe's own nets draw their default init from the global RNG
+        return _probe_fit(fit, _FIT_CASES["hidden" if hidden else "visible"])
+
+
+def _probe_fit(fit: Callable[..., Any], case: dict[str, Any]) -> dict[str, Any]:
     seed_a, seed_b = case["gen_seeds"]
     n, bs, lr = case["n_steps"], case["batch_size"], case["lr"]
     main, net, loss_fn = _run_fit(fit, case, seed_a, n, bs, lr)
@@ -543,22 +547,26 @@ INTEGRATION = {
     "eval_seed": 900_000,  # far from the seeds the notebook uses
 }
 SUCCESS_MIN = 0.8          # success rate the trained policy must reach
-ACTION_ERROR_MAX = 0.1     # mean |pi(s) - a| over the demonstrations after training
+ACTION_ERROR_MAX = 0.05    # mean |pi(s) - a| over the demonstrations after training
 
 
 def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Trains an ``MLPPolicy`` with the student's ``fit`` and ``mse_bc_loss`` on one-demonstrator
     ObstacleAvoid demos (seeded, fixed budget) and evaluates it on seeded episodes."""
+    with _isolated_rng(INTEGRATION["seed"]):
+        return _probe_bc_integration(mse_bc_loss, fit, INTEGRATION)
+
+
+def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], cfg: dict[str, Any]) -> dict[str, Any]:
     from course_il.data import collect_demos
     from course_il.evaluate import evaluate
     from course_il.experts import mixes
     from course_il.policies import TorchAgent, policy_for_env
 
-    cfg = INTEGRATION
     t0 = time.perf_counter()
     demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
     policy = policy_for_env(ENV_ID, seed=cfg["seed"])
-    with _isolated_rng(cfg["seed"]):
+    with _isolated_rng(cfg["seed"]):  # a fresh, seeded global RNG for whatever the student's code draws
         losses = _as_floats(fit(policy, mse_bc_loss, demos, cfg["n_steps"], batch_size=cfg["batch_size"],
                                 lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"])))
     t_train = time.perf_counter() - t0

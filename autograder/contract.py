@@ -91,7 +91,11 @@ def format_table(notebook: str | None = None) -> str:
     rows = [(ex.id, ex.notebook, ex.function, f"{ex.points:g}", ex.grade_id) for ex in exercises(notebook)]
     head = ("id", "notebook", "function", "points", "nbgrader cell")
     widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
-    line = lambda r: "  ".join(str(v).ljust(w) if i != 3 else str(v).rjust(w) for i, (v, w) in enumerate(zip(r, widths)))
+
+    def line(row: tuple[str, ...]) -> str:
+        cells = (str(v).rjust(w) if i == 3 else str(v).ljust(w) for i, (v, w) in enumerate(zip(row, widths)))
+        return "  ".join(cells).rstrip()
+
     out = [line(head), "  ".join("-" * w for w in widths), *map(line, rows)]
     for nb in ([notebook] if notebook else list(NOTEBOOKS)):
         out.append(f"{'':{widths[0]}}  {nb}: {total_points(nb):g} points auto-graded")

@@ -176,7 +176,7 @@ def _bc_figures(ctx: Context, keep: dict) -> list[Path]:
     from course_il.viz.action_field import plot_action_field, plot_policy_rollouts
 
     paths = []
-    fig, axes = plt.subplots(1, 2, figsize=(13, 4.2), constrained_layout=True)
+    fig, axes = plt.subplots(2, 1, figsize=(12, 6.4), constrained_layout=True)
     for ax, name in zip(axes, ("one demonstrator", "many demonstrators")):
         policy, demos, _ = keep[name]
         plot_action_field(OBSTACLE, policy, demos, ax=ax)
@@ -186,7 +186,7 @@ def _bc_figures(ctx: Context, keep: dict) -> list[Path]:
     plt.close(fig)
     paths.append(path)
 
-    fig, axes = plt.subplots(1, 3, figsize=(16, 3.8), constrained_layout=True)
+    fig, axes = plt.subplots(3, 1, figsize=(12, 9), constrained_layout=True)
     for ax, name in zip(axes, ("one demonstrator", "many demonstrators", "many, 4x width")):
         _, _, res = keep[name]
         plot_policy_rollouts(OBSTACLE, res.trajectories[:30], ax=ax)

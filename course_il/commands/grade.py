@@ -23,7 +23,7 @@ examples:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from course_il.grading.sandbox import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+    from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
 
     parser.add_argument("notebooks", nargs="*", type=Path, metavar="NOTEBOOK", help="notebook files (.ipynb) to grade")
     parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",

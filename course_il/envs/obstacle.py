@@ -35,21 +35,28 @@ _AGENT, _OBSTACLE, _WALL = 1, 2, 3
 class Course:
     """The static geometry of the course, in world units.
 
+    Fork ``k`` is the round obstacle at ``(fork_x[k], 0)``. Before it, a
+    straight channel (half-width ``channel_half_width``, ``channel_length``
+    long) ends ``exit_distance`` ahead of the obstacle's centre: the walls
+    then open steeply (over ``opening``) into a chamber of half-width
+    ``chamber_half_width``, stay wide until ``plateau`` past the obstacle and
+    close again into the next fork's channel. Chamber ``k`` spans
+    ``[pinch_x[k], pinch_x[k + 1])``, boundaries halfway between obstacles.
     The corridor's half-width ``h(x)`` is piecewise linear through
-    ``(wall_x[i], wall_h[i])``; the walls are the lines ``y = +-h(x)``, plus a
-    back wall at ``x = 0`` and an end wall at ``x = length``. Fork ``k`` is the
-    obstacle at ``(fork_x[k], 0)``; the pinches at ``pinch_x[k]`` and
-    ``pinch_x[k + 1]`` (corridor half-width ``pinch_half_width``) close the
-    chamber around it.
+    ``(wall_x[i], wall_h[i])``: the walls are ``y = +-h(x)``, plus a back wall
+    at ``x = 0`` and an end wall at ``x = length``.
     """
 
     n_forks: int
     agent_radius: float
     obstacle_radius: float
-    fork_spacing: float  # distance between consecutive pinches (= between obstacles)
-    plateau: float  # half-length of the wide part of a chamber, around its obstacle
+    fork_spacing: float  # distance between consecutive obstacles
     chamber_half_width: float
-    pinch_half_width: float
+    channel_half_width: float
+    channel_length: float
+    exit_distance: float  # channel exit -> obstacle centre, along x
+    opening: float
+    plateau: float
     start_x: float
     start_noise: float  # start y ~ U(-start_noise, start_noise)
     goal_x: float  # success once the agent's centre reaches x >= goal_x
@@ -72,39 +79,50 @@ class Course:
 def make_course(
     n_forks: int,
     *,
+    start_noise: float = 0.3,
     agent_radius: float = 0.25,
     obstacle_radius: float = 1.0,
     fork_spacing: float = 6.0,
-    plateau: float = 1.0,
     chamber_half_width: float = 2.0,
-    pinch_half_width: float = 0.6,
-    start_noise: float = 0.3,
+    channel_half_width: float = 0.35,
+    channel_length: float = 1.5,
+    exit_distance: float = 2.0,
+    opening: float = 0.6,
+    plateau: float = 1.0,
 ) -> Course:
     """Lay out a course of ``n_forks`` forks (see :class:`Course`)."""
-    start_chamber = 0.9  # flat start area of half-width start_half
-    start_half = pinch_half_width + start_noise
-    pinch0 = start_chamber + 0.8
-    pinch_x = tuple(pinch0 + k * fork_spacing for k in range(n_forks + 1))
-    fork_x = tuple(p + 0.5 * fork_spacing for p in pinch_x[:-1])
-    wall_x = [0.0, start_chamber, pinch0]
-    wall_h = [start_half, start_half, pinch_half_width]
-    for xk, p_next in zip(fork_x, pinch_x[1:]):
-        wall_x += [xk - plateau, xk + plateau, p_next]
-        wall_h += [chamber_half_width, chamber_half_width, pinch_half_width]
-    # after the last pinch: a short exit chamber holding the goal region
-    goal_x = pinch_x[-1] + 1.2
+    e, L, P = exit_distance, channel_length, fork_spacing
+    if not (plateau < P - e - L and opening < e - obstacle_radius and channel_half_width > agent_radius):
+        raise ValueError("inconsistent course layout: need plateau < spacing - exit - channel, opening < exit - radius")
+    start_half = 0.6
+    start_x = 0.55
+    # start area, then a funnel into the first channel
+    wall_x = [0.0, 0.9, 1.7]
+    wall_h = [start_half, start_half, channel_half_width]
+    x0 = 1.7 + L + e
+    fork_x = tuple(x0 + k * P for k in range(n_forks))
+    for xk in fork_x:
+        wall_x += [xk - e, xk - e + opening, xk + plateau, xk + P - e - L]
+        wall_h += [channel_half_width, chamber_half_width, chamber_half_width, channel_half_width]
+    # a last channel (as if to one more fork), then the goal area
+    last_exit = fork_x[-1] + P - e
+    goal_x = last_exit + 0.5
     length = goal_x + 1.0
-    wall_x += [pinch_x[-1] + 0.8, length]
-    wall_h += [start_half, start_half]
+    wall_x += [last_exit, last_exit + 0.3, length]
+    wall_h += [channel_half_width, start_half, start_half]
+    pinch_x = tuple(xk - 0.5 * P for xk in fork_x) + (fork_x[-1] + 0.5 * P,)
     return Course(
         n_forks=n_forks,
         agent_radius=agent_radius,
         obstacle_radius=obstacle_radius,
-        fork_spacing=fork_spacing,
-        plateau=plateau,
+        fork_spacing=P,
         chamber_half_width=chamber_half_width,
-        pinch_half_width=pinch_half_width,
-        start_x=0.55,
+        channel_half_width=channel_half_width,
+        channel_length=L,
+        exit_distance=e,
+        opening=opening,
+        plateau=plateau,
+        start_x=start_x,
         start_noise=start_noise,
         goal_x=goal_x,
         length=length,
@@ -208,7 +226,7 @@ class ObstacleAvoidEnv(gym.Env):
         n_forks: int = 4,
         start_noise: float = 0.3,
         action_noise: float = 0.0,
-        max_steps: int = 300,
+        max_steps: int = 400,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")

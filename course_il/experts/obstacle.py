@@ -42,10 +42,9 @@ class ObstacleAvoidExpert:
 
     SPEED = 0.5  # forward speed on the path, as a fraction of V_MAX (action units)
     GAIN = 1.5  # lateral pull onto the path, action units per world unit of error
+    MAX_CORRECTION = 1.0  # cap on the pull (action units)
     PASS_CLEARANCE = 0.3  # gap between agent and obstacle when passing it
-    PLATEAU = 0.5  # the path is at +-pass_y for |x - x_fork| <= PLATEAU
-    SWERVE_IN = 1.3  # length of the swerve out of the centre line before the plateau
-    SWERVE_OUT = 2.5  # length of the way back to the centre line after it
+    PLATEAU = 0.6  # the path is at +-pass_y for |x - x_fork| <= PLATEAU
 
     def __init__(self, env: ObstacleAvoidEnv, style: str) -> None:
         env = getattr(env, "unwrapped", env)
@@ -59,6 +58,9 @@ class ObstacleAvoidExpert:
         self.course = c
         self.pass_y = c.obstacle_radius + c.agent_radius + self.PASS_CLEARANCE
         self._fork_x = np.array(c.fork_x)
+        # swerve out from the channel exit, back onto the centre line by the next channel
+        self._swerve_in = c.exit_distance - self.PLATEAU
+        self._swerve_out = c.fork_spacing - c.exit_distance - c.channel_length - self.PLATEAU
         self.coins = np.ones(c.n_forks) if style != "right" else -np.ones(c.n_forks)
         if style == "coin":
             self.reset(None)
@@ -105,7 +107,7 @@ class ObstacleAvoidExpert:
         side = np.where(committed, np.sign(y), side)
 
         # smooth bump: flat at pass_y along the plateau, raised-cosine ramps to 0 at the pinches
-        ramp = np.where(d < 0.0, self.SWERVE_IN, self.SWERVE_OUT)
+        ramp = np.where(d < 0.0, self._swerve_in, self._swerve_out)
         u = np.clip((np.abs(d) - self.PLATEAU) / ramp, 0.0, 1.0)
         shape = 0.5 * (1.0 + np.cos(np.pi * u))
         dshape = -0.5 * np.pi * np.sin(np.pi * u) / ramp * np.sign(d)
@@ -115,5 +117,5 @@ class ObstacleAvoidExpert:
         err = y_ref - y
         # far off the path: slow down to make room for the lateral correction (floor 0.5x)
         vx = self.SPEED * np.clip(1.25 - 0.5 * np.abs(err), 0.5, 1.0)
-        vy = vx * slope + self.GAIN * err
+        vy = vx * slope + np.clip(self.GAIN * err, -self.MAX_CORRECTION, self.MAX_CORRECTION)
         return np.clip(np.stack([vx, vy], axis=-1), -1.0, 1.0)

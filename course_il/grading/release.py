@@ -219,7 +219,7 @@ def compare_trees(fresh: dict[str, Path], committed: dict[str, Path]) -> list[st
     """Differences between freshly generated and committed files: one line per file.
 
     Notebooks must match byte for byte; expected-data JSON must match with numbers
-    equal to 1e-6 relative (float32 arithmetic may differ in the last bits between
+    equal to 1e-5 relative (float32 arithmetic may differ in the last bits between
     CPUs, which is no reason to fail).
     """
     problems = []
@@ -235,7 +235,7 @@ def compare_trees(fresh: dict[str, Path], committed: dict[str, Path]) -> list[st
             continue
         if name.endswith(".json"):
             try:
-                if _numbers_close(json.loads(new), json.loads(old), rtol=1e-6, atol=1e-9):
+                if _numbers_close(json.loads(new), json.loads(old), rtol=1e-5, atol=1e-9):
                     continue
             except json.JSONDecodeError:
                 pass

@@ -28,8 +28,7 @@ from typing import Any
 import autograder.core
 import course_il
 
-DEFAULT_TIMEOUT = 60.0
-DEFAULT_MEMORY_MB = 3072  # torch alone maps ~650 MB of address space
+from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
 _TAIL = 3000  # characters of the child's stdout/stderr kept for a crash report
 
 

@@ -1,0 +1,45 @@
+"""Make modified copies of a notebook for tests: replace the source of cells by grade_id."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SOLUTION_01 = ROOT / "solutions" / "01_behavior_cloning.ipynb"
+RELEASE_01 = ROOT / "notebooks" / "01_behavior_cloning.ipynb"
+
+
+def replace_cells(source: Path, dest: Path, cells: dict[str, str]) -> Path:
+    """Copy the notebook ``source`` to ``dest`` with the code of each cell in ``cells`` (grade_id -> code) replaced."""
+    nb = json.loads(Path(source).read_text(encoding="utf-8"))
+    nb = copy.deepcopy(nb)
+    missing = set(cells)
+    for cell in nb["cells"]:
+        grade_id = cell.get("metadata", {}).get("nbgrader", {}).get("grade_id")
+        if grade_id in cells:
+            cell["source"] = cells[grade_id]
+            missing.discard(grade_id)
+    if missing:
+        raise KeyError(f"{source} has no cells {sorted(missing)}")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text(json.dumps(nb, indent=1), encoding="utf-8")
+    return dest
+
+
+def solution_sources(source: Path = SOLUTION_01) -> dict[str, str]:
+    """grade_id -> code of the solution cells, without the BEGIN/END SOLUTION markers (what a student would write)."""
+    nb = json.loads(Path(source).read_text(encoding="utf-8"))
+    out = {}
+    for cell in nb["cells"]:
+        nbg = cell.get("metadata", {}).get("nbgrader", {})
+        if nbg.get("solution") and cell["cell_type"] == "code":
+            src = "".join(cell["source"])
+            out[nbg["grade_id"]] = "\n".join(l for l in src.split("\n") if "### BEGIN SOLUTION" not in l and "### END SOLUTION" not in l)
+    return out
+
+
+def solved_release(dest: Path) -> Path:
+    """The student release with the solutions pasted into its exercise cells: a perfect submission."""
+    return replace_cells(RELEASE_01, dest, solution_sources())
