@@ -47,6 +47,14 @@ FULL = Profile("full", n_demos=100, n_steps=3000, batch_size=256, lr=1e-3, train
 FAST = Profile("fast", n_demos=40, n_steps=1500, batch_size=256, lr=1e-3, train_seeds=(0, 1, 2), n_eval=40)
 
 
+GOALS = {
+    "C1": "MSE BC trained on one demonstrator succeeds (>= 90 %); trained on many demonstrators it averages "
+          "the modes and fails (<= 30 %)",
+    "C1b": "a 4x wider network trained on many demonstrators still fails (<= 30 %): network expressivity is "
+           "not distribution expressivity",
+}
+
+
 @dataclass
 class Claim:
     id: str
@@ -146,13 +154,11 @@ def bc_mode_averaging(ctx: Context) -> list[Claim]:
         + _md_table(rows) + "\n\n" + "\n".join(f"![{f.stem}]({f.name})" for f in figures) + "\n"
     )
     return [
-        Claim("C1", "MSE BC trained on one demonstrator succeeds (>= 90 %); trained on many demonstrators it "
-                    "averages the modes and fails (<= 30 %)",
+        Claim("C1", GOALS["C1"],
               {"one_demonstrator": one, "many_demonstrators": many},
               one["rate"] >= 0.90 and many["rate"] <= 0.30,
               f"one {fmt_rate(one)} vs many {fmt_rate(many)}"),
-        Claim("C1b", "a 4x wider network trained on many demonstrators still fails (<= 30 %): network "
-                     "expressivity is not distribution expressivity",
+        Claim("C1b", GOALS["C1b"],
               {"many_demonstrators_4x_width": wide},
               wide["rate"] <= 0.30,
               f"4x width {fmt_rate(wide)}"),
@@ -209,6 +215,12 @@ def _md_table(rows: list[dict]) -> str:
 
 Experiment = Callable[[Context], list[Claim]]
 EXPERIMENTS: dict[str, Experiment] = {"bc_mode_averaging": bc_mode_averaging}
+# the claims each experiment decides: listed even when an experiment cannot run
+EXPERIMENT_CLAIMS: dict[str, tuple[str, ...]] = {"bc_mode_averaging": ("C1", "C1b")}
+
+
+def _not_run(name: str, reason: str) -> list[Claim]:
+    return [Claim(cid, GOALS[cid], {"error": reason}, False, f"not run: {reason}") for cid in EXPERIMENT_CLAIMS[name]]
 
 
 def reproduce(impl: str | Path = "solutions", out_dir: str | Path = "results", fast: bool = False,
@@ -216,6 +228,8 @@ def reproduce(impl: str | Path = "solutions", out_dir: str | Path = "results", f
               tour: bool = True) -> list[Claim]:
     """Run the experiments, print the claims table, write the report (and JSON)."""
     import torch
+
+    from course_il.exercises import ExerciseLoadError
 
     torch.set_num_threads(1)  # small MLPs: one thread is fastest and never stalls a neighbour
     impl, out_dir = Path(impl), Path(out_dir)
@@ -240,7 +254,15 @@ def reproduce(impl: str | Path = "solutions", out_dir: str | Path = "results", f
         if only and name not in only:
             continue
         print(f"== {name} ({profile.name} profile, implementations from {impl}/) ==", flush=True)
-        claims += experiment(ctx)
+        try:
+            claims += experiment(ctx)
+        except ExerciseLoadError as exc:
+            print(f"  not run: {exc}")
+            claims += _not_run(name, str(exc).splitlines()[0])
+        except NotImplementedError as exc:
+            reason = f"{exc or 'an exercise is not done yet'} (NotImplementedError): complete the exercise in {impl}/ first"
+            print(f"  not run: {reason}")
+            claims += _not_run(name, reason)
     elapsed = time.perf_counter() - started
 
     rows = [{"claim": c.id, "holds": "yes" if c.holds else "NO", "measured (95% CI)": c.summary} for c in claims]
