@@ -1,13 +1,20 @@
-# The kit's commands. Each target creates .venv when it is absent and installs
-# torch first (CPU build by default: override TORCH_SPEC elsewhere, e.g.
-# `make test TORCH_SPEC="torch==2.5.1"`), then the kit itself. A second run
-# skips what is already installed (the stamp file records the inputs).
+# The kit's commands. Each target creates .venv when it is absent, installs
+# torch first, then the kit itself. A second run skips the install; changing
+# pyproject.toml, TORCH_SPEC or TORCH_INDEX installs again.
+#
+# TORCH_SPEC defaults to torch==2.13.0 (on the course's machines a CPU build of
+# it is on disk). Elsewhere pick yours, and for a CPU-only build from PyPI's
+# torch index set TORCH_INDEX, e.g.
+#   make test TORCH_SPEC="torch==2.5.1" TORCH_INDEX=https://download.pytorch.org/whl/cpu
 
 PYTHON ?= python3
 VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
+TORCH_INDEX ?=
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed
+# the stamp's name records the install's inputs, so another torch reinstalls
+STAMP := $(VENV)/.installed-$(shell printf '%s %s' '$(TORCH_SPEC)' '$(TORCH_INDEX)' | cksum | cut -d' ' -f1)
+TORCH_PIP_ARGS := $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX),)
 # Torch's OpenMP threads busy-wait; with processes side by side that stalls training.
 export OMP_WAIT_POLICY ?= PASSIVE
 export MPLBACKEND ?= Agg
@@ -20,10 +27,12 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || { echo "creating $(VENV)"; $(PYTHON) -m venv $(VENV); }
 	@echo "installing $(TORCH_SPEC) and course_il into $(VENV) (first run takes about a minute)"
-	@$(BIN)/python -m pip install --quiet "$(TORCH_SPEC)" numpy 2>&1 | grep -v "is ignored: it is neither" || true
+	@$(BIN)/python -m pip install --quiet $(TORCH_PIP_ARGS) "$(TORCH_SPEC)" 2>&1 | grep -v "is ignored: it is neither" || true
+	@$(BIN)/python -m pip install --quiet numpy 2>&1 | grep -v "is ignored: it is neither" || true
 	@$(BIN)/python -c "import torch" || { echo "torch did not install: check TORCH_SPEC=$(TORCH_SPEC)"; exit 1; }
 	@$(BIN)/python -m pip install --quiet -e '.[dev]' 2>&1 | grep -v "is ignored: it is neither" || true
-	@$(BIN)/python -c "import course_il, gymnasium, pymunk, nbgrader" || { echo "installing the kit failed: see pip's output above"; exit 1; }
+	@$(BIN)/python -c "import course_il, autograder, gymnasium, pymunk, nbgrader" || { echo "installing the kit failed: see pip's output above"; exit 1; }
+	@rm -f $(VENV)/.installed-*
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -201,14 +201,15 @@ class Dataset:
             self._tensors = (torch.from_numpy(self.obs), torch.from_numpy(self.act))
         return self._tensors
 
-    def sample_batch(self, batch_size: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    def sample_batch(self, batch_size: int, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """A minibatch drawn uniformly with replacement: obs (B, O), act (B, D) or (B,).
 
-        Deterministic given the state of ``generator`` (``torch.randint`` draws the rows).
+        Deterministic given the state of ``generator`` (``torch.randint`` draws the
+        rows); ``None`` uses torch's global generator (``torch.manual_seed``).
         """
         if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
             raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
-        if not isinstance(generator, torch.Generator):
+        if generator is not None and not isinstance(generator, torch.Generator):
             raise TypeError(f"generator must be a torch.Generator (e.g. torch.Generator().manual_seed(0)), got {type(generator).__name__}")
         if len(self) == 0:
             raise ValueError("cannot sample a batch from an empty dataset")

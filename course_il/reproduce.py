@@ -13,7 +13,6 @@ Later notebooks add their experiments to ``EXPERIMENTS``.
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -99,26 +98,11 @@ def fmt_rate(r: dict) -> str:
 # --------------------------------------------------------------------------------------
 
 
-def train_mse_policy(ctx: Context, mix: str, hidden: int, seed: int):
-    """Collect ``mix`` demos with ``seed``, train an MSE policy with the loaded exercises."""
-    import torch
-
-    from course_il.data import collect_demos
-    from course_il.experts import mixes
-    from course_il.policies import policy_for_env
-
-    ex = ctx.exercises("01_behavior_cloning")
-    p = ctx.profile
-    demos = collect_demos(OBSTACLE, mixes(OBSTACLE)[mix], p.n_demos, seed=seed, progress=False)
-    policy = policy_for_env(OBSTACLE, hidden=hidden, depth=2, seed=seed)
-    generator = torch.Generator().manual_seed(seed)
-    losses = ex.fit(policy, ex.mse_bc_loss, demos, p.n_steps, p.batch_size, p.lr, generator)
-    return policy, demos, losses
-
-
 def bc_mode_averaging(ctx: Context) -> list[Claim]:
     from course_il.evaluate import evaluate
+    from course_il.experts import mixes
     from course_il.policies import TorchAgent
+    from course_il.train import train_bc
 
     p = ctx.profile
     settings = {"one demonstrator": ("one", 64), "many demonstrators": ("many", 64), "many, 4x width": ("many", 256)}
@@ -126,7 +110,10 @@ def bc_mode_averaging(ctx: Context) -> list[Claim]:
     keep: dict[str, object] = {}
     for name, (mix, hidden) in settings.items():
         for seed in p.train_seeds:
-            policy, demos, losses = train_mse_policy(ctx, mix, hidden, seed)
+            ex = ctx.exercises("01_behavior_cloning")
+            trained = train_bc(OBSTACLE, mixes(OBSTACLE)[mix], ex.fit, ex.mse_bc_loss, n_demos=p.n_demos,
+                               n_steps=p.n_steps, seed=seed, hidden=hidden, batch_size=p.batch_size, lr=p.lr)
+            policy, demos, losses = trained.policy, trained.demos, trained.losses
             res = evaluate(OBSTACLE, TorchAgent(policy), n_episodes=p.n_eval, seed=100_000 + 1000 * seed,
                            keep_trajectories=(seed == p.train_seeds[0]))
             runs[name].append({"seed": seed, "successes": int(round(res.success_rate * res.n_episodes)),
@@ -151,7 +138,7 @@ def bc_mode_averaging(ctx: Context) -> list[Claim]:
         "## C1 / C1b: MSE behavior cloning averages the modes\n\n"
         f"ObstacleAvoid, {p.n_demos} demonstrations per dataset, MSE loss, {p.n_steps} Adam steps, "
         f"{len(p.train_seeds)} training seeds x {p.n_eval} evaluation episodes each.\n\n"
-        + _md_table(rows) + "\n\n" + "\n".join(f"![{f.stem}]({f.name})" for f in figures) + "\n"
+        + format_table(rows, list(rows[0]), markdown=True) + "\n\n" + "\n".join(f"![{f.stem}]({f.name})" for f in figures) + "\n"
     )
     return [
         Claim("C1", GOALS["C1"],
@@ -179,7 +166,8 @@ def _bc_figures(ctx: Context, keep: dict) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from course_il.viz.action_field import plot_action_field, plot_policy_rollouts
+    from course_il.viz import plot_trajectories
+    from course_il.viz.action_field import plot_action_field
 
     paths = []
     fig, axes = plt.subplots(2, 1, figsize=(12, 6.4), constrained_layout=True)
@@ -195,20 +183,13 @@ def _bc_figures(ctx: Context, keep: dict) -> list[Path]:
     fig, axes = plt.subplots(3, 1, figsize=(12, 9), constrained_layout=True)
     for ax, name in zip(axes, ("one demonstrator", "many demonstrators", "many, 4x width")):
         _, _, res = keep[name]
-        plot_policy_rollouts(OBSTACLE, res.trajectories[:30], ax=ax)
+        plot_trajectories(OBSTACLE, res.trajectories[:30], ax=ax, color_by="end_reason")
         ax.set_title(f"{name}: {100 * res.success_rate:.0f}% success")
     path = ctx.out_dir / "c1_rollouts.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     paths.append(path)
     return paths
-
-
-def _md_table(rows: list[dict]) -> str:
-    cols = list(rows[0])
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in rows]
-    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------
@@ -229,13 +210,15 @@ def reproduce(impl: str | Path = "solutions", out_dir: str | Path = "results", f
     """Run the experiments, print the claims table, write the report (and JSON)."""
     import torch
 
-    from course_il.exercises import ExerciseLoadError
+    from course_il.exercises import ExerciseLoadError, student_line
 
     torch.set_num_threads(1)  # small MLPs: one thread is fastest and never stalls a neighbour
     impl, out_dir = Path(impl), Path(out_dir)
     if not impl.is_dir():
         raise FileNotFoundError(f"--impl {impl} is not a folder of notebooks (expected e.g. solutions/ or notebooks/)")
     out_dir.mkdir(parents=True, exist_ok=True)
+    if json_path is not None:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
     profile = FAST if fast else FULL
     ctx = Context(impl=impl, profile=profile, out_dir=out_dir)
     started = time.perf_counter()
@@ -263,6 +246,11 @@ def reproduce(impl: str | Path = "solutions", out_dir: str | Path = "results", f
             reason = f"{exc or 'an exercise is not done yet'} (NotImplementedError): complete the exercise in {impl}/ first"
             print(f"  not run: {reason}")
             claims += _not_run(name, reason)
+        except Exception as exc:  # a bug in the implementations under test must not stop the other experiments
+            where = student_line(exc)
+            reason = f"{type(exc).__name__}: {exc}" + (f" in {where.notebook}, {where.location}: {where.line.strip()}" if where else "")
+            print(f"  not run: {reason}")
+            claims += _not_run(name, reason)
     elapsed = time.perf_counter() - started
 
     rows = [{"claim": c.id, "holds": "yes" if c.holds else "NO", "measured (95% CI)": c.summary} for c in claims]
@@ -275,8 +263,9 @@ def reproduce(impl: str | Path = "solutions", out_dir: str | Path = "results", f
 
     report = ["# course_il: the lecture's claims, reproduced", "",
               f"Implementations: `{impl}/`. Profile: {profile.name}. Time: {elapsed:.0f} s.", "",
-              _md_table([{"claim": c.id, "goal": c.goal, "measured (95% CI)": c.summary,
-                          "holds": "yes" if c.holds else "**no**"} for c in claims]), ""] + ctx.sections
+              format_table([{"claim": c.id, "goal": c.goal, "measured (95% CI)": c.summary,
+                             "holds": "yes" if c.holds else "**no**"} for c in claims],
+                           ["claim", "goal", "measured (95% CI)", "holds"], markdown=True), ""] + ctx.sections
     (out_dir / "report.md").write_text("\n".join(report) + "\n")
     if json_path is not None:
         payload = {"profile": profile.name, "impl": str(impl), "seconds": round(elapsed, 1),
@@ -285,5 +274,3 @@ def reproduce(impl: str | Path = "solutions", out_dir: str | Path = "results", f
     return claims
 
 
-def fast_from_env() -> bool:
-    return os.environ.get("COURSE_IL_FAST", "") not in ("", "0")

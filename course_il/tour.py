@@ -21,6 +21,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from course_il import fast_mode
 from course_il.data import collect_trajectories
 from course_il.evaluate import format_table, summarize
 from course_il.rollout import env_modes, resolve_env_id
@@ -138,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out-dir", default="results", help="where the figures go (default: results)")
     parser.add_argument("--episodes", type=int, default=None, help=f"episodes per env and mix (default: {N_EPISODES}, fast {N_EPISODES_FAST})")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--fast", action="store_true", default=os.environ.get("COURSE_IL_FAST") == "1",
+    parser.add_argument("--fast", action="store_true", default=fast_mode(),
                         help="fewer episodes (also COURSE_IL_FAST=1)")
     args = parser.parse_args(argv)
     if args.episodes is not None and args.episodes < 1:

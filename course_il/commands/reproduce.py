@@ -27,13 +27,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fast", action="store_true", help="reduced profile: less data, training and evaluation")
     p.add_argument("--json", metavar="FILE", help="also write the claims as JSON")
     p.add_argument("--only", action="append", metavar="EXPERIMENT",
-                   help="run only this experiment (repeatable); see the report for names")
+                   help="run only this experiment (repeatable): bc_mode_averaging (claims C1, C1b)")
     p.add_argument("--no-tour", action="store_true", help="skip the expert tour section")
 
 
 def run(args: argparse.Namespace) -> int:
     from course_il.exercises import ExerciseLoadError
-    from course_il.reproduce import EXPERIMENTS, fast_from_env, reproduce
+    from course_il import fast_mode
+    from course_il.reproduce import EXPERIMENTS, reproduce
 
     if args.only:
         unknown = [o for o in args.only if o not in EXPERIMENTS]
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 2
     try:
-        reproduce(impl=args.impl, out_dir=args.out, fast=args.fast or fast_from_env(), json_path=args.json,
+        reproduce(impl=args.impl, out_dir=args.out, fast=args.fast or fast_mode(), json_path=args.json,
                   only=args.only, tour=not args.no_tour)
     except (FileNotFoundError, ExerciseLoadError) as exc:
         print(f"course-il reproduce: {exc}", file=sys.stderr)

@@ -21,7 +21,17 @@ _EXPERTS = {
 }
 
 
+def _resolve(env_id: str) -> str:
+    from course_il.rollout import resolve_env_id  # short names: "GridWorld" -> "course_il/GridWorld-v0"
+
+    try:
+        return resolve_env_id(env_id)
+    except ValueError:
+        return env_id
+
+
 def expert_class(env_id: str) -> type:
+    env_id = _resolve(env_id)
     if env_id not in _EXPERTS:
         raise ValueError(f"no scripted expert for {env_id!r}; known: {', '.join(_EXPERTS)}")
     module, name = _EXPERTS[env_id]
@@ -41,7 +51,7 @@ def mixes(env_id: str) -> dict[str, Demonstrators]:
 def make_expert(env: gym.Env | str, style: str, **kwargs) -> Expert:
     """The scripted expert of ``env`` (an env or its id) playing ``style``."""
     if isinstance(env, str):
-        env = gym.make(env)
+        env = gym.make(_resolve(env))
     env_id = env.spec.id if env.spec is not None else None
     cls = expert_class(env_id)
     if style not in cls.STYLES:

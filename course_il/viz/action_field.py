@@ -1,16 +1,9 @@
-"""What a learned continuous policy does: its action field, and its rollouts by outcome."""
+"""What a learned continuous policy does: its action field over the demonstrations."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import gymnasium as gym
 import numpy as np
-
-# outcome colours: the same in every figure of the kit
-OUTCOME_COLORS = {"goal": "tab:green", "time_limit": "tab:orange", "collision": "tab:red", "wall": "tab:purple",
-                  "off_road": "tab:purple", "between_lanes": "tab:brown"}
-
 
 def _env(env_or_id: gym.Env | str) -> gym.Env:
     return gym.make(env_or_id).unwrapped if isinstance(env_or_id, str) else env_or_id.unwrapped
@@ -56,24 +49,4 @@ def plot_action_field(env_or_id: gym.Env | str, policy, demos=None, ax=None, nx:
               scale=28, alpha=0.85)
     if demos is not None:
         ax.legend(loc="upper left", fontsize=7, markerscale=6, framealpha=0.8)
-    return ax
-
-
-def plot_policy_rollouts(env_or_id: gym.Env | str, trajectories: Sequence, ax=None):
-    """The paths of ``trajectories`` on the map, coloured by how each episode ended."""
-    import matplotlib.pyplot as plt
-
-    env = _env(env_or_id)
-    ax = ax if ax is not None else plt.gca()
-    env.draw(ax)
-    counts: dict[str, int] = {}
-    for traj in trajectories:
-        reason = traj.end_reason or "running"
-        counts[reason] = counts.get(reason, 0) + 1
-        color = OUTCOME_COLORS.get(reason, "tab:gray")
-        pos = np.asarray(traj.agent_pos)
-        ax.plot(pos[:, 0], pos[:, 1], color=color, lw=1.1, alpha=0.7)
-        ax.plot(pos[-1, 0], pos[-1, 1], "x" if reason != "goal" else "o", color=color, ms=5)
-    handles = [plt.Line2D([], [], color=OUTCOME_COLORS.get(r, "tab:gray"), label=f"{r} ({n})") for r, n in counts.items()]
-    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8)
     return ax

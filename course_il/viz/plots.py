@@ -15,8 +15,11 @@ from course_il.rollout import Trajectory, env_modes, resolve_env_id
 PALETTE = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000")
 # the same mode names get the same colour in every env and figure: left blue, right orange
 _FIXED = {"left": "#0072B2", "right": "#E69F00", "mixed": "#CC79A7", "none": "#7F7F7F",
-          "success": "#009E73", "failure": "#D55E00"}
-_COLOR_BY = ("mode", "style", "success", None)
+          "success": "#009E73", "failure": "#D55E00",
+          # how an episode ended (color_by="end_reason")
+          "goal": "#009E73", "collision": "#D55E00", "time_limit": "#E69F00", "between_lanes": "#CC79A7",
+          "off_road": "#000000", "lava": "#D55E00"}
+_COLOR_BY = ("mode", "style", "success", "end_reason", None)
 
 
 def _key(traj: Trajectory, color_by: str | None) -> str:
@@ -26,6 +29,8 @@ def _key(traj: Trajectory, color_by: str | None) -> str:
         return str(traj.style)
     if color_by == "success":
         return "success" if traj.success else "failure"
+    if color_by == "end_reason":
+        return str(traj.end_reason)
     return "trajectories"
 
 
@@ -91,7 +96,7 @@ def plot_trajectories(
 ) -> Any:
     """Draw the env's static layout and each trajectory's ``agent_pos`` (T+1, 2) on top.
 
-    ``color_by``: ``"mode"`` (default), ``"style"``, ``"success"`` or None. The
+    ``color_by``: ``"mode"`` (default), ``"style"``, ``"success"``, ``"end_reason"`` or None. The
     legend gives each colour's episode count; a black ``x`` marks where a failed
     episode ended, a dot where episodes started. ``jitter`` (world units)
     shifts each path by a small random offset, seeded by ``seed``, so that
