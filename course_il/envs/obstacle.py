@@ -2,16 +2,27 @@
 
 The stage of mode averaging. Round obstacles sit on the straight line from the
 start to the goal; each can be passed on the left or on the right, and walls
-funnel the two ways back together before the next fork, so that the position
-no longer tells which way a demonstrator went and every fork is a fresh
-ambiguity (like the pipes of Flappy Bird). The mean of "go left" and "go right"
-points straight at the obstacle.
+funnel the two ways back together into a narrow channel before the next fork,
+so that the position no longer tells which way a demonstrator went and every
+fork is a fresh ambiguity (like the pipes of Flappy Bird). The mean of "go
+left" and "go right" points straight at the obstacle.
 
 World frame (the units of ``info["agent_pos"]`` and of ``draw(ax)``): ``x``
 runs along the course from the start (small ``x``) to the goal (large ``x``),
 ``y`` is lateral with ``y = 0`` the straight line through every obstacle.
 The agent travels towards +x, so **left** of the direction of travel is
 **+y** (up in ``draw`` and ``render``) and right is -y.
+
+Calibration (the defaults; see ``make_course``). A scripted expert of either
+side succeeds in every seeded episode, the average of the two experts'
+actions drives into the first obstacle in every episode, and an MSE
+behavior-cloning MLP trained on left-only demos succeeds while one trained on
+50/50 left/right demos (also 4x wider) fails. What makes it so: the channel
+(2 cm of play either side of the agent) puts every trajectory on the centre
+line at its exit, where the two demonstrator styles are on the same states
+and disagree; their swerves start there and pass the obstacle with little
+room (0.1), so a policy that commits to a side late, as the averaging one
+does, clips the obstacle. Four forks compound the rare escapes.
 """
 
 from __future__ import annotations
@@ -26,6 +37,8 @@ import pymunk
 from gymnasium import spaces
 
 MODES = ("left", "right", "mixed", "none")
+N_FORKS = 4
+MAX_STEPS = 400
 
 # collision types of the pymunk shapes
 _AGENT, _OBSTACLE, _WALL = 1, 2, 3
@@ -33,18 +46,19 @@ _AGENT, _OBSTACLE, _WALL = 1, 2, 3
 
 @dataclass(frozen=True)
 class Course:
-    """The static geometry of the course, in world units.
+    """The static geometry of a course, in world units.
 
-    Fork ``k`` is the round obstacle at ``(fork_x[k], 0)``. Before it, a
+    Fork ``k`` is the round obstacle at ``(fork_x[k], 0)``. Before it a
     straight channel (half-width ``channel_half_width``, ``channel_length``
-    long) ends ``exit_distance`` ahead of the obstacle's centre: the walls
-    then open steeply (over ``opening``) into a chamber of half-width
+    long) ends ``exit_distance`` ahead of the obstacle's centre; the walls then
+    open steeply (over ``opening``) into a chamber of half-width
     ``chamber_half_width``, stay wide until ``plateau`` past the obstacle and
-    close again into the next fork's channel. Chamber ``k`` spans
-    ``[pinch_x[k], pinch_x[k + 1])``, boundaries halfway between obstacles.
-    The corridor's half-width ``h(x)`` is piecewise linear through
-    ``(wall_x[i], wall_h[i])``: the walls are ``y = +-h(x)``, plus a back wall
-    at ``x = 0`` and an end wall at ``x = length``.
+    close again, as a funnel, into the next fork's channel. Chamber ``k``
+    spans ``[chamber_x[k], chamber_x[k + 1])``, boundaries halfway between
+    obstacles (inside the channels). The corridor's half-width ``h(x)`` is
+    piecewise linear through ``(wall_x[i], wall_h[i])``: the walls are
+    ``y = +-h(x)``, plus a back wall at ``x = 0`` and an end wall at
+    ``x = length``.
     """
 
     n_forks: int
@@ -61,7 +75,7 @@ class Course:
     start_noise: float  # start y ~ U(-start_noise, start_noise)
     goal_x: float  # success once the agent's centre reaches x >= goal_x
     length: float
-    pinch_x: tuple[float, ...]
+    chamber_x: tuple[float, ...]
     fork_x: tuple[float, ...]
     wall_x: tuple[float, ...]
     wall_h: tuple[float, ...]
@@ -77,23 +91,27 @@ class Course:
 
 
 def make_course(
-    n_forks: int,
+    n_forks: int = N_FORKS,
     *,
     start_noise: float = 0.3,
     agent_radius: float = 0.25,
     obstacle_radius: float = 1.0,
     fork_spacing: float = 6.0,
     chamber_half_width: float = 2.0,
-    channel_half_width: float = 0.35,
+    channel_half_width: float = 0.27,
     channel_length: float = 1.5,
-    exit_distance: float = 2.0,
-    opening: float = 0.6,
+    exit_distance: float = 1.8,
+    opening: float = 0.5,
     plateau: float = 1.0,
 ) -> Course:
-    """Lay out a course of ``n_forks`` forks (see :class:`Course`)."""
+    """Lay out a course of ``n_forks`` forks (see :class:`Course`); the defaults are calibrated."""
     e, L, P = exit_distance, channel_length, fork_spacing
-    if not (plateau < P - e - L and opening < e - obstacle_radius and channel_half_width > agent_radius):
-        raise ValueError("inconsistent course layout: need plateau < spacing - exit - channel, opening < exit - radius")
+    if not plateau < P - e - L:
+        raise ValueError(f"plateau ({plateau}) must end before the next channel: need plateau < spacing - exit - channel")
+    if not opening < e - obstacle_radius:
+        raise ValueError(f"opening ({opening}) must end before the obstacle: need opening < exit_distance - radius")
+    if not agent_radius < channel_half_width:
+        raise ValueError(f"the agent (radius {agent_radius}) must fit the channel (half-width {channel_half_width})")
     start_half = 0.6
     start_x = 0.55
     # start area, then a funnel into the first channel
@@ -110,7 +128,7 @@ def make_course(
     length = goal_x + 1.0
     wall_x += [last_exit, last_exit + 0.3, length]
     wall_h += [channel_half_width, start_half, start_half]
-    pinch_x = tuple(xk - 0.5 * P for xk in fork_x) + (fork_x[-1] + 0.5 * P,)
+    chamber_x = tuple(xk - 0.5 * P for xk in fork_x) + (fork_x[-1] + 0.5 * P,)
     return Course(
         n_forks=n_forks,
         agent_radius=agent_radius,
@@ -126,7 +144,7 @@ def make_course(
         start_noise=start_noise,
         goal_x=goal_x,
         length=length,
-        pinch_x=pinch_x,
+        chamber_x=chamber_x,
         fork_x=fork_x,
         wall_x=tuple(wall_x),
         wall_h=tuple(wall_h),
@@ -140,39 +158,44 @@ class ObstacleAvoidEnv(gym.Env):
 
     A disk agent (radius 0.25) under velocity control starts at the left end
     of a corridor and must reach the goal region at the right end. On the way
-    lie ``n_forks`` round obstacles (radius 1.0) on the centre line ``y = 0``;
-    each sits in a wide chamber and can be passed on the left (+y) or on the
-    right (-y). Between chambers the walls narrow to a pinch, which funnels
-    both ways back onto the centre line: after a pinch the position says
-    nothing about the side taken before it, so every fork is a new ambiguity
-    for a learner. The physics is pymunk 7: a dynamic body for the agent,
-    static circles for the obstacles and static segments for the walls.
+    lie ``n_forks`` round obstacles (radius 1.0) on the centre line ``y = 0``,
+    6 apart. Each sits in a wide chamber and can be passed on the left (+y)
+    or on the right (-y). Between chambers the walls funnel into a straight
+    channel barely wider than the agent, which puts both ways back on the
+    centre line: after a channel the position says nothing about the side
+    taken before it, so every fork is a new ambiguity for a learner. The
+    channel ends 1.8 before the next obstacle's centre, where the walls open.
+    Physics is pymunk 7: a dynamic body for the agent, static circles for
+    the obstacles, static segments for the walls.
 
-    Touching an obstacle ends the episode ("collision"). The walls only
-    block: the agent slides along them (frictionless), which is what makes
-    them a funnel. Left and right are relative to the direction of travel
-    (+x): left is +y, up in ``draw`` and ``render``.
+    Touching an obstacle ends the episode ("collision"). The walls are not
+    fatal, they only block: the agent slides along them (frictionless),
+    which is what makes them a funnel. Left and right are relative to the
+    direction of travel (+x): left is +y, up in ``draw`` and ``render``.
 
     ## Action Space
 
     ``Box(-1, 1, (2,), float32)``: the desired velocity ``(vx, vy) / V_MAX``
-    (``V_MAX`` = 2.0 world units per second). The body takes this velocity at
-    the start of each step (0.1 s, 5 physics substeps); contact with a wall
-    removes the velocity component into it for the rest of the step.
-    Out-of-range values are clipped to [-1, 1] per component; NaN, inf or a
-    shape other than (2,) raise ``ValueError``.
+    (``V_MAX`` = 2 world units per second). The body takes this velocity,
+    plus actuation noise ``N(0, action_noise**2)`` per component, at the
+    start of each step (``DT`` = 0.1 s, 5 physics substeps); a wall contact
+    removes the velocity component into the wall. Out-of-range values are
+    clipped to [-1, 1] per component; NaN, inf or a shape other than (2,)
+    raise ``ValueError``.
 
     ## Observation Space
 
-    ``Box(-1, 1, (2,), float32)``, the agent's normalised position:
+    ``Box(-1, 1, (3,), float32)``, all from the agent's position:
 
-    | index | meaning | world value |
-    |---|---|---|
-    | 0 | ``2 x / length - 1``: progress along the course, -1 at the back wall, +1 at the end wall | ``x`` in [0, length] |
-    | 1 | ``y / half_height``: lateral offset, +1 at the widest left wall, -1 at the right | ``y`` in [-2, 2] |
+    | index | meaning |
+    |---|---|
+    | 0 | progress ``2 x / length - 1``: -1 at the back wall, +1 at the end wall |
+    | 1 | lateral offset ``y / half_height``: +1 at the widest left wall (y = +2), -1 at the right |
+    | 2 | phase in the current chamber, ``(x - fork_x[k]) / 3`` clipped to [-1, 1]: -1 halfway back to the previous obstacle, 0 level with obstacle ``k``, +1 halfway to the next |
 
-    Position alone is Markov: velocity is commanded every step, so nothing
-    else carries over. ``obs_to_pos`` / ``pos_to_obs`` convert.
+    The phase makes the forks alike to a network, as pipes are in Flappy
+    Bird. Position alone is Markov: the velocity is commanded every step, so
+    nothing else carries over. ``pos_to_obs`` / ``obs_to_pos`` convert.
 
     ## Rewards
 
@@ -181,8 +204,8 @@ class ObstacleAvoidEnv(gym.Env):
 
     ## Starting State
 
-    The agent rests at ``x = start_x`` (0.55), ``y ~ U(-start_noise,
-    start_noise)`` drawn from ``self.np_random``.
+    At rest at ``x = 0.55``, ``y ~ U(-start_noise, start_noise)``, drawn from
+    ``self.np_random`` (as is the actuation noise).
 
     ## Episode End
 
@@ -194,24 +217,22 @@ class ObstacleAvoidEnv(gym.Env):
 
     ``info`` on every reset and step: ``success`` (bool), ``end_reason``
     (None while running), ``agent_pos`` (world ``(x, y)``, float64 (2,)),
-    ``fork_sides`` (one letter per fork passed so far, "L" or "R", from the
-    sign of ``y`` when the centre first crosses the obstacle's ``x``; for any
-    policy) and ``mode`` in ``MODES``: "left" if every fork passed so far was
-    passed on the left, "right" likewise, "mixed" otherwise, "none" before
-    the first.
+    ``fork_sides`` (one letter per fork passed so far, "L" or "R": the sign
+    of ``y`` when the agent's centre first crosses the obstacle's ``x``, for
+    any policy) and ``mode`` in ``MODES``: "left" if every fork passed so far
+    was passed on the left, "right" likewise, "mixed" otherwise, "none"
+    before the first.
 
     ## Arguments
 
-    ``gym.make("course_il/ObstacleAvoid-v0", render_mode=None, n_forks=N_FORKS,
-    start_noise=0.3, max_steps=MAX_STEPS)``. ``n_forks`` and ``start_noise``
-    change the course (the lecture's numbers are calibrated for the defaults);
-    ``render_mode="rgb_array"`` makes ``render()`` return an (H, W, 3) uint8
-    image drawn with numpy.
+    ``gym.make("course_il/ObstacleAvoid-v0", render_mode=None, n_forks=4,
+    start_noise=0.3, action_noise=0.02, max_steps=400)``. The lecture's
+    numbers are calibrated for the defaults. ``render_mode="rgb_array"``
+    makes ``render()`` return an (H, W, 3) uint8 top view drawn with numpy.
 
     ## Version History
 
-    * v0: initial version (course of 4 forks calibrated so that an MSE
-      behavior-cloning policy trained on left/right demos fails).
+    * v0: initial version.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -223,20 +244,20 @@ class ObstacleAvoidEnv(gym.Env):
     def __init__(
         self,
         render_mode: str | None = None,
-        n_forks: int = 4,
+        n_forks: int = N_FORKS,
         start_noise: float = 0.3,
-        action_noise: float = 0.0,
-        max_steps: int = 400,
+        action_noise: float = 0.02,
+        max_steps: int = MAX_STEPS,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         if isinstance(n_forks, bool) or not isinstance(n_forks, (int, np.integer)) or not 1 <= n_forks <= 20:
             raise ValueError(f"n_forks must be an int in [1, 20], got {n_forks!r}")
         if not (isinstance(start_noise, (int, float)) and 0.0 <= start_noise <= 0.3):
-            # beyond 0.3 the start chamber no longer funnels the agent into the first pinch
+            # beyond 0.3 the agent would not fit the start area (half-width 0.6)
             raise ValueError(f"start_noise must be a number in [0, 0.3], got {start_noise!r}")
-        if not (isinstance(action_noise, (int, float)) and 0.0 <= action_noise <= 1.0):
-            raise ValueError(f"action_noise must be a number in [0, 1], got {action_noise!r}")
+        if not (isinstance(action_noise, (int, float)) and 0.0 <= action_noise <= 0.5):
+            raise ValueError(f"action_noise must be a number in [0, 0.5] (action units), got {action_noise!r}")
         if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
             raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
         self.render_mode = render_mode
@@ -256,6 +277,7 @@ class ObstacleAvoidEnv(gym.Env):
 
         self._space, self._body = self._build_space()
         self._background: np.ndarray | None = None
+        self._pos = np.array([c.start_x, 0.0])
         self._started = False
         self._over = False
 
@@ -303,13 +325,13 @@ class ObstacleAvoidEnv(gym.Env):
     # --------------------------------------------------------------- conversions
 
     def fork_phase(self, x: np.ndarray) -> np.ndarray:
-        """Position along the current chamber: (x - x_fork) / (spacing / 2), clipped to [-1, 1].
+        """Phase in the current chamber (obs[2]) for world ``x`` (any shape).
 
-        -1 at the pinch before the obstacle, 0 level with it, +1 at the pinch
-        after; the chamber is the one between the pinches around ``x``.
+        ``(x - fork_x[k]) / (fork_spacing / 2)`` clipped to [-1, 1], where ``k``
+        is the chamber holding ``x`` (the first one before it, the last after).
         """
         c = self.course
-        k = np.clip(np.floor((x - c.pinch_x[0]) / c.fork_spacing), 0, c.n_forks - 1).astype(int)
+        k = np.clip(np.floor((x - c.chamber_x[0]) / c.fork_spacing), 0, c.n_forks - 1).astype(int)
         return np.clip((x - self._fork_x[k]) / self._half_spacing, -1.0, 1.0)
 
     def pos_to_obs(self, pos: np.ndarray) -> np.ndarray:
@@ -401,7 +423,7 @@ class ObstacleAvoidEnv(gym.Env):
     def _obs(self) -> np.ndarray:
         x, y = self._pos
         c = self.course
-        k = min(max(int((x - c.pinch_x[0]) // c.fork_spacing), 0), c.n_forks - 1)
+        k = min(max(int((x - c.chamber_x[0]) // c.fork_spacing), 0), c.n_forks - 1)
         phase = (x - c.fork_x[k]) / self._half_spacing
         obs = np.array([x * self._scale[0] - 1.0, y * self._scale[1], phase], dtype=np.float32)
         # the contact solver may let the disk sink a hair into a wall; stay inside the Box
@@ -451,7 +473,7 @@ class ObstacleAvoidEnv(gym.Env):
         ax.set_ylabel("y (left +)")
         return ax
 
-    _PX_PER_UNIT = 20
+    _PX_PER_UNIT = 24
 
     def render(self) -> np.ndarray | None:
         """(H, W, 3) uint8 top view of the course and the agent (numpy only)."""
