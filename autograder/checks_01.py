@@ -319,7 +319,7 @@ def _as_floats(out: Any) -> list[float | None] | None:
     floats: list[float | None] = []
     for x in items:
         try:
-            floats.append(float(x))
+            floats.append(float(x.detach() if isinstance(x, torch.Tensor) else x))
         except (TypeError, ValueError, RuntimeError):
             floats.append(None)
     return floats
@@ -553,6 +553,7 @@ ACTION_ERROR_MAX = 0.05    # mean |pi(s) - a| over the demonstrations after trai
 def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Trains an ``MLPPolicy`` with the student's ``fit`` and ``mse_bc_loss`` on one-demonstrator
     ObstacleAvoid demos (seeded, fixed budget) and evaluates it on seeded episodes."""
+    # the caller's RNG is left alone, and whatever the student's code draws comes from a seeded one
     with _isolated_rng(INTEGRATION["seed"]):
         return _probe_bc_integration(mse_bc_loss, fit, INTEGRATION)
 
@@ -565,11 +566,11 @@ def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., An
 
     t0 = time.perf_counter()
     demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
-    policy = policy_for_env(ENV_ID, seed=cfg["seed"])
-    with _isolated_rng(cfg["seed"]):  # a fresh, seeded global RNG for whatever the student's code draws
-        losses = _as_floats(fit(policy, mse_bc_loss, demos, cfg["n_steps"], batch_size=cfg["batch_size"],
-                                lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"])))
-    t_train = time.perf_counter() - t0
+    policy = policy_for_env(ENV_ID, seed=cfg["seed"])  # seeds its own init: the global RNG is still fresh
+    t_fit = time.perf_counter()
+    losses = _as_floats(fit(policy, mse_bc_loss, demos, cfg["n_steps"], batch_size=cfg["batch_size"],
+                            lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"])))
+    t_train = time.perf_counter() - t_fit
     obs, act = demos.tensors()
     with torch.no_grad():
         policy.eval()

@@ -23,7 +23,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group.addoption("--grade-timeout", type=float, default=None, metavar="S",
                     help="wall-clock seconds per exercise (default: course-il grade's)")
     group.addoption("--grade-memory-mb", type=int, default=None, metavar="N",
-                    help="memory limit per exercise in MB (default: course-il grade's)")
+                    help="memory limit per exercise in MB, 0 for none (default: course-il grade's)")
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -70,13 +70,26 @@ def submissions(request: pytest.FixtureRequest):
     return pick
 
 
+def grading_limits(timeout: float | None, memory_mb: int | None) -> tuple[float, int | None]:
+    """``(timeout, memory_mb)`` for the runner from the options: None is course-il grade's default,
+    and a memory limit of 0 means no limit (None), as in ``course-il grade --memory-mb 0``."""
+    from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+
+    timeout = DEFAULT_TIMEOUT if timeout is None else timeout
+    if timeout <= 0:
+        raise pytest.UsageError(f"--grade-timeout must be > 0 seconds, got {timeout:g}")
+    if memory_mb is not None and memory_mb < 0:
+        raise pytest.UsageError(f"--grade-memory-mb must be >= 0 (0: no limit), got {memory_mb}")
+    return timeout, (DEFAULT_MEMORY_MB if memory_mb is None else (memory_mb or None))
+
+
 @pytest.fixture(scope="session")
 def grade_exercise(request: pytest.FixtureRequest):
     """``grade_exercise(path, exercise) -> ExerciseResult``, recorded for the points summary."""
-    from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, grade_notebook
+    from course_il.grading import grade_notebook
 
-    timeout = request.config.getoption("--grade-timeout") or DEFAULT_TIMEOUT
-    memory = request.config.getoption("--grade-memory-mb") or DEFAULT_MEMORY_MB
+    timeout, memory = grading_limits(request.config.getoption("--grade-timeout"),
+                                     request.config.getoption("--grade-memory-mb"))
 
     def grade(path: Path, exercise):
         result = grade_notebook(path, timeout=timeout, memory_mb=memory, exercise_ids=[exercise.id]).results[0]

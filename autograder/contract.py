@@ -34,7 +34,6 @@ class Exercise:
     grade_id: str
     checks: str
     check: str
-    title: str
 
     @property
     def function(self) -> str:
@@ -56,11 +55,11 @@ class Exercise:
 NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
     "01_behavior_cloning": (
         Exercise("01.mse_bc_loss", "01_behavior_cloning", ("mse_bc_loss",), 3, "test_mse_bc_loss",
-                 "autograder.checks_01", "mse_bc_loss", "the behavior-cloning loss"),
+                 "autograder.checks_01", "mse_bc_loss"),
         Exercise("01.fit", "01_behavior_cloning", ("fit",), 4, "test_fit",
-                 "autograder.checks_01", "fit", "the training loop"),
+                 "autograder.checks_01", "fit"),
         Exercise("01.bc_integration", "01_behavior_cloning", ("mse_bc_loss", "fit"), 3, "test_bc_integration",
-                 "autograder.checks_01", "bc_integration", "BC on one demonstrator reaches the goal"),
+                 "autograder.checks_01", "bc_integration"),
     ),
 }
 

@@ -18,8 +18,11 @@ properties, and never holds the answer code itself.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,16 +168,47 @@ def load_expected(notebook: str, directory: Path | None = None) -> dict[str, Any
     return data.get("checks", data)
 
 
+class ExpectedDataError(LookupError):
+    """The stored expected data do not fit the checks (missing file, check, case or part): a
+    stale ``autograder/expected`` file, i.e. a fault of the grader, never of the student."""
+
+
 def expected_for(notebook: str, check: str, case: str, directory: Path | None = None) -> dict[str, Any]:
-    """The stored reference data of one check and case; a clear error when it is missing."""
-    checks = load_expected(notebook, directory)
+    """The stored reference data of one check and case; ``ExpectedDataError`` when it is missing."""
+    try:
+        checks = load_expected(notebook, directory)
+    except FileNotFoundError as exc:
+        raise ExpectedDataError(str(exc)) from None
     try:
         return checks[check][case]
     except KeyError:
-        raise KeyError(
+        raise ExpectedDataError(
             f"{expected_path(notebook, directory)} has no expected data for check {check!r}, case {case!r}: "
-            "regenerate it with `course-il assign`"
+            "the file is stale; run `course-il assign` to regenerate it"
         ) from None
+
+
+def validate_expected(
+    check: Check, notebook: str, case: str, data: dict[str, Any], expected: dict[str, Any] | None,
+    directory: Path | None = None,
+) -> None:
+    """Raise ``ExpectedDataError`` unless ``expected`` has every part of ``data`` the judge compares.
+
+    The top-level keys of a probe's data are fixed by the probe (its sub-cases:
+    ``main``, ``batch_of_one``, ...), not by the student's answer, so a key that
+    the stored data lack means the probe changed after ``course-il assign`` ran.
+    """
+    if not check.uses_expected:
+        return
+    if not isinstance(expected, dict):
+        raise ExpectedDataError(f"{expected_path(notebook, directory)}: the expected data of check {check.name!r}, "
+                                f"case {case!r} are not a JSON object: run `course-il assign` to regenerate it")
+    missing = sorted(set(data) - set(expected)) if isinstance(data, dict) else []
+    if missing:
+        raise ExpectedDataError(
+            f"{expected_path(notebook, directory)} is stale: check {check.name!r}, case {case!r} has no expected "
+            f"data for {', '.join(missing)} (the checks changed after it was generated): run `course-il assign`"
+        )
 
 
 def dumps_expected(notebook: str, checks: dict[str, dict[str, Any]]) -> str:
@@ -200,7 +234,10 @@ def run_in_process(
     """Probe and judge in the caller's process (notebook test cells, nbgrader); returns the probe data.
 
     Raises the judge's ``AssertionError`` when the check fails, or whatever the
-    student's function raised.
+    student's function raised. While the check runs, whatever is written to
+    ``sys.stderr`` (tqdm bars, logging) goes to ``sys.stdout`` instead and
+    warnings are ignored: nbgrader gives 0 points to a test cell with any output
+    on stderr, ``course-il grade`` does not, and both must reach the same verdict.
     """
     case = "hidden" if hidden else "visible"
     if case not in check.cases:
@@ -209,8 +246,11 @@ def run_in_process(
         if not callable(fn):
             raise TypeError(f"check_{check.name} needs the function `{name}`, got {type_name(fn)}: pass the function itself")
     expected = expected_for(notebook, check.name, case) if check.uses_expected else None
-    data = check.probe(*functions, hidden=hidden)
-    check.judge(data, expected, hidden)
+    with warnings.catch_warnings(), contextlib.redirect_stderr(sys.stdout):
+        warnings.simplefilter("ignore")
+        data = check.probe(*functions, hidden=hidden)
+        validate_expected(check, notebook, case, data, expected)
+        check.judge(data, expected, hidden)
     if not quiet:
         print(f"check_{check.name}: all {case} checks passed")
     return data

@@ -15,10 +15,24 @@ solution cells define, by name::
 The same loader serves ``course-il grade`` (in a sandboxed child process), the
 ``autograder`` and the later notebooks' plug-ins (``GMMPolicy(log_prob_fn=ex.gmm_log_prob)``).
 
-Every cell is compiled under a file name of its own (``<cell 3 'fit' of
-01_behavior_cloning.ipynb>``) whose source is registered with ``linecache``, so a
-traceback from a student's function shows the student's line, and
-``student_line(exc)`` can name it.
+Every cell is compiled under a file name of its own (``<cell 9 'fit' of
+01_behavior_cloning.ipynb>``: the cell's 1-based position in the notebook and its
+nbgrader grade_id) whose source is registered with ``linecache``, so a traceback
+from a student's function shows the student's line, and ``student_line(exc)``
+can name it. Messages name a cell by its grade_id and, where a position is
+shown, as "cell N of the notebook" counted from 1, as Jupyter users count.
+
+IPython syntax (``%matplotlib inline``, ``!pip list``, ``x = !ls``, ``obj?``) is
+turned into Python by IPython's own ``TransformerManager``, exactly as Jupyter
+does, and the resulting ``get_ipython()`` calls do nothing: the loader defines
+functions, it does not run shell commands or magics. A cell magic whose body is
+Python (``%%time``, ``%%capture``, ``%%prun``) runs its body; any other cell
+magic (``%%bash``, ``%%writefile``, ``%%timeit``, ...) is skipped, since its body
+defines nothing in Jupyter either.
+
+The cells run inside ``warnings.catch_warnings()``, and torch's thread count is
+restored afterwards, so a setup cell's ``warnings.filterwarnings("ignore")`` or
+``torch.set_num_threads(1)`` does not leak into the caller's process.
 """
 
 from __future__ import annotations
@@ -27,7 +41,9 @@ import ast
 import json
 import linecache
 import re
+import sys
 import traceback
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,29 +54,39 @@ __all__ = [
     "CellInfo",
     "ExerciseLoadError",
     "Exercises",
+    "NAME_ERROR_HINT",
     "StudentLine",
+    "cell_name",
     "defined_functions",
     "exercise_cells",
     "list_exercises",
     "load",
     "read_notebook",
     "student_line",
+    "to_python",
 ]
 
 SETUP_TAG = "setup"
+# Why a name defined in Jupyter is missing under the grader (which skips the other cells).
+NAME_ERROR_HINT = (
+    "the grader runs only the setup cell and the exercise cells: keep the imports and helpers an exercise "
+    "needs inside its own cell"
+)
 
-# File names given to compiled cells; the pattern lets tracebacks be mapped back to cells.
-_CELL_FILENAME = "<cell {index} '{grade_id}' of {name}>"
-_CELL_FILENAME_RE = re.compile(r"^<cell (?P<index>\d+) '(?P<grade_id>[^']*)' of (?P<name>.+)>$")
-# IPython syntax a student may leave in a cell (``%timeit``, ``!pip``): not Python.
-_MAGIC_RE = re.compile(r"^(\s*)([%!].*)$")
+# File names given to compiled cells (the 1-based cell number a student counts, the grade_id);
+# the pattern maps a traceback frame back to its cell.
+_CELL_FILENAME = "<cell {number} '{grade_id}' of {name}>"
+_CELL_FILENAME_RE = re.compile(r"^<cell (?P<number>\d+) '(?P<grade_id>[^']*)' of (?P<name>.+)>$")
+# Cell magics whose body is Python that IPython runs in the user namespace (definitions persist).
+_PYTHON_BODY_CELL_MAGICS = frozenset({"time", "capture", "prun"})
 
 
 class ExerciseLoadError(Exception):
     """A notebook's exercises could not be loaded: the message says where and what to do.
 
-    Attributes: ``notebook`` (path), ``cell_index`` and ``grade_id`` of the cell at
-    fault (None when no cell is), ``lineno`` (line in that cell) and ``line`` (its text).
+    Attributes: ``notebook`` (path), ``cell_index`` (0-based, into the notebook's
+    cells; messages show it counted from 1) and ``grade_id`` of the cell at fault
+    (None when no cell is), ``lineno`` (line in that cell) and ``line`` (its text).
     """
 
     def __init__(
@@ -102,7 +128,13 @@ class CellInfo:
 
 @dataclass(frozen=True)
 class StudentLine:
-    """Where in a notebook an exception arose: cell index, grade_id, line number and text."""
+    """Where in a notebook an exception arose.
+
+    ``cell_index`` is the 0-based index into the notebook's cells (for code);
+    messages show ``number``, the 1-based position a student counts. ``grade_id``
+    is the cell's nbgrader id ("" when it has none), ``lineno`` the 1-based line
+    in that cell and ``line`` its text.
+    """
 
     cell_index: int
     grade_id: str
@@ -111,13 +143,18 @@ class StudentLine:
     notebook: str
 
     @property
+    def number(self) -> int:
+        """The cell's 1-based position in the notebook."""
+        return self.cell_index + 1
+
+    @property
     def location(self) -> str:
-        """``cell 'fit' (#6) line 12``."""
-        return f"cell '{self.grade_id}' (#{self.cell_index}) line {self.lineno}"
+        """``cell 'fit', line 12`` (``cell 9 of the notebook, line 12`` when the cell has no grade_id)."""
+        return f"{cell_name(self.cell_index, self.grade_id, position=False)}, line {self.lineno}"
 
     def describe(self) -> str:
-        """``cell 'fit' (#6) line 12: `raise NotImplementedError()```."""
-        return f"{self.location}: `{self.line.strip()}`"
+        """``cell 'fit' (cell 9 of the notebook), line 12: `raise NotImplementedError()```."""
+        return f"{cell_name(self.cell_index, self.grade_id)}, line {self.lineno}: `{self.line.strip()}`"
 
 
 @dataclass
@@ -220,7 +257,7 @@ def _cell_kind(cell: dict[str, Any]) -> str | None:
 def defined_functions(source: str) -> tuple[str, ...]:
     """Names of the top-level functions a cell defines (empty when it does not parse)."""
     try:
-        tree = ast.parse(_strip_magics(source))
+        tree = ast.parse(to_python(source))
     except SyntaxError:
         return ()
     return tuple(n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)))
@@ -252,9 +289,10 @@ def exercise_cells(notebook: str | Path | dict[str, Any]) -> list[CellInfo]:
 
 
 def list_exercises(notebook: str | Path) -> dict[str, str]:
-    """Exercise functions a notebook defines in its solution cells: ``{function: grade_id of its cell}``."""
+    """Exercise functions a notebook defines in its solution cells: ``{function: grade_id of its cell}``
+    (``cell N of the notebook`` for a cell without a grade_id)."""
     return {
-        fn: (cell.grade_id or f"cell {cell.index}")
+        fn: (cell.grade_id or cell_name(cell.index, None))
         for cell in exercise_cells(notebook)
         if cell.kind == "solution"
         for fn in cell.functions
@@ -264,23 +302,80 @@ def list_exercises(notebook: str | Path) -> dict[str, str]:
 # ------------------------------------------------------------------ loading
 
 
-def _strip_magics(source: str) -> str:
-    # Line magics and shell escapes are IPython, not Python: comment them out, keeping line numbers.
-    return "\n".join(_MAGIC_RE.sub(r"\1pass  # \2", line) for line in source.split("\n"))
+class _NoShell:
+    """What ``get_ipython()`` returns to loaded cells: magics and shell escapes do nothing.
+
+    ``x = !ls`` gets an empty list, every other call ``None``.
+    """
+
+    def getoutput(self, *args: Any, **kwargs: Any) -> list[str]:
+        return []
+
+    def __getattr__(self, name: str) -> Callable[..., None]:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return lambda *args, **kwargs: None
+
+
+_NO_SHELL = _NoShell()
+_transformer: Any = None
+
+
+def to_python(source: str) -> str:
+    """A cell's source as plain Python, with its line numbers kept.
+
+    IPython syntax becomes ``get_ipython()`` calls, by IPython's own
+    ``TransformerManager`` (which finds magics only at the start of a statement,
+    so a continuation line beginning with ``!=`` or ``%`` and a docstring line
+    beginning with ``%`` stay as they are). A leading ``%%time`` / ``%%capture`` /
+    ``%%prun`` line is blanked and its Python body kept; a cell under any other
+    cell magic becomes empty lines.
+    """
+    global _transformer
+    lines = source.split("\n")
+    # IPython drops leading empty lines; keep them so that line numbers match the cell
+    lead = next((i for i, line in enumerate(lines) if line.strip()), len(lines))
+    body = lines[lead:]
+    if body and body[0].startswith("%%"):
+        magic = body[0][2:].split(maxsplit=1)[0] if body[0][2:].strip() else ""
+        if magic not in _PYTHON_BODY_CELL_MAGICS:
+            return "\n" * (len(lines) - 1)
+        body = ["", *body[1:]]
+    rest = "\n".join(body)
+    if not any(line.lstrip()[:1] in ("%", "!") or line.rstrip().endswith("?") for line in body) and not (
+        body and body[0][:1].isspace()
+    ):
+        converted = rest  # nothing IPython would change: skip importing it
+    else:
+        if _transformer is None:
+            from IPython.core.inputtransformer2 import TransformerManager
+
+            _transformer = TransformerManager()
+        converted = _transformer.transform_cell(rest)
+        if not rest.endswith("\n") and converted.endswith("\n"):
+            converted = converted[:-1]
+    return "\n" * lead + converted
+
+
+def cell_name(index: int, grade_id: str | None, position: bool = True) -> str:
+    """How messages name a cell: ``cell 'fit' (cell 9 of the notebook)`` for the 0-based ``index`` 8.
+
+    Without a grade_id it is ``cell 9 of the notebook``; ``position=False`` drops
+    the position when there is a grade_id (``cell 'fit'``).
+    """
+    if not grade_id:
+        return f"cell {index + 1} of the notebook"
+    return f"cell '{grade_id}' (cell {index + 1} of the notebook)" if position else f"cell '{grade_id}'"
 
 
 def _cell_filename(index: int, grade_id: str | None, notebook: Path) -> str:
-    return _CELL_FILENAME.format(index=index, grade_id=grade_id or f"cell{index}", name=notebook.name)
+    return _CELL_FILENAME.format(number=index + 1, grade_id=grade_id or "", name=notebook.name)
 
 
 def _register_source(filename: str, source: str) -> None:
     lines = [line + "\n" for line in source.split("\n")]
     # mtime None: linecache.checkcache keeps the entry although no such file exists.
     linecache.cache[filename] = (len(source), None, lines, filename)
-
-
-def _where(index: int, grade_id: str | None) -> str:
-    return f"cell #{index} (grade_id '{grade_id}')" if grade_id else f"cell #{index}"
 
 
 def student_line(exc: BaseException, notebook: str | Path | None = None) -> StudentLine | None:
@@ -295,11 +390,11 @@ def student_line(exc: BaseException, notebook: str | Path | None = None) -> Stud
         m = _CELL_FILENAME_RE.match(frame.f_code.co_filename)
         if m and (want is None or m["name"] == want):
             text = linecache.getline(frame.f_code.co_filename, lineno)
-            found = StudentLine(int(m["index"]), m["grade_id"], lineno, text.rstrip("\n"), m["name"])
+            found = StudentLine(int(m["number"]) - 1, m["grade_id"], lineno, text.rstrip("\n"), m["name"])
     if found is None and isinstance(exc, SyntaxError) and exc.filename:
         m = _CELL_FILENAME_RE.match(exc.filename)
         if m and exc.lineno:
-            found = StudentLine(int(m["index"]), m["grade_id"], exc.lineno, (exc.text or "").rstrip("\n"), m["name"])
+            found = StudentLine(int(m["number"]) - 1, m["grade_id"], exc.lineno, (exc.text or "").rstrip("\n"), m["name"])
     return found
 
 
@@ -326,8 +421,8 @@ def load(notebook: str | Path, names: Iterable[str] | None = None) -> Exercises:
     Raises:
         ExerciseLoadError: the file is missing or not a notebook; a cell has a
             syntax error or raises while it runs (the message names the cell by
-            grade_id and index and shows the line); a required function is not
-            defined. A stub that raises ``NotImplementedError`` *when called*
+            grade_id and 1-based position and shows the line); a required
+            function is not defined. A stub that raises ``NotImplementedError`` *when called*
             loads fine.
     """
     path = Path(notebook)
@@ -339,17 +434,40 @@ def load(notebook: str | Path, names: Iterable[str] | None = None) -> Exercises:
             raise ValueError(f"names must be Python identifiers (function names), got {bad!r}")
 
     module_name = "exercises_" + re.sub(r"\W", "_", path.stem)
-    namespace: dict[str, Any] = {"__name__": module_name}
+    namespace: dict[str, Any] = {"__name__": module_name, "get_ipython": lambda: _NO_SHELL}
+    # The cells run as in a fresh kernel, but this is the caller's process: what a setup cell
+    # sets globally (warning filters, torch's thread count) is put back afterwards.
+    torch = sys.modules.get("torch")
+    threads = torch.get_num_threads() if torch is not None else None
+    try:
+        with warnings.catch_warnings():
+            defined = _run_cells(path, nb, namespace)
+    finally:
+        if torch is not None and torch.get_num_threads() != threads:
+            torch.set_num_threads(threads)
+
+    if wanted is None:
+        return Exercises(path, defined, namespace)
+    functions: dict[str, Callable[..., Any]] = {}
+    for name in wanted:
+        obj = defined.get(name, namespace.get(name))
+        if not callable(obj):
+            raise ExerciseLoadError(_missing_message(path, name, defined), path)
+        functions[name] = obj
+    return Exercises(path, functions, namespace)
+
+
+def _run_cells(path: Path, nb: dict[str, Any], namespace: dict[str, Any]) -> dict[str, Callable[..., Any]]:
+    """Execute the setup and solution code cells of ``nb`` in ``namespace``; the solution cells' functions."""
     defined: dict[str, Callable[..., Any]] = {}
     for cell in exercise_cells(nb):
         if cell.kind not in ("setup", "solution") or cell.cell_type != "code":
             continue
         filename = _cell_filename(cell.index, cell.grade_id, path)
-        source = _strip_magics(cell.source)
         _register_source(filename, cell.source)
-        where = _where(cell.index, cell.grade_id)
+        where = cell_name(cell.index, cell.grade_id)
         try:
-            code = compile(source, filename, "exec", dont_inherit=True)
+            code = compile(to_python(cell.source), filename, "exec", dont_inherit=True)
         except SyntaxError as exc:
             line = (exc.text or "").rstrip("\n")
             col = f", column {exc.offset}" if exc.offset else ""
@@ -371,11 +489,12 @@ def load(notebook: str | Path, names: Iterable[str] | None = None) -> Exercises:
             where_line = student_line(exc, path)
             at = f", line {where_line.lineno}:\n    {where_line.line.strip()}" if where_line else ""
             kind = "called sys.exit()" if isinstance(exc, SystemExit) else f"raised {type(exc).__name__}: {exc}"
-            hint = (
-                "a cell that runs at import time must not exit"
-                if isinstance(exc, SystemExit)
-                else "run the setup cell and this cell in Jupyter to see the full error; a cell should only define functions"
-            )
+            if isinstance(exc, SystemExit):
+                hint = "a cell that runs at import time must not exit"
+            elif isinstance(exc, NameError):
+                hint = NAME_ERROR_HINT
+            else:
+                hint = "run the setup cell and this cell in Jupyter to see the full error; a cell should only define functions"
             raise ExerciseLoadError(
                 f"{path.name}: {where} {kind}{at}\n({hint})",
                 path,
@@ -389,13 +508,4 @@ def load(notebook: str | Path, names: Iterable[str] | None = None) -> Exercises:
                 obj = namespace.get(fn)
                 if callable(obj):
                     defined[fn] = obj
-
-    if wanted is None:
-        return Exercises(path, defined, namespace)
-    functions: dict[str, Callable[..., Any]] = {}
-    for name in wanted:
-        obj = defined.get(name, namespace.get(name))
-        if not callable(obj):
-            raise ExerciseLoadError(_missing_message(path, name, defined), path)
-        functions[name] = obj
-    return Exercises(path, functions, namespace)
+    return defined

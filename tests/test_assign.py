@@ -22,8 +22,14 @@ def run_assign(argv: list[str]) -> int:
 
 
 def _solution_lines(path: Path) -> list[str]:
+    """Every answer line of a solutions notebook, stripped: inside the BEGIN/END SOLUTION and HIDDEN
+    TESTS markers, and every line of a manually graded answer cell (nbgrader replaces it whole)."""
     lines, inside = [], False
     for cell in json.loads(path.read_text())["cells"]:
+        nbg = cell.get("metadata", {}).get("nbgrader", {})
+        if cell["cell_type"] == "markdown" and nbg.get("solution"):
+            lines += [line.strip() for line in "".join(cell["source"]).split("\n") if line.strip()]
+            continue
         for line in "".join(cell["source"]).split("\n"):
             if "### BEGIN SOLUTION" in line or "### BEGIN HIDDEN TESTS" in line:
                 inside = True
@@ -34,16 +40,32 @@ def _solution_lines(path: Path) -> list[str]:
     return lines
 
 
+def _leaks(answers: list[str], release_text: str) -> list[str]:
+    # stripped on both sides: an answer line leaked at any indentation is still a leak
+    released = {line.strip() for c in json.loads(release_text)["cells"] for line in "".join(c["source"]).split("\n")}
+    return [line for line in answers if line in released]
+
+
 def test_committed_release_holds_no_answer_and_no_marker() -> None:
     text = RELEASE_01.read_text()
     for marker in release.FORBIDDEN_MARKERS:
         assert marker not in text
-    released_code = "\n".join("".join(c["source"]) for c in json.loads(text)["cells"])
     answers = _solution_lines(SOLUTION_01)
-    assert answers, "the solutions notebook has solution lines"
-    leaked = [line for line in answers if line in released_code.split("\n") or f"    {line}" in released_code.split("\n")]
-    assert not leaked, leaked
+    assert len(answers) > 20, "the solutions notebook has solution lines and written answers"
+    assert _leaks(answers, text) == []
     assert release.marker_problems(ROOT / "notebooks") == []
+    manual = [c for c in json.loads(text)["cells"]
+              if c["cell_type"] == "markdown" and c.get("metadata", {}).get("nbgrader", {}).get("solution")]
+    assert len(manual) == 2
+    assert ["".join(c["source"]) for c in manual] == ["YOUR ANSWER HERE"] * 2  # nbgrader's own placeholder, nothing else
+
+
+def test_leak_check_catches_an_indented_answer_line() -> None:
+    nb = json.loads(RELEASE_01.read_text())
+    code = next(c for c in nb["cells"] if c["cell_type"] == "code" and c["metadata"].get("nbgrader", {}).get("solution"))
+    answer = next(line for line in _solution_lines(SOLUTION_01) if line.startswith("loss = "))
+    code["source"] = "".join(code["source"]) + "\n        " + answer  # 8 spaces deep, inside a loop
+    assert _leaks(_solution_lines(SOLUTION_01), json.dumps(nb)) == [answer]
 
 
 def test_committed_release_keeps_nbgrader_metadata_and_named_stubs() -> None:
@@ -91,10 +113,20 @@ def test_missing_solutions_folder_is_a_clear_error(tmp_path: Path, capsys) -> No
     assert "does not exist" in capsys.readouterr().err
 
 
+def test_expected_defaults_to_the_repository_folder_when_there_is_one(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert assign_cmd.default_expected_dir() == EXPECTED_DIR  # not a checkout: the installed package's
+    (tmp_path / "autograder" / "expected").mkdir(parents=True)
+    assert assign_cmd.default_expected_dir() == tmp_path / "autograder" / "expected"
+
+
 @pytest.mark.slow
-def test_assign_check_passes_on_the_committed_tree(capsys) -> None:
-    assert run_assign(["--check", "--solutions", str(ROOT / "solutions"), "--out", str(ROOT / "notebooks")]) == 0
-    assert "up to date" in capsys.readouterr().out
+def test_assign_check_passes_on_the_committed_tree(capsys, monkeypatch) -> None:
+    monkeypatch.chdir(ROOT)
+    assert run_assign(["--check"]) == 0
+    out = capsys.readouterr().out
+    assert "up to date" in out
+    assert f"compared {ROOT / 'notebooks'}/ and {ROOT / 'autograder' / 'expected'}/" in out  # says which folders
 
 
 @pytest.mark.slow
@@ -105,7 +137,10 @@ def test_assign_is_deterministic_and_check_catches_drift(tmp_path: Path, capsys)
     out, exp = tmp_path / "notebooks", tmp_path / "expected"
     assert run_assign(["--solutions", str(sols), "--out", str(out), "--expected", str(exp)]) == 0
     first = {p.name: p.read_bytes() for p in [*out.iterdir(), *exp.iterdir()]}
-    assert (exp / "01_behavior_cloning.json").read_bytes() == (EXPECTED_DIR / "01_behavior_cloning.json").read_bytes()
+    # the same numbers as the committed data, to the tolerance --check uses (another CPU or torch
+    # version may differ in the last bits)
+    assert release.compare_trees({"e.json": exp / "01_behavior_cloning.json"},
+                                 {"e.json": EXPECTED_DIR / "01_behavior_cloning.json"}) == []
     assert (out / SOLUTION_01.name).read_bytes() == RELEASE_01.read_bytes()
     assert run_assign(["--solutions", str(sols), "--out", str(out), "--expected", str(exp)]) == 0
     assert first == {p.name: p.read_bytes() for p in [*out.iterdir(), *exp.iterdir()]}, "same bytes every time"

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import importlib.util
-
 import numpy as np
 import pytest
 from PIL import Image
@@ -13,24 +9,9 @@ from PIL import Image
 from course_il import cli
 from course_il.data import Dataset
 
-ALL_COMMANDS = all(importlib.util.find_spec(f"course_il.commands.{c}") is not None for c in cli.COMMANDS)
-
 
 def run_cli(argv: list[str]) -> int:
-    """``course_il.cli.main``; until every command module exists, a parser with
-    only collect and show, built the way cli.build_parser builds it."""
-    if ALL_COMMANDS:
-        return cli.main(argv)
-    parser = argparse.ArgumentParser(prog="course-il")
-    sub = parser.add_subparsers(dest="command")
-    for name in ("collect", "show"):
-        module = importlib.import_module(f"course_il.commands.{name}")
-        p = sub.add_parser(name, help=module.HELP, description=module.DESCRIPTION,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
-        module.add_arguments(p)
-        p.set_defaults(_run=module.run)
-    args = parser.parse_args(argv)
-    return int(args._run(args) or 0)
+    return cli.main(argv)
 
 
 def test_collect_writes_a_dataset_and_prints_a_summary(tmp_path, capsys) -> None:

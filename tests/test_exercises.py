@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import traceback
+import warnings
 from pathlib import Path
 
 import nbformat
 import pytest
 import torch
 
-from course_il.exercises import ExerciseLoadError, exercise_cells, list_exercises, load, student_line
+from course_il.exercises import (NAME_ERROR_HINT, ExerciseLoadError, exercise_cells, list_exercises, load,
+                                  student_line, to_python)
 from wrong.build import RELEASE_01, SOLUTION_01
 
 
@@ -126,14 +128,15 @@ def test_syntax_error_names_cell_and_line(tmp_path: Path) -> None:
         load(nb)
     err = exc.value
     text = str(err)
-    assert "SyntaxError" in text and "cell #1 (grade_id 'fit'), line 2" in text
+    # named by grade_id and by the 1-based position a student counts in Jupyter
+    assert "SyntaxError" in text and "cell 'fit' (cell 2 of the notebook), line 2" in text
     assert "y = x +" in text  # shows the offending line
     assert (err.cell_index, err.grade_id, err.lineno) == (1, "fit", 2)
 
 
 def test_indentation_error_is_a_syntax_error_too(tmp_path: Path) -> None:
     nb = make_notebook(tmp_path / "ind.ipynb", [solution("f", "def f():\nreturn 1")])
-    with pytest.raises(ExerciseLoadError, match=r"IndentationError in cell #0 \(grade_id 'f'\), line 2"):
+    with pytest.raises(ExerciseLoadError, match=r"IndentationError in cell 'f' \(cell 1 of the notebook\), line 2"):
         load(nb)
 
 
@@ -145,7 +148,7 @@ def test_cell_that_raises_names_cell_exception_and_line(tmp_path: Path) -> None:
     with pytest.raises(ExerciseLoadError) as exc:
         load(nb)
     text = str(exc.value)
-    assert "cell #1 (grade_id 'loss') raised ZeroDivisionError: division by zero, line 4" in text
+    assert "cell 'loss' (cell 2 of the notebook) raised ZeroDivisionError: division by zero, line 4" in text
     assert "value = 1 / 0" in text
     assert exc.value.lineno == 4
     assert isinstance(exc.value.__cause__, ZeroDivisionError)
@@ -179,6 +182,82 @@ def test_ipython_magics_are_skipped_with_line_numbers_kept(tmp_path: Path) -> No
     assert "K * undefined_name" in where.line
 
 
+def test_a_cell_without_grade_id_is_named_by_its_position(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "nogid.ipynb", [
+        ("markdown", "# title", {}),
+        ("code", "x = 1 / 0", {"tags": ["setup"]}),
+    ])
+    with pytest.raises(ExerciseLoadError, match=r"cell 2 of the notebook raised ZeroDivisionError"):
+        load(nb)
+
+
+def test_magics_only_at_statement_starts(tmp_path: Path) -> None:
+    # valid Python whose lines begin with % or ! must survive: continuation lines and a docstring
+    source = (
+        "def differ(a, b):\n"
+        '    """True when a and b differ.\n'
+        "% a docstring line that starts with a percent sign\n"
+        '    """\n'
+        "    return (a\n"
+        "!= b)\n"
+        "\n"
+        "def remainder(a, b):\n"
+        "    return (a\n"
+        "% b)\n"
+    )
+    assert to_python(source) == source
+    ex = load(make_notebook(tmp_path / "cont.ipynb", [solution("f", source)]))
+    assert ex.differ(1, 2) is True and ex.differ(3, 3) is False
+    assert ex.remainder(7, 3) == 1
+    assert "% a docstring line" in ex.differ.__doc__
+
+
+def test_line_magics_and_shell_escapes_in_a_solution_cell_do_nothing(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "magic2.ipynb", [
+        SETUP,
+        solution("f", "%matplotlib inline\n!pip list\nfiles = !ls\ndef f():\n    %time 1 + 1\n    return SCALE"),
+    ])
+    ex = load(nb)
+    assert ex.f() == pytest.approx(2.0)  # the magic inside the function is a no-op call
+    assert ex.namespace["files"] == []
+    assert to_python("%matplotlib inline\nx = 1").count("\n") == 1  # one line per line
+
+
+def test_cell_magics_keep_a_python_body_and_skip_the_others(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "cellmagic.ipynb", [
+        solution("timed", "\n%%time\ndef timed():\n    return 4"),
+        solution("shell", "%%bash\necho this is not python\nls -l"),
+    ])
+    ex = load(nb)
+    assert sorted(ex) == ["timed"] and ex.timed() == 4
+    assert to_python("\n%%time\ndef g():\n    pass") == "\n\ndef g():\n    pass"  # line numbers kept
+
+
+def test_load_does_not_leak_warning_filters_or_torch_threads(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "leaky.ipynb", [
+        ("code", "import warnings\nwarnings.filterwarnings('ignore')\nimport torch\ntorch.set_num_threads(3)",
+         {"tags": ["setup"]}),
+        solution("f", "def f():\n    return 1"),
+    ])
+    filters, threads = list(warnings.filters), torch.get_num_threads()
+    assert load(nb).f() == 1
+    assert warnings.filters == filters
+    assert torch.get_num_threads() == threads
+    with pytest.warns(UserWarning, match="still shown"):  # the caller's warnings still work
+        warnings.warn("still shown", UserWarning)
+
+
+def test_name_error_at_load_says_the_other_cells_do_not_run(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "helper.ipynb", [
+        ("code", "def helper():\n    return 2", {}),  # an ordinary cell: Jupyter runs it, the grader does not
+        solution("f", "FACTOR = helper()\ndef f():\n    return FACTOR"),
+    ])
+    with pytest.raises(ExerciseLoadError) as exc:
+        load(nb)
+    assert "raised NameError: name 'helper' is not defined" in str(exc.value)
+    assert NAME_ERROR_HINT in str(exc.value)
+
+
 def test_traceback_shows_the_students_source(simple: Path) -> None:
     ex = load(simple)
     with pytest.raises(NotImplementedError) as exc:
@@ -186,7 +265,10 @@ def test_traceback_shows_the_students_source(simple: Path) -> None:
     text = "".join(traceback.format_exception(exc.value))
     assert "raise NotImplementedError()" in text  # linecache knows the cell's lines
     where = student_line(exc.value, simple)
-    assert where.location == "cell 'stub' (#5) line 3"
+    assert where.location == "cell 'stub', line 3"
+    assert (where.cell_index, where.number) == (5, 6)
+    assert where.describe() == "cell 'stub' (cell 6 of the notebook), line 3: `raise NotImplementedError()`"
+    assert "<cell 6 'stub' of simple.ipynb>" in text  # the traceback counts cells from 1 too
 
 
 def test_student_line_is_none_outside_notebook_code() -> None:
@@ -215,7 +297,7 @@ def test_loads_the_course_solutions_and_the_release() -> None:
     obs, act = torch.ones(3, 2), torch.zeros(3, 2)
     with torch.no_grad():
         net.weight.zero_(); net.bias.fill_(1.0)
-    assert float(ref.mse_bc_loss(net, obs, act)) == pytest.approx(2.0)  # each sample: 1^2 + 1^2
+    assert float(ref.mse_bc_loss(net, obs, act).detach()) == pytest.approx(2.0)  # each sample: 1^2 + 1^2
     stubs = load(RELEASE_01, ["mse_bc_loss", "fit"])
     with pytest.raises(NotImplementedError, match="mse_bc_loss"):
         stubs.mse_bc_loss(net, obs, act)

@@ -13,8 +13,9 @@ import pytest
 from autograder import contract
 from course_il.commands import grade as grade_cmd
 from course_il.exercises import exercise_cells
-from course_il.grading import (ExerciseResult, GradingError, NotebookResult, format_result, grade_notebook,
-                               gradescope_results, identify)
+from course_il.grading import (GRADER_ERROR, ExerciseResult, GradingError, NotebookResult, StaleExpectedError,
+                               format_result, grade_notebook, gradescope_results, identify, results_file_names,
+                               ungradable)
 from wrong.build import RELEASE_01, ROOT, SOLUTION_01, replace_cells, solved_release
 
 UNIT = ["01.mse_bc_loss", "01.fit"]  # the fast exercises (the integration check trains a policy)
@@ -138,7 +139,7 @@ def test_syntax_error_scores_0_everywhere_with_the_load_error(tmp_path: Path) ->
     result = grade_notebook(nb, exercise_ids=UNIT)
     for r in result.results:
         assert r.score == 0 and r.status == "error"
-        assert "SyntaxError" in r.summary and "grade_id 'fit'" in r.summary and "line 2" in r.summary
+        assert "SyntaxError in cell 'fit' (cell 9 of the notebook), line 2" in r.summary
         assert "for step in range(n_steps)" in r.message
     assert "SyntaxError" in format_result(result)
 
@@ -177,7 +178,7 @@ def test_segfault_is_a_crash_of_that_exercise(tmp_path: Path) -> None:
 def test_sys_exit_is_an_error_of_that_exercise(tmp_path: Path) -> None:
     r = _graded(tmp_path, "import sys\n" + SIG + "    sys.exit(0)\n")
     assert r.status == "error" and "SystemExit" in r.summary and "sys.exit(0)" in r.message
-    assert "cell 'mse_bc_loss' (#" in r.summary and "line 3" in r.summary
+    assert "at cell 'mse_bc_loss', line 3" in r.summary
 
 
 @pytest.mark.slow
@@ -203,8 +204,8 @@ def test_exception_reports_the_students_line(tmp_path: Path) -> None:
     result = grade_notebook(nb, exercise_ids=["01.mse_bc_loss"])
     r = result.results[0]
     assert r.status == "error" and r.summary.startswith("error: AttributeError")
-    assert "at cell 'mse_bc_loss' (#" in r.summary and "line 3" in r.summary
-    assert "return pred.nonexistent()" in r.message
+    assert "at cell 'mse_bc_loss', line 3" in r.summary
+    assert "in cell 'mse_bc_loss' (cell 6 of the notebook), line 3: `return pred.nonexistent()`" in r.message
 
 
 # ------------------------------------------------------------------ Gradescope
@@ -216,7 +217,7 @@ def test_gradescope_results_schema() -> None:
                ExerciseResult(group[1], 0.0, "failed", "failed: fit must return one loss per gradient step",
                               "visible checks: fit must return one loss per gradient step (n_steps=60)"),
                ExerciseResult(group[2], 0.0, "timeout", "timeout after 60s")]
-    doc = gradescope_results([NotebookResult(Path("01_behavior_cloning.ipynb"), "01_behavior_cloning", results)])
+    doc = gradescope_results(NotebookResult(Path("01_behavior_cloning.ipynb"), "01_behavior_cloning", results))
     json.dumps(doc)  # serialisable
     assert doc["score"] == pytest.approx(3.0)
     assert [t["name"] for t in doc["tests"]] == ["01.mse_bc_loss (mse_bc_loss)", "01.fit (fit)",
@@ -228,9 +229,212 @@ def test_gradescope_results_schema() -> None:
     assert [t["score"] for t in doc["tests"]] == [3.0, 0.0, 0.0]
     assert "one loss per gradient step (n_steps=60)" in doc["tests"][1]["output"]
     assert doc["tests"][2]["output"] == "timeout after 60s"
-    two = gradescope_results([NotebookResult(Path("a/01_behavior_cloning.ipynb"), "01_behavior_cloning", results[:1]),
-                              NotebookResult(Path("b/x.ipynb"), "01_behavior_cloning", results[:1])])
-    assert two["score"] == 6.0 and two["tests"][1]["name"].startswith("x.ipynb: ")
+    assert doc["output"] == "01_behavior_cloning.ipynb: 3 / 10 points"
+
+
+def test_gradescope_results_of_a_file_that_could_not_be_graded() -> None:
+    doc = gradescope_results(ungradable(Path("up/01_behavior_cloning.ipynb"), "up/01_behavior_cloning.ipynb is not a notebook"))
+    assert doc["score"] == 0 and "could not be graded: up/01_behavior_cloning.ipynb is not a notebook" in doc["output"]
+    assert [(t["score"], t["max_score"]) for t in doc["tests"]] == [(0.0, 3.0), (0.0, 4.0), (0.0, 3.0)]
+    unknown = gradescope_results(ungradable(Path("notes.txt"), "cannot tell which assignment notes.txt is"))
+    assert unknown["score"] == 0 and unknown["tests"] == [] and "cannot tell" in unknown["output"]
+
+
+def test_results_file_names_follow_the_submission_paths(tmp_path: Path) -> None:
+    paths = [tmp_path / "submissions" / name / "01_behavior_cloning.ipynb" for name in ("alice", "bob")]
+    names = results_file_names(paths)
+    assert list(names.values()) == ["alice__01_behavior_cloning.json", "bob__01_behavior_cloning.json"]
+    deeper = results_file_names([tmp_path / "s" / "a" / "x" / "01.ipynb", tmp_path / "s" / "b" / "01.ipynb"])
+    assert list(deeper.values()) == ["a__x__01.json", "b__01.json"]
+    assert list(results_file_names([tmp_path / "one" / "01_behavior_cloning.ipynb"]).values()) == ["01_behavior_cloning.json"]
+    with pytest.raises(ValueError, match="would both be written to a__b.json"):
+        results_file_names([tmp_path / "a__b.ipynb", tmp_path / "a" / "b.ipynb"])
+
+
+# ------------------------------------------------------------------ several files, and who is at fault (no child process)
+
+
+def _not_implemented(exercise_id: str, case: str) -> dict:
+    return {"status": "error", "exception": "NotImplementedError", "message": "exercise: not done yet", "memory": False,
+            "hint": None, "student_line": "cell 'fit', line 30", "student_cell": None, "traceback": ""}
+
+
+@pytest.fixture
+def fake_probes(monkeypatch):
+    """Replace the child process by canned probe data: ``fake_probes(fn)`` with ``fn(exercise_id, case) -> record``."""
+    from course_il.grading import runner
+    from course_il.grading.sandbox import ProbeRun
+
+    calls: list[str] = []
+
+    def install(record=_not_implemented):
+        def run_probes(path, exercise_id, cases, timeout=60.0, memory_mb=None):
+            calls.append(exercise_id)
+            return ProbeRun(status="ok", cases={case: record(exercise_id, case) for case in cases})
+        monkeypatch.setattr(runner, "run_probes", run_probes)
+        return calls
+
+    return install
+
+
+def test_a_file_that_cannot_be_graded_does_not_stop_the_others(tmp_path: Path, fake_probes, capsys) -> None:
+    fake_probes()
+    subs = tmp_path / "submissions"
+    alice = subs / "alice" / "01_behavior_cloning.ipynb"
+    alice.parent.mkdir(parents=True)
+    alice.write_bytes(RELEASE_01.read_bytes())
+    bob = subs / "bob" / "01_behavior_cloning.ipynb"  # never uploaded
+    carol = subs / "carol" / "01_behavior_cloning.ipynb"
+    carol.parent.mkdir()
+    carol.write_text("print('not a notebook')")
+    out_dir = tmp_path / "results"
+    assert run_grade([str(bob), str(alice), str(carol), "--json-dir", str(out_dir)]) == 0  # alice was graded
+    out, err = capsys.readouterr()
+    assert "bob/01_behavior_cloning.ipynb: notebook" in err and "does not exist" in err
+    assert "could not be graded" in out and "3 notebooks: 0 / 30 points; 2 could not be graded (0 points)" in out
+    files = sorted(p.name for p in out_dir.iterdir())
+    assert files == ["alice__01_behavior_cloning.json", "bob__01_behavior_cloning.json", "carol__01_behavior_cloning.json"]
+    bob_doc = json.loads((out_dir / "bob__01_behavior_cloning.json").read_text())
+    assert bob_doc["score"] == 0 and "does not exist" in bob_doc["output"]
+    assert sum(t["max_score"] for t in bob_doc["tests"]) == 10.0
+    alice_doc = json.loads((out_dir / "alice__01_behavior_cloning.json").read_text())
+    assert [t["name"] for t in alice_doc["tests"]][0] == "01.mse_bc_loss (mse_bc_loss)"  # no file name prefix
+    assert "NotImplementedError" in alice_doc["tests"][0]["output"]
+
+
+def test_exit_2_when_no_file_could_be_graded(tmp_path: Path, fake_probes, capsys) -> None:
+    calls = fake_probes()
+    bad = tmp_path / "b" / "01_behavior_cloning.ipynb"
+    bad.parent.mkdir()
+    bad.write_text("{}")
+    out_dir = tmp_path / "results"
+    assert run_grade([str(tmp_path / "a" / "01_behavior_cloning.ipynb"), str(bad), "--json-dir", str(out_dir)]) == 2
+    assert "no file could be graded" in capsys.readouterr().err and calls == []
+    assert [json.loads(p.read_text())["score"] for p in sorted(out_dir.iterdir())] == [0, 0]  # still written
+
+
+def test_json_is_for_one_submission(tmp_path: Path, capsys) -> None:
+    assert run_grade([str(RELEASE_01), str(SOLUTION_01), "--json", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err
+    assert "--json writes the results.json of one submission" in err and "use --json-dir DIR" in err
+    assert run_grade([str(RELEASE_01), "--json", "r.json", "--json-dir", str(tmp_path)]) == 2
+    assert "not both" in capsys.readouterr().err
+    assert not (tmp_path / "r.json").exists()
+
+
+def _stale_expected(tmp_path: Path, monkeypatch, edit) -> Path:
+    import autograder.core
+
+    data = json.loads((autograder.core.EXPECTED_DIR / "01_behavior_cloning.json").read_text())
+    edit(data["checks"])
+    stale = tmp_path / "expected"
+    stale.mkdir()
+    (stale / "01_behavior_cloning.json").write_text(json.dumps(data))
+    monkeypatch.setattr(autograder.core, "EXPECTED_DIR", stale)
+    return stale / "01_behavior_cloning.json"
+
+
+def test_stale_expected_data_stop_the_grader_before_any_student_code(tmp_path: Path, monkeypatch, fake_probes,
+                                                                    capsys) -> None:
+    calls = fake_probes()
+    path = _stale_expected(tmp_path, monkeypatch, lambda checks: checks["fit"].pop("hidden"))
+    with pytest.raises(StaleExpectedError, match=r"no expected data for check 'fit', case 'hidden'.*course-il assign"):
+        grade_notebook(RELEASE_01)
+    assert run_grade([str(RELEASE_01), "--json", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "run `course-il assign`" in err
+    assert calls == [] and not (tmp_path / "r.json").exists()  # no verdict is better than a wrong one
+
+
+def _probe_data(source: str | None = None) -> dict:
+    """Probe data of ``mse_bc_loss`` (the solution's, or ``source`` pasted into the solutions notebook), in-process."""
+    import torch
+
+    from autograder import checks_01
+    from course_il.exercises import load
+
+    nb = SOLUTION_01 if source is None else replace_cells(SOLUTION_01, Path(source[1]), {"mse_bc_loss": source[0]})
+    fn = load(nb, ["mse_bc_loss"]).mse_bc_loss
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return {case: checks_01.probe_mse_bc_loss(fn, hidden=case == "hidden") for case in ("visible", "hidden")}
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_expected_data_without_a_part_the_judge_needs_are_stale(tmp_path: Path, monkeypatch, fake_probes) -> None:
+    data = _probe_data()
+    fake_probes(lambda ex, case: {"status": "ok", "data": data[case]})
+    _stale_expected(tmp_path, monkeypatch, lambda checks: checks["mse_bc_loss"]["visible"].pop("one_action_dim"))
+    with pytest.raises(StaleExpectedError, match=r"is stale: check 'mse_bc_loss', case 'visible' has no expected data "
+                                                  r"for one_action_dim.*run `course-il assign`"):
+        grade_notebook(RELEASE_01, exercise_ids=["01.mse_bc_loss"])
+
+
+def test_judge_crash_is_a_grader_error_and_an_assertion_a_failure(tmp_path: Path, fake_probes, capsys) -> None:
+    good = _probe_data()
+    wrong = _probe_data(("import torch\n" + SIG + "    return ((policy(obs) - act) ** 2).sum()\n",
+                         str(tmp_path / "w.ipynb")))
+    broken = {case: {**d, "main": {}} for case, d in good.items()}  # the probe's keys, but not its data
+    for data, status in ((good, "passed"), (wrong, "failed"), (broken, GRADER_ERROR)):
+        fake_probes(lambda ex, case, data=data: {"status": "ok", "data": data[case]})
+        r = grade_notebook(RELEASE_01, exercise_ids=["01.mse_bc_loss"]).results[0]
+        assert (r.status, r.score) == (status, 3.0 if status == "passed" else 0.0), r.message
+    assert r.summary == "grader error: KeyError in the judge of mse_bc_loss"
+    assert "a bug in the grader, not a verdict on your code" in r.message and "Traceback" in r.message
+    out_json = tmp_path / "r.json"
+    assert run_grade([str(RELEASE_01), "--exercise", "01.mse_bc_loss", "--json", str(out_json)]) == 3
+    out, err = capsys.readouterr()
+    assert "grader error" in out and "the grader failed while judging 1 exercise(s)" in err
+    assert json.loads(out_json.read_text())["score"] == 0  # the results are still written
+
+
+def test_name_error_record_says_the_other_cells_do_not_run(tmp_path: Path) -> None:
+    from course_il.exercises import NAME_ERROR_HINT, load
+    from course_il.grading.child import _error_record
+    from course_il.grading.runner import _verdict
+    from course_il.grading.sandbox import ProbeRun
+
+    nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb",
+                       {"mse_bc_loss": SIG + "    return squared_error(policy(obs), act)\n"})
+    fn = load(nb, ["mse_bc_loss"]).mse_bc_loss
+    with pytest.raises(NameError) as exc:
+        fn(None, None, None)
+    rec = _error_record(exc.value, nb)
+    assert rec["hint"] == NAME_ERROR_HINT and "student_source" not in rec
+    assert rec["student_line"] == "cell 'mse_bc_loss', line 2"
+    r = _verdict(contract.get("01.mse_bc_loss"), ProbeRun(status="ok", cases={"visible": rec}), 60.0, None)
+    assert r.status == "error" and r.summary == ("error: NameError: name 'squared_error' is not defined "
+                                                 "at cell 'mse_bc_loss', line 2")
+    assert f"hint: {NAME_ERROR_HINT}" in r.message
+
+
+def test_pytest_front_end_limits_match_the_cli() -> None:
+    from autograder.conftest import grading_limits
+    from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+
+    assert grading_limits(None, None) == (DEFAULT_TIMEOUT, DEFAULT_MEMORY_MB)
+    assert grading_limits(None, 0) == (DEFAULT_TIMEOUT, None)  # 0: no limit, as --memory-mb 0
+    assert grading_limits(5.0, 512) == (5.0, 512)
+    with pytest.raises(pytest.UsageError, match="--grade-timeout must be > 0"):
+        grading_limits(0.0, None)
+    with pytest.raises(pytest.UsageError, match="--grade-memory-mb must be >= 0"):
+        grading_limits(None, -1)
+
+
+@pytest.mark.slow
+def test_json_dir_writes_one_results_file_per_submission(tmp_path: Path, capsys) -> None:
+    alice = solved_release(tmp_path / "submissions" / "alice" / "01_behavior_cloning.ipynb")
+    bob = tmp_path / "submissions" / "bob" / "01_behavior_cloning.ipynb"
+    bob.parent.mkdir()
+    bob.write_bytes(RELEASE_01.read_bytes())
+    out_dir = tmp_path / "results"
+    assert run_grade([str(alice), str(bob), "--exercise", "01.mse_bc_loss", "--json-dir", str(out_dir)]) == 0
+    docs = {p.name: json.loads(p.read_text()) for p in out_dir.iterdir()}
+    assert {name: doc["score"] for name, doc in docs.items()} == {"alice__01_behavior_cloning.json": 3.0,
+                                                                  "bob__01_behavior_cloning.json": 0.0}
+    assert "wrote 2 results files" in capsys.readouterr().out
 
 
 @pytest.mark.slow

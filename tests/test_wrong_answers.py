@@ -8,10 +8,14 @@ that names the mistake, and the check of the other exercise must still pass
 
 from __future__ import annotations
 
+import logging
+import sys
+import warnings
 from pathlib import Path
 
 import pytest
 import torch
+from tqdm import tqdm
 
 from autograder import checks_01
 from autograder.core import expected_for
@@ -65,18 +69,48 @@ def test_reference_passes_its_own_checks(case: str) -> None:
         _judge(name, ex[name], case)
 
 
-def test_in_process_checks_are_the_notebook_front_end(tmp_path: Path, capsys) -> None:
+def test_in_process_checks_are_the_notebook_front_end(tmp_path: Path, capfd) -> None:
     ref = load(SOLUTION_01, ["mse_bc_loss", "fit"])
-    checks_01.check_mse_bc_loss(ref.mse_bc_loss)
-    checks_01.check_fit(ref.fit, hidden=True)
-    out = capsys.readouterr()
+    # pytest records warnings itself, so they would never reach stderr here: record them too
+    # (nbgrader zeroes a test cell that writes to stderr, and a warning is printed there)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        checks_01.check_mse_bc_loss(ref.mse_bc_loss)
+        checks_01.check_fit(ref.fit, hidden=True)
+    out = capfd.readouterr()
     assert "check_mse_bc_loss: all visible checks passed" in out.out
     assert "check_fit: all hidden checks passed" in out.out
-    assert out.err == ""  # nbgrader zeroes a test cell that writes to stderr
+    assert out.err == "" and [str(w.message) for w in caught] == []
     wrong = next(w for w in CORPUS if w.name == "sum_over_batch")
     bad = load(replace_cells(SOLUTION_01, tmp_path / "x.ipynb", {wrong.cell: wrong.source}), ["mse_bc_loss"])
     with pytest.raises(AssertionError, match="summed over the batch"):
         checks_01.check_mse_bc_loss(bad.mse_bc_loss)
+
+
+def test_a_fit_that_writes_to_stderr_and_warns_passes_in_process_with_a_clean_stderr(capfd) -> None:
+    ref = load(SOLUTION_01, ["fit"])
+
+    def noisy_fit(*args, **kwargs):  # a correct fit with a progress bar, a log line and a warning
+        for _ in tqdm(range(3), desc="fitting", disable=False):
+            pass
+        print("fit: starting", file=sys.stderr)
+        logging.getLogger("student").warning("logged to stderr")
+        warnings.warn("a warning from fit", UserWarning)
+        return ref.fit(*args, **kwargs)
+
+    print("the capture works", file=sys.stderr)
+    assert capfd.readouterr().err == "the capture works\n"  # so an empty err below means something
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        checks_01.check_fit(noisy_fit)
+    out = capfd.readouterr()
+    assert out.err == "" and [str(w.message) for w in caught] == []
+    assert "fit: starting" in out.out and "fitting" in out.out  # echoed to stdout: the student still sees it
+    assert "check_fit: all visible checks passed" in out.out
+    with warnings.catch_warnings(record=True) as caught:  # the caller's filters are back afterwards
+        warnings.simplefilter("always")
+        warnings.warn("after the check", UserWarning)
+    assert [str(w.message) for w in caught] == ["after the check"]
 
 
 def test_checks_leave_the_callers_random_state_alone() -> None:

@@ -19,9 +19,14 @@ directory (one assignment per notebook, named NN_name), runs
 checksums kept). It then runs the autograder's probes on the solutions and
 writes autograder/expected/NN_name.json. The output is deterministic.
 
+The expected data go to ./autograder/expected when that folder exists in the
+current directory (a checkout of the repository), else to the installed
+autograder package's expected/ folder; --expected DIR overrides both.
+
 --check regenerates everything into a temporary folder and fails (exit 1) if
-anything differs from the committed notebooks/ and autograder/expected/, or if
-notebooks/ contains a solution or hidden-test marker. CI runs it.
+anything differs from the committed notebooks/ and expected data (numbers in
+the expected data are compared to 1e-5 relative), or if notebooks/ contains a
+solution or hidden-test marker. It says which folders it compared. CI runs it.
 
 examples:
   course-il assign
@@ -34,25 +39,34 @@ def _repo_default(name: str) -> Path:
     return Path.cwd() / name
 
 
+def default_expected_dir() -> Path:
+    """``./autograder/expected`` when the current directory is a checkout of the repository,
+    else the installed ``autograder`` package's ``expected`` folder."""
+    from autograder.core import EXPECTED_DIR
+
+    local = Path.cwd() / "autograder" / "expected"
+    return local if local.is_dir() else EXPECTED_DIR
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solutions", type=Path, default=None, metavar="DIR",
                         help="folder of the nbgrader source notebooks (default: ./solutions)")
     parser.add_argument("--out", type=Path, default=None, metavar="DIR",
                         help="folder for the student release (default: ./notebooks)")
     parser.add_argument("--expected", type=Path, default=None, metavar="DIR",
-                        help="folder for the expected data (default: the installed autograder/expected)")
+                        help="folder for the expected data (default: ./autograder/expected if it exists, "
+                             "else the installed autograder package's)")
     parser.add_argument("--check", action="store_true",
                         help="regenerate into a temporary folder and fail on any difference or leaked marker")
 
 
 def run(args: argparse.Namespace) -> int:
-    from autograder.core import EXPECTED_DIR
     from course_il.grading.release import (ReleaseError, build_release, compare_trees, compute_expected,
                                            marker_problems)
 
     solutions = args.solutions or _repo_default("solutions")
     out = args.out or _repo_default("notebooks")
-    expected = args.expected or EXPECTED_DIR
+    expected = args.expected or default_expected_dir()
     try:
         if not args.check:
             written = build_release(solutions, out)
@@ -75,11 +89,12 @@ def run(args: argparse.Namespace) -> int:
     except ReleaseError as exc:
         print(f"course-il assign: {exc}", file=sys.stderr)
         return 2
+    compared = f"compared {out}/ and {expected}/ with what {solutions}/ generate"
     if problems:
-        print("course-il assign --check: the committed release is not what solutions/ generate:", file=sys.stderr)
+        print(f"course-il assign --check: {compared}: they differ:", file=sys.stderr)
         for line in problems:
             print(f"  - {line}", file=sys.stderr)
         print("run `course-il assign` and commit notebooks/ and autograder/expected/", file=sys.stderr)
         return 1
-    print(f"course-il assign --check: {out}/ and {expected}/ are up to date with {solutions}/")
+    print(f"course-il assign --check: {compared}: up to date")
     return 0

@@ -6,20 +6,39 @@ import argparse
 import sys
 from pathlib import Path
 
-HELP = "grade notebooks (a table of exercises, points and feedback; --json for Gradescope)"
+HELP = "grade notebooks (a table of exercises, points and feedback; --json / --json-dir for Gradescope)"
 DESCRIPTION = """\
 Grade one or more notebooks. Each exercise runs in its own fresh Python process
 with a time limit and a memory limit, so a crash, an endless loop or a memory
 blow-up costs that exercise only. Prints a table (exercise, points, score,
 status) and a total per notebook, then the full feedback for every exercise
-that did not pass. A low score still exits 0; the exit status is non-zero only
-when the grader itself cannot work (e.g. a file that is not a notebook: 2).
+that did not pass.
+
+A file that cannot be graded (missing, not a notebook, not one of the
+assignments) scores 0 with its error, and the others are still graded.
+
+Gradescope reads one results.json per submission: --json FILE writes it for a
+single notebook; with several notebooks use --json-dir DIR, which writes one
+file per submission, named after its path below the folder the notebooks share
+(submissions/alice/01_behavior_cloning.ipynb -> DIR/alice__01_behavior_cloning.json).
+
+exit status:
+  0  at least one file was graded (whatever the scores; files that could not
+     be graded are reported with 0 points)
+  2  bad options, no file could be graded, or the grader's expected data are
+     stale (run `course-il assign`)
+  3  the grader itself failed while judging an exercise ("grader error" in the
+     table): a bug in the grader, reported with the results
 
 examples:
   course-il grade notebooks/01_behavior_cloning.ipynb
-  course-il grade submissions/*/01_behavior_cloning.ipynb --json results.json
+  course-il grade alice.ipynb --json results.json
+  course-il grade submissions/*/01_behavior_cloning.ipynb --json-dir results/
   course-il grade --list
 """
+
+EXIT_NOTHING_GRADED = 2
+EXIT_GRADER_ERROR = 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,50 +50,86 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--memory-mb", type=int, default=DEFAULT_MEMORY_MB, metavar="N",
                         help=f"address-space limit per exercise in MB, 0 for none (default {DEFAULT_MEMORY_MB})")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE",
-                        help="also write Gradescope's results.json schema to FILE")
+                        help="write Gradescope's results.json for the one notebook graded to FILE")
+    parser.add_argument("--json-dir", type=Path, default=None, metavar="DIR",
+                        help="write one Gradescope results file per notebook into DIR "
+                             "(submissions/alice/NN.ipynb -> DIR/alice__NN.json)")
     parser.add_argument("--exercise", action="append", default=None, metavar="ID",
                         help="grade only this exercise (e.g. 01.fit); may be repeated")
     parser.add_argument("--list", action="store_true", help="print the exercise contract (id, notebook, function, points)")
 
 
+def _usage(message: str) -> int:
+    print(f"course-il grade: {message}", file=sys.stderr)
+    return EXIT_NOTHING_GRADED
+
+
 def run(args: argparse.Namespace) -> int:
     from autograder import contract
-    from course_il.grading import GradingError, format_result, grade_notebook, write_gradescope
+    from course_il.grading import (GradingError, StaleExpectedError, format_result, grade_notebook,
+                                   results_file_names, ungradable, write_gradescope)
 
     if args.list:
         print(contract.format_table())
         return 0
     if not args.notebooks:
-        print("course-il grade: give one or more notebook files, e.g. notebooks/01_behavior_cloning.ipynb "
-              "(or --list for the exercises)", file=sys.stderr)
-        return 2
+        return _usage("give one or more notebook files, e.g. notebooks/01_behavior_cloning.ipynb "
+                      "(or --list for the exercises)")
     if args.timeout <= 0:
-        print(f"course-il grade: --timeout must be > 0 seconds, got {args.timeout:g}", file=sys.stderr)
-        return 2
+        return _usage(f"--timeout must be > 0 seconds, got {args.timeout:g}")
     if args.memory_mb < 0:
-        print(f"course-il grade: --memory-mb must be >= 0, got {args.memory_mb}", file=sys.stderr)
-        return 2
+        return _usage(f"--memory-mb must be >= 0 (0: no limit), got {args.memory_mb}")
     if args.exercise:
         known = {ex.id for ex in contract.exercises()}
         unknown = [e for e in args.exercise if e not in known]
         if unknown:
-            print(f"course-il grade: unknown exercise {', '.join(unknown)}; see course-il grade --list", file=sys.stderr)
-            return 2
+            return _usage(f"unknown exercise {', '.join(unknown)}; see course-il grade --list")
+    if args.json is not None and args.json_dir is not None:
+        return _usage("give --json FILE (one notebook) or --json-dir DIR (one file per notebook), not both")
+    if args.json is not None and len(args.notebooks) > 1:
+        return _usage(f"--json writes the results.json of one submission, but {len(args.notebooks)} notebooks were "
+                      "given: use --json-dir DIR for one results file per notebook")
+    names: dict[Path, str] = {}
+    if args.json_dir is not None:
+        try:
+            names = results_file_names(args.notebooks)
+        except ValueError as exc:
+            return _usage(str(exc))
+
     results = []
     for path in args.notebooks:
         try:
             result = grade_notebook(path, timeout=args.timeout, memory_mb=args.memory_mb or None,
                                     exercise_ids=args.exercise)
+        except StaleExpectedError as exc:  # the grader's fault, the same for every file: stop, write nothing
+            print(f"course-il grade: the grader cannot grade anything: {exc}", file=sys.stderr)
+            return EXIT_NOTHING_GRADED
         except GradingError as exc:
-            print(f"course-il grade: {exc}", file=sys.stderr)
-            return 2
+            print(f"course-il grade: {path}: {exc}", file=sys.stderr)
+            result = ungradable(path, str(exc), args.exercise)
         print(format_result(result))
         print()
         results.append(result)
+    graded = [r for r in results if r.error is None]
     if len(results) > 1:
         total = sum(r.score for r in results)
         best = sum(r.max_score for r in results)
-        print(f"{len(results)} notebooks: {total:g} / {best:g} points")
+        failed = len(results) - len(graded)
+        print(f"{len(results)} notebooks: {total:g} / {best:g} points"
+              + (f"; {failed} could not be graded (0 points)" if failed else ""))
     if args.json is not None:
-        print(f"wrote {write_gradescope(results, args.json)}")
+        print(f"wrote {write_gradescope(results[0], args.json)}")
+    if args.json_dir is not None:
+        for result in results:
+            write_gradescope(result, args.json_dir / names[result.path])
+        print(f"wrote {len(results)} results files to {args.json_dir}")
+    if not graded:
+        print("course-il grade: no file could be graded", file=sys.stderr)
+        return EXIT_NOTHING_GRADED
+    bugs = [(r.path, e) for r in results for e in r.grader_errors]
+    if bugs:
+        print(f"course-il grade: the grader failed while judging {len(bugs)} exercise(s) "
+              f"({', '.join(f'{p.name}: {e.exercise.id}' for p, e in bugs)}): a bug in the grader, "
+              "not in the submissions", file=sys.stderr)
+        return EXIT_GRADER_ERROR
     return 0

@@ -18,15 +18,20 @@ DEFAULT_TIMEOUT = 60.0  # wall-clock seconds per exercise
 DEFAULT_MEMORY_MB = 3072  # address space per exercise; torch alone maps ~650 MB
 
 _LAZY = {
+    "GRADER_ERROR": "course_il.grading.runner",
     "ExerciseResult": "course_il.grading.runner",
     "GradingError": "course_il.grading.runner",
     "NotebookResult": "course_il.grading.runner",
+    "StaleExpectedError": "course_il.grading.runner",
+    "check_expected": "course_il.grading.runner",
     "grade_notebook": "course_il.grading.runner",
     "identify": "course_il.grading.runner",
+    "ungradable": "course_il.grading.runner",
     "ProbeRun": "course_il.grading.sandbox",
     "run_probes": "course_il.grading.sandbox",
     "format_result": "course_il.grading.report",
     "gradescope_results": "course_il.grading.report",
+    "results_file_names": "course_il.grading.report",
     "write_gradescope": "course_il.grading.report",
 }
 

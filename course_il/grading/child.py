@@ -5,6 +5,8 @@ notebook, the exercise id and the cases; RESULT receives JSON, rewritten after
 every case so that a crash later leaves the earlier cases readable::
 
     {"cases": {"visible": {"status": "ok", "data": {...}}, ...}, "finished": true}
+    {"cases": {"visible": {"status": "error", "exception": "NameError", "message": ..., "hint": ...,
+                           "student_line": "cell 'fit', line 3", "student_cell": ..., "traceback": ...}}}
     {"load_error": {"message": ..., "cell_index": ..., "grade_id": ..., "lineno": ..., "line": ...}}
 
 Only plain data crosses back (JSON, never pickle), so the parent never
@@ -28,7 +30,7 @@ def _write(path: Path, payload: dict[str, Any]) -> None:
 
 
 def _error_record(exc: BaseException, notebook: Path) -> dict[str, Any]:
-    from course_il.exercises import student_line
+    from course_il.exercises import NAME_ERROR_HINT, student_line
 
     where = student_line(exc, notebook)
     if isinstance(exc, SystemExit):
@@ -36,6 +38,9 @@ def _error_record(exc: BaseException, notebook: Path) -> dict[str, Any]:
     else:
         message = str(exc)
     memory = isinstance(exc, MemoryError) or "can't allocate memory" in message or "not enough memory" in message
+    # In Jupyter every cell has run, here only the setup and exercise cells: a helper or an
+    # import from another cell is the usual cause of a NameError that Jupyter never shows.
+    hint = NAME_ERROR_HINT if isinstance(exc, NameError) else None
     # the student's frames only: the grader's own frames would only confuse
     frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename.startswith("<cell ")]
     tb = "".join(traceback.format_list(frames)) + "".join(traceback.format_exception_only(type(exc), exc))
@@ -44,8 +49,9 @@ def _error_record(exc: BaseException, notebook: Path) -> dict[str, Any]:
         "exception": type(exc).__name__,
         "message": message,
         "memory": memory,
+        "hint": hint,
         "student_line": where.location if where else None,
-        "student_source": where.line.strip() if where else None,
+        "student_cell": where.describe() if where else None,
         "traceback": tb,
     }
 

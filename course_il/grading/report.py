@@ -1,8 +1,16 @@
-"""Reports of a grading run: the terminal table and Gradescope's ``results.json``."""
+"""Reports of a grading run: the terminal table and Gradescope's ``results.json``.
+
+Gradescope grades one *submission* at a time and reads one ``results.json`` for
+it, so ``gradescope_results`` takes the result of one notebook file;
+``results_file_names`` names one results file per submission when a whole class
+is graded at once (``course-il grade ... --json-dir DIR``).
+"""
 
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +24,14 @@ def _clip(text: str, width: int) -> str:
 
 
 def format_result(result: NotebookResult) -> str:
-    """Table (exercise, points, score, status), the total, then the full message of each miss."""
+    """Table (exercise, points, score, status), the total, then the full message of each miss.
+
+    A file that could not be graded shows its error first (and, when its name says
+    which assignment it is, that assignment's exercises at 0 points).
+    """
+    title = f"{result.path}  ({result.notebook or 'not graded'})"
+    if result.error is not None and not result.results:
+        return "\n".join([title, f"could not be graded: {result.error}", "total  0 points"])
     rows = [(r.exercise.id, f"{r.max_score:g}", f"{r.score:g}", _clip(r.summary, _SUMMARY_WIDTH)) for r in result.results]
     head = ("exercise", "points", "score", "status")
     widths = [max(len(row[i]) for row in [head, *rows]) for i in range(3)]
@@ -25,43 +40,71 @@ def format_result(result: NotebookResult) -> str:
         return f"{row[0]:<{widths[0]}}  {row[1]:>{widths[1]}}  {row[2]:>{widths[2]}}  {row[3]}".rstrip()
 
     pct = 100.0 * result.score / result.max_score if result.max_score else 0.0
-    out = [f"{result.path}  ({result.notebook})", line(head), line(tuple("-" * w for w in [*widths, 6])),
-           *map(line, rows),
+    out = [title, line(head), line(tuple("-" * w for w in [*widths, 6])), *map(line, rows),
            line(("total", f"{result.max_score:g}", f"{result.score:g}", f"{pct:.0f} %  ({result.seconds:.1f} s)"))]
-    misses = [r for r in result.results if r.status != "passed"]
-    for r in misses:
+    if result.error is not None:
+        out += ["", f"--- could not be graded: {result.error}"]
+        return "\n".join(out)
+    for r in (r for r in result.results if r.status != "passed"):
         out += ["", f"--- {r.exercise.id} ({r.exercise.function}): {r.status}", r.message.rstrip() or r.summary]
     return "\n".join(out)
 
 
-def gradescope_results(results: list[NotebookResult]) -> dict[str, Any]:
-    """Gradescope's results.json: top-level ``score`` and ``tests`` (name, score, max_score, output).
+def gradescope_results(result: NotebookResult) -> dict[str, Any]:
+    """Gradescope's results.json of one submission: top-level ``score`` and ``tests``.
 
-    Each test's ``name`` holds the exercise id and its function name(s); with
-    several notebooks the file name comes first.
+    Each test has ``name`` (the exercise id and its function names, e.g.
+    ``01.fit (fit)``), ``score``, ``max_score``, ``status`` and ``output`` (the
+    feedback). A file that could not be graded gives score 0 with its error as
+    the top-level ``output``.
     """
-    many = len(results) > 1
-    tests = []
-    for nb in results:
-        for r in nb.results:
-            name = f"{r.exercise.id} ({r.exercise.function})"
-            tests.append({
-                "name": f"{nb.path.name}: {name}" if many else name,
-                "score": r.score,
-                "max_score": r.max_score,
-                "status": "passed" if r.status == "passed" else "failed",
-                "output": r.message.strip() or r.summary,
-                "visibility": "visible",
-            })
-    total = sum(nb.score for nb in results)
-    lines = [f"{nb.path.name}: {nb.score:g} / {nb.max_score:g}" for nb in results]
-    return {"score": total, "output": "\n".join(lines), "visibility": "visible", "stdout_visibility": "hidden",
+    tests = [
+        {
+            "name": f"{r.exercise.id} ({r.exercise.function})",
+            "score": r.score,
+            "max_score": r.max_score,
+            "status": "passed" if r.status == "passed" else "failed",
+            "output": r.message.strip() or r.summary,
+            "visibility": "visible",
+        }
+        for r in result.results
+    ]
+    if result.error is not None:
+        output = f"{result.path.name} could not be graded: {result.error}"
+    else:
+        output = f"{result.path.name}: {result.score:g} / {result.max_score:g} points"
+    return {"score": result.score, "output": output, "visibility": "visible", "stdout_visibility": "hidden",
             "tests": tests}
 
 
-def write_gradescope(results: list[NotebookResult], path: str | Path) -> Path:
-    """Write ``gradescope_results`` to ``path`` (creating its folder)."""
+def write_gradescope(result: NotebookResult, path: str | Path) -> Path:
+    """Write ``gradescope_results(result)`` to ``path`` (creating its folder)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(gradescope_results(results), indent=1) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(gradescope_results(result), indent=1) + "\n", encoding="utf-8")
     return path
+
+
+def results_file_names(paths: Sequence[str | Path]) -> dict[Path, str]:
+    """One results file name per submission, from its path relative to the folder all of them share.
+
+    ``submissions/alice/01_behavior_cloning.ipynb`` and ``submissions/bob/01_behavior_cloning.ipynb``
+    give ``alice__01_behavior_cloning.json`` and ``bob__01_behavior_cloning.json``. Raises
+    ``ValueError`` when two files would get the same name (the same file given twice, or
+    names that already contain ``__``).
+    """
+    resolved = [Path(p).resolve() for p in paths]
+    if not resolved:
+        return {}
+    common = Path(os.path.commonpath([str(p.parent) for p in resolved]))
+    names: dict[Path, str] = {}
+    seen: dict[str, Path] = {}
+    for given, full in zip(paths, resolved):
+        rel = full.relative_to(common).with_suffix("")
+        name = "__".join(rel.parts) + ".json"
+        if name in seen:
+            raise ValueError(f"{given} and {seen[name]} would both be written to {name}: "
+                             "give each submission once, in folders of their own")
+        seen[name] = Path(given)
+        names[Path(given)] = name
+    return names

@@ -27,8 +27,8 @@ from typing import Any
 
 import autograder.core
 import course_il
-
 from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+
 _TAIL = 3000  # characters of the child's stdout/stderr kept for a crash report
 
 
@@ -38,7 +38,8 @@ class ProbeRun:
 
     ``status``: ``"ok"`` (see ``cases``), ``"load_error"``, ``"timeout"`` or
     ``"crashed"``. ``cases`` maps each case that ran to ``{"status": "ok", "data": ...}``
-    or ``{"status": "error", "exception", "message", "student_line", "traceback"}``.
+    or ``{"status": "error", "exception", "message", "memory", "hint", "student_line",
+    "student_cell", "traceback"}`` (see ``course_il.grading.child``).
     """
 
     status: str
