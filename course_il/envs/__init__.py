@@ -16,7 +16,7 @@ ENV_IDS = (
 
 _SPECS = {
     "course_il/GridWorld-v0": ("course_il.envs.gridworld:GridWorldEnv", 200),
-    "course_il/ObstacleAvoid-v0": ("course_il.envs.obstacle:ObstacleAvoidEnv", 400),
+    "course_il/ObstacleAvoid-v0": ("course_il.envs.obstacle:ObstacleAvoidEnv", 500),
     "course_il/Highway-v0": ("course_il.envs.highway:HighwayEnv", 400),
 }
 

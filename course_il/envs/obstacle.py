@@ -13,16 +13,19 @@ runs along the course from the start (small ``x``) to the goal (large ``x``),
 The agent travels towards +x, so **left** of the direction of travel is
 **+y** (up in ``draw`` and ``render``) and right is -y.
 
-Calibration (the defaults; see ``make_course``). A scripted expert of either
-side succeeds in every seeded episode, the average of the two experts'
-actions drives into the first obstacle in every episode, and an MSE
-behavior-cloning MLP trained on left-only demos succeeds while one trained on
-50/50 left/right demos (also 4x wider) fails. What makes it so: the channel
-(2 cm of play either side of the agent) puts every trajectory on the centre
-line at its exit, where the two demonstrator styles are on the same states
-and disagree; their swerves start there and pass the obstacle with little
-room (0.1), so a policy that commits to a side late, as the averaging one
-does, clips the obstacle. Four forks compound the rare escapes.
+Calibration (the defaults, measured with 200 seeded episodes per style and the
+kit's MSE behavior cloning, 3 training seeds x 100 evaluation episodes): each
+expert style succeeds every time; the average of the left and right experts'
+actions drives into the first obstacle every time; an MLP trained with MSE on
+left-only demos succeeds every time, one trained on 50/50 left/right demos
+almost never (also when 4x wider). What makes it so: the channel is exactly as
+wide as the agent, so every trajectory leaves it on the centre line, where the
+two styles are on the same states and disagree; their swerves start at the
+channel exit and pass the obstacle with little room (0.15), so a policy that
+commits to a side late, as the averaging one does, clips the obstacle (with
+0.01 of play in the channel, MSE escapes several times more often). Five
+forks compound the rare escapes; a small actuation noise keeps each fork a
+fresh draw. A policy that samples one mode (a Gaussian mixture head) passes.
 """
 
 from __future__ import annotations
@@ -37,8 +40,8 @@ import pymunk
 from gymnasium import spaces
 
 MODES = ("left", "right", "mixed", "none")
-N_FORKS = 4
-MAX_STEPS = 400
+N_FORKS = 5
+MAX_STEPS = 500
 
 # collision types of the pymunk shapes
 _AGENT, _OBSTACLE, _WALL = 1, 2, 3
@@ -49,9 +52,9 @@ class Course:
     """The static geometry of a course, in world units.
 
     Fork ``k`` is the round obstacle at ``(fork_x[k], 0)``. Before it a
-    straight channel (half-width ``channel_half_width``, ``channel_length``
-    long) ends ``exit_distance`` ahead of the obstacle's centre; the walls then
-    open steeply (over ``opening``) into a chamber of half-width
+    straight channel (half-width ``channel_half_width``, by default the
+    agent's radius; ``channel_length`` long) ends ``exit_distance`` ahead of
+    the obstacle's centre; the walls then open steeply (over ``opening``) into a chamber of half-width
     ``chamber_half_width``, stay wide until ``plateau`` past the obstacle and
     close again, as a funnel, into the next fork's channel. Chamber ``k``
     spans ``[chamber_x[k], chamber_x[k + 1])``, boundaries halfway between
@@ -98,7 +101,7 @@ def make_course(
     obstacle_radius: float = 1.0,
     fork_spacing: float = 6.0,
     chamber_half_width: float = 2.0,
-    channel_half_width: float = 0.27,
+    channel_half_width: float = 0.25,
     channel_length: float = 1.5,
     exit_distance: float = 1.8,
     opening: float = 0.5,
@@ -110,7 +113,7 @@ def make_course(
         raise ValueError(f"plateau ({plateau}) must end before the next channel: need plateau < spacing - exit - channel")
     if not opening < e - obstacle_radius:
         raise ValueError(f"opening ({opening}) must end before the obstacle: need opening < exit_distance - radius")
-    if not agent_radius < channel_half_width:
+    if not agent_radius <= channel_half_width:
         raise ValueError(f"the agent (radius {agent_radius}) must fit the channel (half-width {channel_half_width})")
     start_half = 0.6
     start_x = 0.55
@@ -158,10 +161,10 @@ class ObstacleAvoidEnv(gym.Env):
 
     A disk agent (radius 0.25) under velocity control starts at the left end
     of a corridor and must reach the goal region at the right end. On the way
-    lie ``n_forks`` round obstacles (radius 1.0) on the centre line ``y = 0``,
-    6 apart. Each sits in a wide chamber and can be passed on the left (+y)
+    lie ``n_forks`` (5) round obstacles (radius 1.0) on the centre line
+    ``y = 0``, 6 apart. Each sits in a wide chamber and can be passed on the left (+y)
     or on the right (-y). Between chambers the walls funnel into a straight
-    channel barely wider than the agent, which puts both ways back on the
+    channel exactly as wide as the agent, which puts both ways back on the
     centre line: after a channel the position says nothing about the side
     taken before it, so every fork is a new ambiguity for a learner. The
     channel ends 1.8 before the next obstacle's centre, where the walls open.
@@ -225,8 +228,8 @@ class ObstacleAvoidEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make("course_il/ObstacleAvoid-v0", render_mode=None, n_forks=4,
-    start_noise=0.3, action_noise=0.02, max_steps=400)``. The lecture's
+    ``gym.make("course_il/ObstacleAvoid-v0", render_mode=None, n_forks=5,
+    start_noise=0.3, action_noise=0.02, max_steps=500)``. The lecture's
     numbers are calibrated for the defaults. ``render_mode="rgb_array"``
     makes ``render()`` return an (H, W, 3) uint8 top view drawn with numpy.
 
@@ -291,7 +294,7 @@ class ObstacleAvoidEnv(gym.Env):
         space.collision_slop = 0.005
         static = space.static_body
         shapes: list[pymunk.Shape] = []
-        wall_r = 0.02
+        wall_r = 0.0  # thin walls: the surface is exactly y = +-h(x), as drawn
         pts = list(zip(c.wall_x, c.wall_h))
         for (x0, h0), (x1, h1) in zip(pts[:-1], pts[1:]):
             shapes.append(pymunk.Segment(static, (x0, h0), (x1, h1), wall_r))
@@ -308,16 +311,20 @@ class ObstacleAvoidEnv(gym.Env):
             obstacle.collision_type = _OBSTACLE
             obstacle.friction = 0.0
             shapes.append(obstacle)
+        body = self._make_agent((c.start_x, 0.0))
+        space.add(body, *body.shapes, *shapes)
+        space.on_collision(_AGENT, _OBSTACLE, begin=self._on_obstacle_contact)
+        return space, body
+
+    def _make_agent(self, position: tuple[float, float]) -> pymunk.Body:
         # infinite moment: the disk never spins, velocity control sets only its translation
         body = pymunk.Body(1.0, math.inf)
-        body.position = (c.start_x, 0.0)
-        agent = pymunk.Circle(body, c.agent_radius)
+        body.position = position
+        agent = pymunk.Circle(body, self.course.agent_radius)
         agent.collision_type = _AGENT
         agent.friction = 0.0
         agent.elasticity = 0.0
-        space.add(body, agent, *shapes)
-        space.on_collision(_AGENT, _OBSTACLE, begin=self._on_obstacle_contact)
-        return space, body
+        return body
 
     def _on_obstacle_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         self._hit = True
@@ -356,10 +363,11 @@ class ObstacleAvoidEnv(gym.Env):
         super().reset(seed=seed)
         c = self.course
         y0 = float(self.np_random.uniform(-c.start_noise, c.start_noise)) if c.start_noise > 0 else 0.0
-        # a fresh space per episode would cost ~1 ms; moving the body and clearing velocity suffices
-        self._body.position = (c.start_x, y0)
-        self._body.velocity = (0.0, 0.0)
-        self._space.reindex_shapes_for_body(self._body)
+        # a new agent body each episode: the old one carries the contact solver's bias velocity and
+        # cached contacts from the last episode into the first step, which breaks seeded determinism
+        self._space.remove(self._body, *self._body.shapes)
+        self._body = self._make_agent((c.start_x, y0))
+        self._space.add(self._body, *self._body.shapes)
         self._hit = False
         self._steps = 0
         self._next_fork = 0
