@@ -108,15 +108,15 @@ def bc_mode_averaging(ctx: Context) -> list[Claim]:
     settings = {"one demonstrator": ("one", 64), "many demonstrators": ("many", 64), "many, 4x width": ("many", 256)}
     runs: dict[str, list] = {name: [] for name in settings}
     keep: dict[str, object] = {}
+    ex = ctx.exercises("01_behavior_cloning")
     for name, (mix, hidden) in settings.items():
         for seed in p.train_seeds:
-            ex = ctx.exercises("01_behavior_cloning")
             trained = train_bc(OBSTACLE, mixes(OBSTACLE)[mix], ex.fit, ex.mse_bc_loss, n_demos=p.n_demos,
                                n_steps=p.n_steps, seed=seed, hidden=hidden, batch_size=p.batch_size, lr=p.lr)
             policy, demos, losses = trained.policy, trained.demos, trained.losses
             res = evaluate(OBSTACLE, TorchAgent(policy), n_episodes=p.n_eval, seed=100_000 + 1000 * seed,
                            keep_trajectories=(seed == p.train_seeds[0]))
-            runs[name].append({"seed": seed, "successes": int(round(res.success_rate * res.n_episodes)),
+            runs[name].append({"seed": seed, "successes": res.n_success,
                                "episodes": res.n_episodes, "final_loss": float(np.mean(losses[-50:])),
                                "modes": dict(res.mode_counts), "end_reasons": dict(res.end_reasons)})
             if seed == p.train_seeds[0]:
@@ -128,10 +128,11 @@ def bc_mode_averaging(ctx: Context) -> list[Claim]:
         r["final_loss"] = [x["final_loss"] for x in runs[name]]
         return r
 
-    one, many, wide = pooled("one demonstrator"), pooled("many demonstrators"), pooled("many, 4x width")
+    rates = {name: pooled(name) for name in settings}
+    one, many, wide = rates["one demonstrator"], rates["many demonstrators"], rates["many, 4x width"]
     figures = _bc_figures(ctx, keep)
-    rows = [{"setting": name, "success [95% CI]": fmt_rate(pooled(name)),
-             "per seed": " ".join(f"{100 * s:.0f}%" for s in pooled(name)["per_seed"]),
+    rows = [{"setting": name, "success [95% CI]": fmt_rate(rates[name]),
+             "per seed": " ".join(f"{100 * s:.0f}%" for s in rates[name]["per_seed"]),
              "end reasons": ", ".join(f"{k} {v}" for k, v in sorted(_sum_counts(runs[name], "end_reasons").items()))}
             for name in settings]
     ctx.sections.append(
