@@ -41,6 +41,7 @@ from course_il.envs.highway import (  # noqa: E402
 from course_il.experts import make_expert, mixes  # noqa: E402
 from course_il.experts.base import Demonstrators  # noqa: E402
 from course_il.experts.highway import MIXES, STYLES, HighwayExpert  # noqa: E402
+import lockstep  # noqa: E402  (tests/lockstep.py)
 
 ENV_ID = "course_il/Highway-v0"
 N_EPISODES = 200
@@ -48,7 +49,7 @@ OWN_MODE = {"patient": "stay", "overtake_left": "overtake_left", "overtake_right
 INFO_KEYS = {"success", "end_reason", "agent_pos", "lead_pos", "lane", "lane_offset", "ttc", "mode"}
 
 
-# --- a local rollout loop (course_il.rollout is written elsewhere) ---------------------
+# --- many episodes in lockstep (tests/lockstep.py) ------------------------------------
 
 
 def run_lockstep(policies: list[Callable[[np.ndarray], np.ndarray]], seeds: list[int], **env_kwargs) -> list[dict]:
@@ -57,22 +58,7 @@ def run_lockstep(policies: list[Callable[[np.ndarray], np.ndarray]], seeds: list
     A policy maps obs (B, 5) -> actions (B, 2); episodes that share a policy
     (equal callables, e.g. the same expert's ``label``) are labelled in one call per step.
     """
-    envs = [HighwayEnv(**env_kwargs) for _ in seeds]
-    obs = np.stack([env.reset(seed=int(seed))[0] for env, seed in zip(envs, seeds)])
-    final: list[dict | None] = [None] * len(seeds)
-    alive = list(range(len(seeds)))
-    while alive:
-        groups: dict[Callable, list[int]] = {}
-        for i in alive:
-            groups.setdefault(policies[i], []).append(i)
-        for idx in groups.values():
-            actions = policies[idx[0]](obs[idx])
-            for i, action in zip(idx, actions):
-                obs[i], _, terminated, truncated, info = envs[i].step(action)
-                if terminated or truncated:
-                    final[i] = info
-        alive = [i for i in alive if final[i] is None]
-    return final  # type: ignore[return-value]
+    return lockstep.run_lockstep(lambda: HighwayEnv(**env_kwargs), policies, seeds)
 
 
 @pytest.fixture(scope="module")

@@ -24,38 +24,23 @@ import course_il  # noqa: E402,F401  (registers the environments)
 from course_il.envs.obstacle import MAX_STEPS, MODES, N_FORKS, ObstacleAvoidEnv, make_course  # noqa: E402
 from course_il.experts import make_expert, mixes  # noqa: E402
 from course_il.experts.obstacle import ObstacleAvoidExpert  # noqa: E402
+import lockstep  # noqa: E402  (tests/lockstep.py)
 
 ENV_ID = "course_il/ObstacleAvoid-v0"
 N_EPISODES = 200
 INFO_KEYS = {"success", "end_reason", "agent_pos", "fork_sides", "mode"}
 
 
-# --- a local rollout loop (course_il.rollout is written elsewhere) ---------------------
+# --- many episodes in lockstep (tests/lockstep.py) ------------------------------------
 
 
 def run_lockstep(policies: list[Callable[[np.ndarray], np.ndarray]], seeds: list[int]) -> list[dict]:
     """One episode per (policy, seed), all envs stepped together; returns each final info.
 
-    A policy maps obs (B, 3) -> actions (B, 2); episodes that share a policy object
-    (bind it once: ``expert.label`` makes a new object on every access) are labelled
-    in one call per step.
+    A policy maps obs (B, 3) -> actions (B, 2); episodes whose policies are equal
+    (e.g. the same expert's ``label``) are labelled in one call per step.
     """
-    envs = [ObstacleAvoidEnv() for _ in seeds]
-    obs = np.stack([env.reset(seed=int(seed))[0] for env, seed in zip(envs, seeds)])
-    final: list[dict | None] = [None] * len(seeds)
-    alive = list(range(len(seeds)))
-    while alive:
-        groups: dict[int, list[int]] = {}
-        for i in alive:
-            groups.setdefault(id(policies[i]), []).append(i)
-        for idx in groups.values():
-            actions = policies[idx[0]](obs[idx])
-            for i, action in zip(idx, actions):
-                obs[i], _, terminated, truncated, info = envs[i].step(action)
-                if terminated or truncated:
-                    final[i] = info
-        alive = [i for i in alive if final[i] is None]
-    return final  # type: ignore[return-value]
+    return lockstep.run_lockstep(ObstacleAvoidEnv, policies, seeds)
 
 
 def rollout(env: ObstacleAvoidEnv, policy: Callable[[np.ndarray], np.ndarray], seed: int) -> tuple[list[dict], np.ndarray]:
