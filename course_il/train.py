@@ -39,22 +39,15 @@ def train_bc(
     depth: int = 2,
     batch_size: int = 256,
     lr: float = 1e-3,
-    make_policy: Callable[[], torch.nn.Module] | None = None,
 ) -> TrainedPolicy:
     """Collect ``n_demos`` episodes of ``demonstrators`` and train a policy on them.
 
     ``seed`` fixes the demonstrations, the network's initialisation and the
     minibatches (``fit`` gets a ``torch.Generator`` seeded with it), so the same
-    arguments give the same policy. ``make_policy`` overrides the default
-    ``MLPPolicy(hidden, depth)``.
+    arguments give the same policy: an ``MLPPolicy(hidden, depth)``.
     """
     demos = collect_demos(env_id, demonstrators, n_demos, seed=seed, progress=False)
-    if make_policy is None:
-        policy = policy_for_env(env_id, hidden=hidden, depth=depth, seed=seed)
-    else:
-        with torch.random.fork_rng():
-            torch.manual_seed(seed)
-            policy = make_policy()
+    policy = policy_for_env(env_id, hidden=hidden, depth=depth, seed=seed)
     generator = torch.Generator().manual_seed(seed)
     losses = fit(policy, loss_fn, demos, n_steps, batch_size, lr, generator)
     return TrainedPolicy(policy, demos, list(losses))
