@@ -9,6 +9,7 @@ collection (``collect_demos`` defaults to ``seed=0``).
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -18,7 +19,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from course_il.rollout import Trajectory, env_modes, episode_seed, resolve_env_id, rollout
+from course_il.rollout import Trajectory, env_modes, episode_seed, resolve_env_id, rollout, rollout_batch
 
 
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -126,25 +127,46 @@ def evaluate(
     keep_trajectories: bool = False,
     max_steps: int | None = None,
     progress: bool = False,
+    batched: bool | None = None,
 ) -> EvalResult:
-    """Play ``n_episodes`` seeded episodes of ``agent`` (anything with ``act(obs)``,
-    optionally ``reset(seed)``) and summarize them.
+    """Play ``n_episodes`` seeded episodes of ``agent`` and summarize them.
+
+    ``agent``: anything with ``act(obs)`` (optionally ``reset(seed)``). An agent
+    that also has ``act_batch(obs (B, O))`` — :class:`course_il.policies.TorchAgent`
+    does — plays all episodes in lockstep (``batched=None`` picks that path
+    by itself; ``batched=False`` forces one episode after another): one policy
+    call per step for all live episodes, which is what makes evaluating a
+    diffusion policy affordable. The batched path resets the agent once with
+    ``seed`` (a stochastic agent's generator), so the same seed gives the same
+    trajectories; for a deterministic agent they equal the sequential ones.
 
     ``env_id``: a full id, a short name (``"ObstacleAvoid"``) or an env instance
-    (e.g. one made with non-default options; it is not closed).
+    (e.g. one made with non-default options; it is not closed; the batched
+    path makes copies of it with the same spec and keyword arguments).
     """
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, (int, np.integer)) or n_episodes < 1:
         raise ValueError(f"n_episodes must be an integer >= 1, got {n_episodes!r}")
     episode_seed(seed, 0)  # validates seed
+    if batched is None:
+        batched = callable(getattr(agent, "act_batch", None))
+    seeds = [episode_seed(seed, i) for i in range(n_episodes)]
     own_env = not isinstance(env_id, gym.Env)
     env = gym.make(resolve_env_id(env_id)) if own_env else env_id
     try:
-        from tqdm import tqdm  # not tqdm.auto: that warns on stderr in a kernel without ipywidgets
+        if batched:
+            spec = env.spec
+            if spec is None:  # a bare env instance: copies of it
+                make_env = lambda: copy.deepcopy(env)  # noqa: E731
+            else:
+                make_env = lambda: gym.make(spec)  # noqa: E731
+            trajectories = rollout_batch(make_env, agent, seeds, max_steps=max_steps, agent_seed=seed)
+        else:
+            from tqdm import tqdm  # not tqdm.auto: that warns on stderr in a kernel without ipywidgets
 
-        trajectories = [
-            rollout(env, agent, episode_seed(seed, i), max_steps=max_steps)
-            for i in tqdm(range(n_episodes), desc="evaluate", unit="ep", disable=not progress, leave=False)
-        ]
+            trajectories = [
+                rollout(env, agent, s, max_steps=max_steps)
+                for s in tqdm(seeds, desc="evaluate", unit="ep", disable=not progress, leave=False)
+            ]
     finally:
         if own_env:
             env.close()

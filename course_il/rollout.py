@@ -25,11 +25,9 @@ import numpy as np
 
 # ------------------------------------------------------------------ environments
 
-SHORT_NAMES = {
-    "gridworld": "course_il/GridWorld-v0",
-    "obstacleavoid": "course_il/ObstacleAvoid-v0",
-    "highway": "course_il/Highway-v0",
-}
+from course_il.envs import ENV_IDS, short_name  # noqa: E402  (the one list of env ids)
+
+SHORT_NAMES = {short_name(env_id): env_id for env_id in ENV_IDS}  # "gridworld" -> "course_il/GridWorld-v0"
 
 
 def resolve_env_id(name: str) -> str:
@@ -50,15 +48,8 @@ def resolve_env_id(name: str) -> str:
 
 
 def env_modes(env: gym.Env) -> tuple[str, ...]:
-    """The values ``info["mode"]`` can take: the env class's ``MODES`` (or its
-    module's), or () if it declares none."""
-    import sys
-
-    cls = type(env.unwrapped)
-    modes = getattr(cls, "MODES", None)
-    if modes is None:
-        modes = getattr(sys.modules.get(cls.__module__), "MODES", ())
-    return tuple(modes)
+    """The values ``info["mode"]`` can take: the env class's ``MODES``, or () if it declares none."""
+    return tuple(getattr(type(env.unwrapped), "MODES", ()))
 
 
 def episode_seed(seed: int, index: int) -> int:
@@ -199,6 +190,67 @@ def _check_action(action: Any, space: gym.Space) -> np.ndarray | int:
     return action
 
 
+class _Recorder:
+    """What one episode saw and did, turned into a :class:`Trajectory` at its end."""
+
+    def __init__(self, env: gym.Env, seed: int, info: dict, style: str | None, render: bool) -> None:
+        self.env, self.seed, self.style = env, int(seed), style
+        self.obs: list[np.ndarray] = []
+        self.act: list[Any] = []
+        self.rew: list[float] = []
+        self.pos = [np.asarray(_info_value(info, "agent_pos", env), dtype=np.float64).copy()]
+        self.frames = [env.render()] if render else None
+
+    def step(self, obs: np.ndarray, action: Any) -> tuple[np.ndarray, bool, bool, dict]:
+        """Step the env with the (checked) action; returns (next obs, terminated, truncated, info)."""
+        self.obs.append(np.array(obs, dtype=np.float32))  # a copy: envs may reuse their obs buffer
+        self.act.append(action)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.rew.append(float(reward))
+        self.pos.append(np.asarray(_info_value(info, "agent_pos", self.env), dtype=np.float64).copy())
+        if self.frames is not None:
+            self.frames.append(self.env.render())
+        return obs, bool(terminated), bool(truncated), info
+
+    def finish(self, final_obs: np.ndarray, info: dict, terminated: bool, truncated: bool,
+               end_reason: str | None) -> Trajectory:
+        env = self.env
+        if end_reason is None:
+            end_reason = _info_value(info, "end_reason", env)
+            if end_reason is None:
+                # the TimeLimit wrapper cut the episode before the env's own horizon
+                end_reason = "time_limit" if truncated else "terminated"
+        if isinstance(env.action_space, gym.spaces.Discrete):
+            act = np.asarray(self.act, dtype=np.int64)
+        else:
+            act = np.stack(self.act).astype(np.float32, copy=False)
+        return Trajectory(
+            obs=np.stack(self.obs),
+            act=act,
+            reward=np.asarray(self.rew, dtype=np.float64),
+            agent_pos=np.stack(self.pos),
+            success=bool(_info_value(info, "success", env)),
+            end_reason=end_reason,
+            mode=str(_info_value(info, "mode", env)),
+            seed=self.seed,
+            style=self.style,
+            final_obs=np.array(final_obs, dtype=np.float32),
+            terminated=bool(terminated),
+            truncated=bool(truncated),
+            frames=self.frames,
+        )
+
+
+def _check_seed(seed: Any) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0 (the episode's env seed), got {seed!r}")
+
+
+def _check_max_steps(max_steps: Any) -> None:
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1):
+        raise ValueError(f"max_steps must be an integer >= 1 or None, got {max_steps!r}")
+
+
 def rollout(
     env: gym.Env,
     agent: Any,
@@ -216,10 +268,8 @@ def rollout(
     the reset and after every step in ``Trajectory.frames`` (the env must have
     ``render_mode="rgb_array"``). ``style`` defaults to ``agent.style`` if any.
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0 (the episode's env seed), got {seed!r}")
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1):
-        raise ValueError(f"max_steps must be an integer >= 1 or None, got {max_steps!r}")
+    _check_seed(seed)
+    _check_max_steps(max_steps)
     if render and env.render_mode != "rgb_array":
         raise ValueError(f"rendering needs an env made with render_mode='rgb_array', this one has {env.render_mode!r}")
     if not callable(getattr(agent, "act", None)):
@@ -228,55 +278,78 @@ def rollout(
     obs, info = env.reset(seed=int(seed))
     if callable(getattr(agent, "reset", None)):
         agent.reset(int(seed))
-    if style is None:
-        style = getattr(agent, "style", None)
-
-    space = env.action_space
-    obs_list: list[np.ndarray] = []
-    act_list: list[Any] = []
-    rew_list: list[float] = []
-    pos_list = [np.asarray(_info_value(info, "agent_pos", env), dtype=np.float64).copy()]
-    frames = [env.render()] if render else None
-    terminated = truncated = False
-    end_reason: str | None = None
+    rec = _Recorder(env, seed, info, style if style is not None else getattr(agent, "style", None), render)
     while True:
-        action = _check_action(agent.act(obs), space)
-        obs_list.append(np.array(obs, dtype=np.float32))  # a copy: envs may reuse their obs buffer
-        act_list.append(action)
-        obs, reward, terminated, truncated, info = env.step(action)
-        rew_list.append(float(reward))
-        pos_list.append(np.asarray(_info_value(info, "agent_pos", env), dtype=np.float64).copy())
-        if frames is not None:
-            frames.append(env.render())
+        obs, terminated, truncated, info = rec.step(obs, _check_action(agent.act(obs), env.action_space))
         if terminated or truncated:
-            end_reason = _info_value(info, "end_reason", env)
-            if end_reason is None:
-                # the TimeLimit wrapper cut the episode before the env's own horizon
-                end_reason = "time_limit" if truncated else "terminated"
-            break
-        if max_steps is not None and len(act_list) >= max_steps:
-            end_reason = "max_steps"
-            break
+            return rec.finish(obs, info, terminated, truncated, None)
+        if max_steps is not None and len(rec.act) >= max_steps:
+            return rec.finish(obs, info, terminated, truncated, "max_steps")
 
-    if isinstance(space, gym.spaces.Discrete):
-        act = np.asarray(act_list, dtype=np.int64)
-    else:
-        act = np.stack(act_list).astype(np.float32, copy=False)
-    return Trajectory(
-        obs=np.stack(obs_list),
-        act=act,
-        reward=np.asarray(rew_list, dtype=np.float64),
-        agent_pos=np.stack(pos_list),
-        success=bool(_info_value(info, "success", env)),
-        end_reason=end_reason,
-        mode=str(_info_value(info, "mode", env)),
-        seed=int(seed),
-        style=style,
-        final_obs=np.array(obs, dtype=np.float32),
-        terminated=bool(terminated),
-        truncated=bool(truncated),
-        frames=frames,
-    )
+
+def rollout_batch(
+    make_env: Callable[[], gym.Env],
+    agent: Any,
+    seeds: list[int],
+    max_steps: int | None = None,
+    agent_seed: int | None = None,
+) -> list[Trajectory]:
+    """Play one episode per seed in lockstep: one ``agent.act_batch`` call per step for all live episodes.
+
+    ``make_env()`` makes one env per episode; episode ``i`` starts from
+    ``reset(seed=seeds[i])``. The agent is reset once with ``agent_seed``
+    (default ``seeds[0]``) before the first step, so a stochastic agent's
+    generator and hence the whole batch is reproducible. Each step the live
+    episodes' observations are stacked, in episode order, into one (B, O)
+    array; an agent with ``wants_episode_ids = True`` gets ``act_batch(obs,
+    episode_ids)`` with the indices of those episodes (agents that keep
+    per-episode state, e.g. action chunks). For a deterministic agent the
+    trajectories equal those of :func:`rollout` episode by episode.
+    """
+    if not callable(getattr(agent, "act_batch", None)):
+        raise TypeError(f"a batched rollout needs an agent with act_batch(obs (B, O)), got {type(agent).__name__}")
+    seeds = [int(s) for s in seeds]
+    for s in seeds:
+        _check_seed(s)
+    _check_max_steps(max_steps)
+    if not seeds:
+        return []
+    envs = [make_env() for _ in seeds]
+    try:
+        if callable(getattr(agent, "reset", None)):
+            agent.reset(int(seeds[0] if agent_seed is None else agent_seed))
+        wants_ids = bool(getattr(agent, "wants_episode_ids", False))
+        style = getattr(agent, "style", None)
+        obs: list[np.ndarray] = []
+        recs: list[_Recorder] = []
+        for env, s in zip(envs, seeds):
+            o, info = env.reset(seed=s)
+            obs.append(o)
+            recs.append(_Recorder(env, s, info, style, False))
+        done: list[Trajectory | None] = [None] * len(seeds)
+        live = list(range(len(seeds)))
+        space = envs[0].action_space
+        while live:
+            batch = np.stack([np.asarray(obs[i], dtype=np.float32) for i in live])
+            ids = np.asarray(live, dtype=np.int64)
+            actions = agent.act_batch(batch, ids) if wants_ids else agent.act_batch(batch)
+            if len(actions) != len(live):
+                raise ValueError(f"act_batch returned {len(actions)} actions for {len(live)} observations")
+            still = []
+            for i, a in zip(live, actions):
+                o, terminated, truncated, info = recs[i].step(obs[i], _check_action(a, space))
+                obs[i] = o
+                if terminated or truncated:
+                    done[i] = recs[i].finish(o, info, terminated, truncated, None)
+                elif max_steps is not None and len(recs[i].act) >= max_steps:
+                    done[i] = recs[i].finish(o, info, terminated, truncated, "max_steps")
+                else:
+                    still.append(i)
+            live = still
+    finally:
+        for env in envs:
+            env.close()
+    return done  # type: ignore[return-value]
 
 
 __all__ = [
@@ -288,4 +361,5 @@ __all__ = [
     "episode_seed",
     "resolve_env_id",
     "rollout",
+    "rollout_batch",
 ]

@@ -64,23 +64,54 @@ def policy_for_env(env_id: str, hidden: int = 64, depth: int = 2, seed: int | No
     return MLPPolicy(obs_dim, act_dim, hidden, depth)
 
 
+PAD_ROWS = 64
+
+
 class TorchAgent:
-    """Wraps a policy network ``(B, O) -> (B, D)`` as an agent: ``act(obs (O,)) -> act (D,)`` numpy."""
+    """Wraps a policy network as an agent: ``act(obs (O,)) -> (D,)`` and ``act_batch(obs (B, O)) -> (B, D)``, numpy.
 
-    def __init__(self, policy: nn.Module):
+    A deterministic network ``policy(obs (B, O)) -> (B, D)`` is simply called.
+    A policy *head* with an ``act(obs, generator=None, **act_kwargs)`` method
+    (Gaussian mixture, binned, diffusion) is called with the agent's own
+    ``torch.Generator``, seeded with ``seed`` and re-seeded by ``reset(seed)``:
+    the same seed gives the same actions, and torch's global RNG is not used.
+    ``act_kwargs`` go to every call (``mode="mean_of_likeliest"``, ``n_steps=10``).
+    Discrete heads may return long tensors; they come back as int64 arrays.
+    """
+
+    def __init__(self, policy: nn.Module, seed: int = 0, name: str | None = None, **act_kwargs):
         self.policy = policy
+        self.act_kwargs = act_kwargs
+        self.name = name
+        self.generator = torch.Generator().manual_seed(int(seed))
+        self._stochastic = callable(getattr(policy, "act", None))
 
-    def reset(self, seed: int | None = None) -> None:  # deterministic policies keep no episode state
-        pass
+    def __repr__(self) -> str:
+        return self.name or f"TorchAgent({type(self.policy).__name__})"
 
-    @torch.no_grad()
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(1, -1)
-        self.policy.eval()
-        return self.policy(x)[0].numpy().astype(np.float32)
+    def reset(self, seed: int | None = None) -> None:
+        """Re-seed the agent's generator (a deterministic network keeps no episode state)."""
+        if seed is not None:
+            self.generator.manual_seed(int(seed))
 
     @torch.no_grad()
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """obs (B, O) -> act (B, D)."""
+        """obs (B, O) -> act (B, D) (or (B,) for a discrete head)."""
         self.policy.eval()
-        return self.policy(torch.as_tensor(np.asarray(obs, dtype=np.float32))).numpy()
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        if self._stochastic:
+            out = self.policy.act(x, generator=self.generator, **self.act_kwargs)
+        else:
+            # torch's CPU matmul sums in an order that depends on the number of rows below 64; padding
+            # to whole blocks of 64 makes a row's action independent of how many episodes are live, so
+            # batched and one-at-a-time rollouts of a deterministic policy agree bit for bit
+            n = x.shape[0]
+            rows = -(-n // PAD_ROWS) * PAD_ROWS
+            out = self.policy(torch.cat([x, x.new_zeros(rows - n, *x.shape[1:])]) if rows > n else x)[:n]
+        out = out.detach()
+        if out.dtype in (torch.int64, torch.int32, torch.long):
+            return out.numpy().astype(np.int64)
+        return out.numpy().astype(np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.act_batch(np.asarray(obs, dtype=np.float32).reshape(1, -1))[0]
