@@ -164,8 +164,11 @@ def test_bad_constructor_and_reset_arguments():
         HighwayEnv(wind_std=-1.0)
     with pytest.raises(ValueError, match="render_mode"):
         HighwayEnv(render_mode="human")
-    with pytest.raises(ValueError, match="options"):
+    with pytest.raises(ValueError, match="unknown option.*'lead_gap'.*accepted keys: none"):
         HighwayEnv().reset(seed=0, options={"lead_gap": 10})
+    with pytest.raises(ValueError, match="max_steps"):
+        HighwayEnv(max_steps=0)
+    HighwayEnv().reset(seed=0, options={})
 
 
 def test_info_on_reset_and_step():
@@ -200,7 +203,7 @@ def test_100k_random_steps_stay_finite_and_in_the_space():
             env.reset()
     assert obs_log.dtype == np.float32 and np.isfinite(obs_log).all() and np.isfinite(rewards).all()
     assert obs_log.min() >= -1.0 and obs_log.max() <= 1.0
-    assert set(reasons) <= {"collision", "off_road", "between_lanes", "time_limit"}
+    assert set(reasons) <= set(HighwayEnv.END_REASONS)
     assert sum(reasons.values()) > 1000  # random driving ends episodes quickly, exercising reset
 
 
@@ -280,7 +283,7 @@ def test_modes_follow_the_motion(experts):
         rel_x.append(info["agent_pos"][0] - info["lead_pos"][0])
         if terminated or truncated:
             break
-    assert info["success"] and info["end_reason"] == "time_limit" and len(rel_x) == HORIZON
+    assert info["success"] and info["end_reason"] == "completed" and len(rel_x) == HORIZON
     passed_at = int(np.argmax(np.array(rel_x) >= CAR_LENGTH)) + 1  # index into modes
     assert set(modes[:passed_at]) == {"stay", "none"}  # left the lane before passing
     assert set(modes[passed_at:]) == {"overtake_left"}  # passing decides, and the mode stays
@@ -304,7 +307,7 @@ def test_no_wind_no_drift_and_open_loop_drifts(experts):
             if terminated or truncated:
                 break
         ends.append(info["end_reason"])
-    assert ends.count("time_limit") <= 1
+    assert ends.count("completed") <= 1
 
 
 # --- pictures ------------------------------------------------------------------------------
@@ -324,9 +327,13 @@ def test_render_is_a_uint8_frame_following_the_ego():
         env.step(np.zeros(2, dtype=np.float32))
     cols = np.flatnonzero((env.render() == np.array([40, 110, 220], dtype=np.uint8)).all(axis=2).any(axis=0))
     assert abs(cols.mean() - 20 * 8) < 3
-    with pytest.raises(RuntimeError, match="render_mode"):
-        HighwayEnv().render()
-    with pytest.raises(RuntimeError, match="reset"):
+    bare = HighwayEnv()
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert bare.render() is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert bare.render() is None  # warned once only
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
         HighwayEnv(render_mode="rgb_array").render()
 
 
@@ -402,8 +409,9 @@ def test_expert_input_errors():
 
 
 def test_make_expert_and_mixes_are_wired():
-    expert = make_expert(ENV_ID, "overtake_left")
-    assert isinstance(expert, HighwayExpert) and expert.style == "overtake_left"
+    for env in (ENV_ID, "highway", HighwayEnv(), gym.make(ENV_ID)):
+        expert = make_expert(env, "overtake_left")
+        assert isinstance(expert, HighwayExpert) and expert.style == "overtake_left"
     assert set(mixes(ENV_ID)) == set(MIXES) >= {"one", "many"}
     for weights in MIXES.values():
         assert set(weights) <= set(STYLES) and sum(weights.values()) == pytest.approx(1.0)

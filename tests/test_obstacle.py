@@ -186,6 +186,30 @@ def test_bad_constructor_arguments_raise(kwargs: dict, message: str) -> None:
         ObstacleAvoidEnv(**kwargs)
 
 
+def test_reset_options_and_render_follow_the_kit_conventions() -> None:
+    env = ObstacleAvoidEnv()
+    obs, info = env.reset(seed=0, options={"start_y": 0.2})
+    assert info["agent_pos"][1] == 0.2 and np.array_equal(obs, env.pos_to_obs(info["agent_pos"]))
+    assert env.reset(seed=0, options={"start_y": None})[1]["agent_pos"][1] == env.reset(seed=0)[1]["agent_pos"][1]
+    with pytest.raises(ValueError, match="unknown option.*'start_x'.*accepted keys: 'start_y'"):
+        env.reset(seed=0, options={"start_x": 1.0})
+    with pytest.raises(ValueError, match="start_y"):
+        env.reset(seed=0, options={"start_y": 0.5})
+    with pytest.raises(ValueError, match="dict"):
+        env.reset(seed=0, options=[("start_y", 0.0)])
+    # render without a render mode: Gymnasium's warning, once, and None
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert env.render() is None
+    with pytest.raises(gym.error.ResetNeeded, match="before reset"):
+        ObstacleAvoidEnv(render_mode="rgb_array").render()
+    assert ObstacleAvoidEnv.MODES == MODES and "goal" in ObstacleAvoidEnv.END_REASONS
+    for made in (ENV_ID, "ObstacleAvoid", env, gym.make(ENV_ID)):
+        assert isinstance(make_expert(made, "left"), ObstacleAvoidExpert)
+
+
 def test_make_course_rejects_an_inconsistent_layout() -> None:
     with pytest.raises(ValueError, match="channel"):
         make_course(3, channel_half_width=0.2)

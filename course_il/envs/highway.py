@@ -20,6 +20,8 @@ import numpy as np
 import pymunk
 from gymnasium import spaces
 
+from course_il.envs import ResetNeeded, check_max_steps, check_reset_options, warn_no_render_mode
+
 # --- road and cars -------------------------------------------------------------
 DT = 0.1  # s per step
 HORIZON = 400  # steps (40 s); equals max_episode_steps in the registration
@@ -67,7 +69,7 @@ DV_SCALE = 20.0  # m/s
 V_HALF = 0.5 * V_MAX  # speed obs = v / V_HALF - 1
 
 MODES = ("stay", "overtake_left", "overtake_right", "none")
-END_REASONS = ("collision", "off_road", "between_lanes", "time_limit")
+END_REASONS = ("collision", "off_road", "between_lanes", "completed")
 
 # collision types of the pymunk shapes
 _EGO, _CAR = 1, 2
@@ -156,8 +158,8 @@ class HighwayEnv(gym.Env):
       lane centre for 15 consecutive steps (1.5 s), i.e. it straddles a lane
       line (or the road edge line) instead of driving in a lane.
 
-    Truncated with ``end_reason="time_limit"`` and ``success=True`` after
-    ``HORIZON = 400`` steps (40 s) without any of those. A failure on the last
+    Truncated with ``end_reason="completed"`` and ``success=True`` after
+    ``max_steps`` (default ``HORIZON = 400``) steps (40 s) without any of those. A failure on the last
     step counts as the failure.
 
     ``info`` on every reset and step: ``success`` (bool), ``end_reason``
@@ -178,9 +180,13 @@ class HighwayEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make("course_il/Highway-v0", render_mode=None, wind_std=0.25)``:
-    ``render_mode`` ``"rgb_array"`` for ``render()``; ``wind_std`` the
-    crosswind's standard deviation in m/s (0 for a calm day).
+    ``gym.make("course_il/Highway-v0", render_mode=None, wind_std=0.25, max_steps=400)``:
+    ``render_mode`` ``"rgb_array"`` for ``render()`` (without one, ``render()``
+    warns once and returns None, Gymnasium's convention); ``wind_std`` the
+    crosswind's standard deviation in m/s (0 for a calm day); ``max_steps`` the
+    horizon (``gym.make``'s time limit stays at the registered 400, so to
+    lengthen an episode pass both ``max_steps=N, max_episode_steps=N``).
+    ``reset`` takes no options (``options`` must be None or empty).
 
     ## Version History
 
@@ -189,18 +195,21 @@ class HighwayEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / DT))}
     MODES = MODES
+    END_REASONS = END_REASONS
+    RESET_OPTIONS: tuple[str, ...] = ()
 
     # render(): a top-down view that follows the ego (numpy only)
     RENDER_PX_PER_M = 8.0
     RENDER_SIZE = (128, 640)  # (H, W) pixels: 16 m across, 80 m along the road
     RENDER_BEHIND = 20.0  # m of road shown behind the ego's centre
 
-    def __init__(self, render_mode: str | None = None, wind_std: float = WIND_STD) -> None:
+    def __init__(self, render_mode: str | None = None, wind_std: float = WIND_STD, max_steps: int = HORIZON) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"HighwayEnv: render_mode must be None or 'rgb_array', got {render_mode!r}")
         is_number = isinstance(wind_std, (int, float, np.integer, np.floating)) and not isinstance(wind_std, bool)
         if not (is_number and math.isfinite(wind_std) and wind_std >= 0):
             raise ValueError(f"HighwayEnv: wind_std must be a finite number >= 0 (m/s), got {wind_std!r}")
+        self.max_steps = check_max_steps("HighwayEnv", max_steps)
         self.render_mode = render_mode
         self.wind_std = float(wind_std)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -228,10 +237,14 @@ class HighwayEnv(gym.Env):
     # --- gymnasium API -------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        """Start an episode; returns ``(obs (5,) float32, info)``. Takes no options."""
+        """Start an episode; returns ``(obs (5,) float32, info)``.
+
+        ``seed`` reseeds ``self.np_random``, which draws the starting state and
+        the crosswind. ``options`` must be None or empty (no option is
+        accepted; an unknown key raises ValueError).
+        """
         super().reset(seed=seed)
-        if options:
-            raise ValueError(f"HighwayEnv.reset takes no options, got {sorted(options)}")
+        check_reset_options(self, options)
         rng = self.np_random
         u = rng.random(6)
         self._x = 0.0
@@ -241,7 +254,7 @@ class HighwayEnv(gym.Env):
         self._xl = LEAD_GAP_RANGE[0] + (LEAD_GAP_RANGE[1] - LEAD_GAP_RANGE[0]) * u[3]
         self._vl = LEAD_SPEED_RANGE[0] + (LEAD_SPEED_RANGE[1] - LEAD_SPEED_RANGE[0]) * u[4]
         # one draw per episode: the wind's whole noise sequence (keeps step() lean)
-        noise = rng.standard_normal(HORIZON + 1)
+        noise = rng.standard_normal(self.max_steps + 1)
         self._wind = min(max(self.wind_std * float(noise[0]), -WIND_MAX), WIND_MAX)
         self._noise = (self._wind_kick * noise[1:]).tolist()
         self._started = True
@@ -256,7 +269,12 @@ class HighwayEnv(gym.Env):
         return self._obs(), self._info(None, False)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """Advance ``DT``; ``action`` (2,) = (steering, acceleration) in [-1, 1] (clipped)."""
+        """Advance ``DT`` with ``action`` (2,) = (steering, acceleration); returns Gymnasium's 5-tuple.
+
+        Out-of-range values are clipped to [-1, 1]; NaN, inf or a shape other
+        than (2,) raise ValueError; a step before ``reset`` or after the episode
+        ended raises RuntimeError. Reward and episode end: see the class docstring.
+        """
         if self._ended:
             raise RuntimeError("HighwayEnv.step() called before reset() or after the episode ended: call reset()")
         steer, accel = self._check_action(action)
@@ -302,9 +320,9 @@ class HighwayEnv(gym.Env):
             reward = FAILURE_REWARD
         else:
             reward = self._v / V_MAX
-            if self._t >= HORIZON:
+            if self._t >= self.max_steps:
                 truncated = True
-                reason = "time_limit"
+                reason = "completed"
         self._ended = terminated or truncated
         return self._obs(), reward, terminated, truncated, self._info(reason, truncated)
 
@@ -404,14 +422,17 @@ class HighwayEnv(gym.Env):
         ax.set_ylabel("y across (m), + left")
         return ax
 
-    def render(self) -> np.ndarray:
-        """A top-down view following the ego: (128, 640, 3) uint8, 8 px per m, road to the right."""
-        if self.render_mode != "rgb_array":
-            raise RuntimeError(
-                'HighwayEnv.render() needs render_mode="rgb_array": gym.make(..., render_mode="rgb_array")'
-            )
+    def render(self) -> np.ndarray | None:
+        """A top-down view following the ego: (128, 640, 3) uint8, 8 px per m, road to the right.
+
+        Without a render mode: warns once and returns None (Gymnasium's
+        convention). Before the first ``reset``: raises ``ResetNeeded``.
+        """
+        if self.render_mode is None:
+            warn_no_render_mode(self)
+            return None
         if not self._started:
-            raise RuntimeError("HighwayEnv.render() called before reset(): call reset() first")
+            raise ResetNeeded("HighwayEnv.render() called before reset(): call env.reset(seed=...) first")
         h, w = self.RENDER_SIZE
         ppm = self.RENDER_PX_PER_M
         x_left = self._x - self.RENDER_BEHIND

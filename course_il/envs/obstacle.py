@@ -39,7 +39,10 @@ import numpy as np
 import pymunk
 from gymnasium import spaces
 
+from course_il.envs import ResetNeeded, check_max_steps, check_reset_options, warn_no_render_mode
+
 MODES = ("left", "right", "mixed", "none")
+END_REASONS = ("goal", "collision", "time_limit")
 N_FORKS = 5
 MAX_STEPS = 500
 
@@ -209,6 +212,8 @@ class ObstacleAvoidEnv(gym.Env):
 
     At rest at ``x = 0.55``, ``y ~ U(-start_noise, start_noise)``, drawn from
     ``self.np_random`` (as is the actuation noise).
+    ``reset(options={"start_y": y})`` starts at that ``y`` instead (``|y| <=
+    0.35``, inside the start area); no other option is accepted.
 
     ## Episode End
 
@@ -231,7 +236,11 @@ class ObstacleAvoidEnv(gym.Env):
     ``gym.make("course_il/ObstacleAvoid-v0", render_mode=None, n_forks=5,
     start_noise=0.3, action_noise=0.02, max_steps=500)``. The lecture's
     numbers are calibrated for the defaults. ``render_mode="rgb_array"``
-    makes ``render()`` return an (H, W, 3) uint8 top view drawn with numpy.
+    makes ``render()`` return an (H, W, 3) uint8 top view drawn with numpy;
+    without a render mode ``render()`` warns once and returns None
+    (Gymnasium's convention). ``max_steps`` is the horizon; ``gym.make``'s
+    time limit stays at the registered 500, so to lengthen an episode pass
+    both: ``gym.make(id, max_steps=N, max_episode_steps=N)``.
 
     ## Version History
 
@@ -239,6 +248,9 @@ class ObstacleAvoidEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    MODES = MODES
+    END_REASONS = END_REASONS
+    RESET_OPTIONS = ("start_y",)
 
     V_MAX = 2.0  # world units per second at |action| = 1
     DT = 0.1  # seconds per env step
@@ -261,10 +273,8 @@ class ObstacleAvoidEnv(gym.Env):
             raise ValueError(f"start_noise must be a number in [0, 0.3], got {start_noise!r}")
         if not (isinstance(action_noise, (int, float)) and 0.0 <= action_noise <= 0.5):
             raise ValueError(f"action_noise must be a number in [0, 0.5] (action units), got {action_noise!r}")
-        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        self.max_steps = check_max_steps("ObstacleAvoidEnv", max_steps)
         self.render_mode = render_mode
-        self.max_steps = int(max_steps)
         self.action_noise = float(action_noise)
         self.course = make_course(int(n_forks), start_noise=float(start_noise))
         c = self.course
@@ -360,9 +370,25 @@ class ObstacleAvoidEnv(gym.Env):
     # ------------------------------------------------------------------- gym API
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode at the start area; returns ``(obs (3,) float32, info)``.
+
+        ``seed`` reseeds ``self.np_random`` (start offset and actuation noise).
+        ``options``: None, or ``{"start_y": y}`` to start at lateral ``y`` (a
+        number with ``|y| <= 0.35``) instead of the random offset; any other
+        key raises ValueError.
+        """
         super().reset(seed=seed)
+        options = check_reset_options(self, options)
         c = self.course
         y0 = float(self.np_random.uniform(-c.start_noise, c.start_noise)) if c.start_noise > 0 else 0.0
+        if options.get("start_y") is not None:
+            y_opt = options["start_y"]
+            limit = 0.6 - c.agent_radius  # the start area's half-width less the agent's radius
+            if isinstance(y_opt, bool) or not isinstance(y_opt, (int, float, np.integer, np.floating)) \
+                    or not abs(float(y_opt)) <= limit:
+                raise ValueError(f"ObstacleAvoidEnv.reset: options['start_y'] must be a number in "
+                                 f"[-{limit}, {limit}], got {y_opt!r}")
+            y0 = float(y_opt)
         # a new agent body each episode: the old one carries the contact solver's bias velocity and
         # cached contacts from the last episode into the first step, which breaks seeded determinism
         self._space.remove(self._body, *self._body.shapes)
@@ -379,6 +405,13 @@ class ObstacleAvoidEnv(gym.Env):
         return self._obs(), self._info(False, None)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Command the velocity ``action`` (2,) = (vx, vy) / V_MAX for ``DT``; returns Gymnasium's 5-tuple.
+
+        Out-of-range components are clipped to [-1, 1]; NaN, inf or a shape
+        other than (2,) raise ValueError; a step before ``reset`` or after the
+        episode ended raises RuntimeError. See the class docstring for the
+        reward and the episode end.
+        """
         if not self._started:
             raise RuntimeError("ObstacleAvoidEnv.step() called before reset(); call env.reset(seed=...) first")
         if self._over:
@@ -429,13 +462,9 @@ class ObstacleAvoidEnv(gym.Env):
         return self._obs(), float(reward), terminated, truncated, self._info(success, end_reason)
 
     def _obs(self) -> np.ndarray:
-        x, y = self._pos
-        c = self.course
-        k = min(max(int((x - c.chamber_x[0]) // c.fork_spacing), 0), c.n_forks - 1)
-        phase = (x - c.fork_x[k]) / self._half_spacing
-        obs = np.array([x * self._scale[0] - 1.0, y * self._scale[1], phase], dtype=np.float32)
-        # the contact solver may let the disk sink a hair into a wall; stay inside the Box
-        return np.clip(obs, -1.0, 1.0, out=obs)
+        # one definition of the observation: pos_to_obs (which also keeps it inside the Box
+        # when the contact solver lets the disk sink a hair into a wall)
+        return self.pos_to_obs(self._pos)
 
     def _info(self, success: bool, end_reason: str | None) -> dict:
         return {
@@ -484,15 +513,20 @@ class ObstacleAvoidEnv(gym.Env):
     _PX_PER_UNIT = 24
 
     def render(self) -> np.ndarray | None:
-        """(H, W, 3) uint8 top view of the course and the agent (numpy only)."""
+        """(H, W, 3) uint8 top view of the course and the agent (numpy only).
+
+        Without a render mode: warns once and returns None (Gymnasium's
+        convention). Before the first ``reset``: raises ``ResetNeeded``.
+        """
         if self.render_mode is None:
-            gym.logger.warn("ObstacleAvoidEnv.render() called without render_mode; use render_mode='rgb_array'")
+            warn_no_render_mode(self)
             return None
+        if not self._started:
+            raise ResetNeeded("ObstacleAvoidEnv.render() called before reset(): call env.reset(seed=...) first")
         if self._background is None:
             self._background = self._draw_background()
         img = self._background.copy()
-        if self._started:
-            self._stamp_disk(img, self._pos, self.course.agent_radius, (40, 90, 200))
+        self._stamp_disk(img, self._pos, self.course.agent_radius, (40, 90, 200))
         return img
 
     def _pixel_grid(self) -> tuple[np.ndarray, np.ndarray]:

@@ -38,7 +38,6 @@ each: two modes), ``"many"`` (all three styles, a third each).
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -106,8 +105,9 @@ class HighwayExpert:
     MIXES = MIXES
 
     def __init__(self, env: HighwayEnv, style: str) -> None:
+        env = getattr(env, "unwrapped", env)
         if not isinstance(env, HighwayEnv):
-            raise TypeError(f"HighwayExpert needs a HighwayEnv (env.unwrapped), got {type(env).__name__}")
+            raise TypeError(f"HighwayExpert needs a HighwayEnv (or a wrapper of one), got {type(env).__name__}")
         if style not in STYLES:
             raise ValueError(f"HighwayExpert has no style {style!r}; styles: {', '.join(STYLES)}")
         self.env = env
@@ -128,11 +128,11 @@ class HighwayExpert:
         if not np.isfinite(o).all():
             raise ValueError("HighwayExpert.label: obs contains NaN or inf")
         if o.ndim == 1:
-            return np.array(self._control_one(*o.tolist()), dtype=np.float32)
+            return self._control(o[None])[0]
         return self._control(o)
 
     def _control(self, o: np.ndarray) -> np.ndarray:
-        """The controller on a batch: o (B, 5) -> (B, 2). ``_control_one`` is the same, per row."""
+        """The controller (the only one: ``act`` and ``label`` use it): o (B, 5) -> (B, 2) float32."""
         # decode the observation into world units, each (B,)
         y = o[:, 0] * ROAD_HALF_WIDTH
         psi = o[:, 1] * PSI_SCALE
@@ -182,54 +182,3 @@ class HighwayExpert:
         accel = np.clip(a / MAX_ACCEL, -1.0, 1.0)
         return np.stack([steer, accel], axis=1).astype(np.float32)
 
-    def _control_one(
-        self, y_obs: float, psi_obs: float, v_obs: float, dx_obs: float, dv_obs: float
-    ) -> tuple[float, float]:
-        """``_control`` for one observation in plain floats: a rollout's act() is then ~10x faster.
-
-        Line for line the same computation as ``_control`` (tests check they agree).
-        """
-        y = y_obs * ROAD_HALF_WIDTH
-        psi = psi_obs * PSI_SCALE
-        v = (v_obs + 1.0) * V_HALF
-        dx = dx_obs * DX_SCALE
-        dv = dv_obs * DV_SCALE
-        v_lead = v + dv
-        v_eff = max(v, 1.0)
-        ego_lane = min(max(round(y / LANE_WIDTH) + START_LANE, 0), N_LANES - 1)  # round: half to even, as np.rint
-
-        if self.style == "patient":
-            target = _LEAD_LANE
-        else:
-            side = 1 if self.style == "overtake_left" else -1
-            target = min(max(_LEAD_LANE + side, 0), N_LANES - 1) if dx > -(CAR_LENGTH + RETURN_GAP) else _LEAD_LANE
-        gap = dx - CAR_LENGTH
-        free = gap > SIDE_GAP + MERGE_TIME * max(-dv, 0.0) or dx < -(CAR_LENGTH + RETURN_GAP)
-        into_lead_lane = ego_lane != _LEAD_LANE and (target - _LEAD_LANE) * (ego_lane - _LEAD_LANE) <= 0
-        blocked = not free and into_lead_lane and target != ego_lane
-        if blocked:
-            target = ego_lane
-
-        u_des = _clip(-K_LAT * (y - LANE_CENTERS[target]), V_LAT_MAX)
-        psi_des = math.asin(_clip(u_des / v_eff, math.sin(PSI_MAX)))
-        yaw_rate = K_PSI * (psi_des - psi)
-        sin_beta = _clip(yaw_rate * _L_R / v_eff, 0.5)
-        delta = math.atan(math.tan(math.asin(sin_beta)) * WHEELBASE / _L_R)
-        steer = _clip(delta / MAX_STEER, 1.0)
-
-        if self.style == "patient":
-            v_des = min(V_CRUISE, v_lead - DROP_BEHIND) if blocked else V_CRUISE
-            a = K_V * (v_des - v)
-            if dx > 0.0:
-                a = min(a, K_GAP * (gap - (MIN_GAP + TIME_GAP * v)) + K_DV * dv)
-        else:
-            a = K_V * (V_FAST - v)
-            if dx > 0.0 and abs(y - LEAD_Y) < LAT_OVERLAP and dv < 0.0:
-                needed = dv**2 / (2.0 * max(gap - 1.0, 0.5))
-                if needed > EMERGENCY_DECEL:
-                    a = -1.5 * needed
-        return steer, _clip(a / MAX_ACCEL, 1.0)
-
-
-def _clip(value: float, bound: float) -> float:
-    return -bound if value < -bound else (bound if value > bound else value)
