@@ -39,6 +39,7 @@ ENVS: dict[str, EnvEntry] = {
                                            "course_il.experts.obstacle:ObstacleAvoidExpert"),
     "course_il/Highway-v0": EnvEntry("course_il.envs.highway:HighwayEnv", 400,
                                      "course_il.experts.highway:HighwayExpert"),
+    "course_il/PushT-v0": EnvEntry("course_il.envs.pusht:PushTEnv", 300, "course_il.experts.pusht:PushTExpert"),
 }
 
 ENV_IDS = tuple(ENVS)
