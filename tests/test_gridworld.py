@@ -93,7 +93,7 @@ def test_integer_like_actions_are_accepted(action) -> None:
 
 
 def test_bad_constructor_arguments_name_the_choices() -> None:
-    with pytest.raises(ValueError, match="pillar, cliff, four_rooms"):
+    with pytest.raises(ValueError, match="pillar, cliff, lava_corridor, four_rooms"):
         GridWorldEnv("maze_that_does_not_exist")
     for slip in (1.0, -0.1, float("nan"), "0.1"):
         with pytest.raises(ValueError, match=r"slip must be a probability in \[0, 1\)"):
@@ -236,8 +236,15 @@ def test_render_and_draw() -> None:
     rows, cols = np.nonzero(agent)
     assert agent.sum() > 0.25 * px * px
     assert rows.min() >= 9 * px and rows.max() < 10 * px and cols.min() >= 5 * px and cols.max() < 6 * px
-    with pytest.raises(RuntimeError, match="render_mode"):
-        GridWorldEnv("pillar").render()
+    bare = GridWorldEnv("pillar")
+    bare.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert bare.render() is None  # Gymnasium's convention: warn, return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert bare.render() is None  # warned once only
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
+        GridWorldEnv("pillar", render_mode="rgb_array").render()
 
     import matplotlib.pyplot as plt
 
@@ -259,7 +266,7 @@ def test_each_style_succeeds_on_each_map(map_name: str, style: str) -> None:
     lengths = [len(run_episode(env, expert, seed)[1]) for seed in range(3)]
     assert np.mean([i["success"] for i in infos]) >= 0.99
     assert lengths == [shortest] * 3  # a shortest path, every time
-    assert {"pillar": 12, "cliff": 11, "four_rooms": 16}[map_name] == shortest
+    assert {"pillar": 12, "cliff": 11, "lava_corridor": 69, "four_rooms": 16}[map_name] == shortest
 
 
 @pytest.mark.parametrize("map_name", ["pillar", "four_rooms"])
@@ -359,3 +366,47 @@ def test_expert_rejects_bad_arguments() -> None:
     expert = GridWorldExpert(env, "left")
     with pytest.raises(ValueError, match="use label"):
         expert.act(np.stack([env.cell_to_obs((8, 5))] * 2))
+
+
+# ------------------------------------------------------------------ conventions and the corridor
+def test_conventions_reset_options_end_reasons_and_horizon() -> None:
+    env = GridWorldEnv("pillar")
+    assert GridWorldEnv.RESET_OPTIONS == ("start_cell",) and GridWorldEnv.MODES == ("none", "left", "right")
+    assert set(GridWorldEnv.END_REASONS) == {"goal", "lava", "time_limit"}
+    _, info = env.reset(seed=0, options={"start_cell": None})
+    assert info["cell"] == env.start_cell
+    _, info = env.reset(seed=0, options={"start_cell": (8, 5)})
+    assert info["cell"] == (8, 5)
+    with pytest.raises(ValueError, match="accepted keys: 'start_cell'"):
+        env.reset(seed=0, options={"start": (8, 5)})
+    with pytest.raises(ValueError, match="options must be a dict"):
+        env.reset(seed=0, options=[(8, 5)])
+    with pytest.raises(ValueError, match="max_steps"):
+        GridWorldEnv("pillar", max_steps=2.5)
+    env = GridWorldEnv("pillar", max_steps=3)
+    env.reset(seed=0)
+    out = [env.step(UP) for _ in range(3)]
+    assert [o[3] for o in out] == [False, False, True] and out[-1][4]["end_reason"] == "time_limit"
+    made = gym.make(ENV_ID, map_name="pillar", max_steps=300, max_episode_steps=300)
+    assert made.unwrapped.max_steps == 300
+    assert "Returns" in GridWorldEnv.step.__doc__ or "returns" in GridWorldEnv.step.__doc__
+    assert "start_cell" in GridWorldEnv.reset.__doc__
+
+
+def test_lava_corridor_expert_walks_the_corridor_and_labels_up_on_the_shoulder() -> None:
+    env = GridWorldEnv("lava_corridor")
+    assert env.shape == (5, 72)
+    expert = GridWorldExpert(env, "left")
+    obs_list, acts, info = run_episode(env, expert, seed=0)
+    assert info["success"] and len(acts) == 69 and set(acts) == {RIGHT}
+    assert all(env.obs_to_cell(o)[0] == 1 for o in obs_list)  # never leaves the corridor row
+    shoulder = np.array([(2, c) for c in range(1, 71)])
+    assert (expert.label(env.cell_to_obs(shoulder)) == UP).all()  # back to the corridor, everywhere
+    # a step down from the shoulder is lava
+    env.reset(seed=0, options={"start_cell": (2, 10)})
+    _, reward, terminated, _, info = env.step(DOWN)
+    assert terminated and info["end_reason"] == "lava" and reward == LAVA_REWARD and not info["success"]
+    # the shoulder ends against the wall under the goal: "right" there stays put
+    env.reset(seed=0, options={"start_cell": (2, 70)})
+    _, _, terminated, _, info = env.step(RIGHT)
+    assert not terminated and info["cell"] == (2, 70)

@@ -20,6 +20,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from course_il.envs import ResetNeeded, check_max_steps, check_reset_options, warn_no_render_mode
+
 UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
 ACTION_NAMES = ("up", "right", "down", "left")
 # (d_row, d_col) of each action
@@ -62,6 +64,18 @@ MAPS: dict[str, tuple[str, ...]] = {
         "#..........#",
         "#SLLLLLLLLG#",
         "############",
+    ),
+    # The stage of covariate shift (notebook 05): a 70-cell corridor along a wall,
+    # a shoulder row below it and a lava row below that. The left-style expert
+    # walks the corridor (69 steps); one step down puts a learner on the shoulder,
+    # where the expert's label is "up" (back to the corridor) and the lava is one
+    # more wrong step away. The shoulder ends under the goal, against the wall.
+    "lava_corridor": (
+        "#" * 72,
+        "#S" + "." * 68 + "G#",
+        "#" + "." * 70 + "#",
+        "#" + "L" * 70 + "#",
+        "#" * 72,
     ),
     # Four rooms, symmetric about the diagonal S -> G: via the top-right room
     # ("left" of the travel direction) or the bottom-left room ("right"), both
@@ -107,8 +121,9 @@ class GridWorldEnv(gym.Env):
     (``#`` and the pillar ``O``) block, lava (``L``) ends the episode. Maps
     (``MAPS``): ``"pillar"`` (an open room with a pillar between start and goal:
     two equally short ways round), ``"cliff"`` (the shortest path runs along a
-    lava row: one wrong step is fatal) and ``"four_rooms"`` (two equally short
-    ways through different rooms). The dynamics are exposed (``transitions``,
+    lava row: one wrong step is fatal), ``"lava_corridor"`` (a long corridor with
+    a shoulder row and lava below it: the stage of covariate shift and DAgger)
+    and ``"four_rooms"`` (two equally short ways through different rooms). The dynamics are exposed (``transitions``,
     ``cell_types``) so that an expert can compute exact shortest paths.
 
     ## Action Space
@@ -144,14 +159,20 @@ class GridWorldEnv(gym.Env):
     ## Starting State
 
     The ``S`` cell. ``reset(options={"start_cell": (row, col)})`` starts from
-    another floor cell instead (e.g. to probe a policy from chosen states).
+    another floor cell instead (e.g. to probe a policy from chosen states);
+    ``RESET_OPTIONS = ("start_cell",)`` lists the accepted keys, and
+    ``start_cell=None`` means ``S``.
 
     ## Episode End
 
     * Termination: the agent enters the goal (``info["success"] = True``,
       ``end_reason = "goal"``) or lava (``end_reason = "lava"``).
     * Truncation: after ``max_steps`` steps (``end_reason = "time_limit"``);
-      the registered ``max_episode_steps`` is the same horizon.
+      the registered ``max_episode_steps`` is the same horizon (200), so to
+      lengthen an episode made with ``gym.make`` pass both
+      ``max_steps=N, max_episode_steps=N``.
+
+    ``END_REASONS = ("goal", "lava", "time_limit")``.
 
     ``info`` on every reset/step: ``success`` (bool), ``end_reason`` (None while
     running), ``mode`` (see below), ``agent_pos`` (float64 (2,), ``(col + 0.5,
@@ -174,16 +195,19 @@ class GridWorldEnv(gym.Env):
 
     * ``map_name``: a key of ``MAPS`` (default ``"pillar"``).
     * ``slip``: probability in ``[0, 1)`` that a move slips sideways (default 0).
-    * ``render_mode``: ``None`` or ``"rgb_array"``.
-    * ``max_steps``: the horizon (default 200).
+    * ``render_mode``: ``None`` or ``"rgb_array"``; without one, ``render()``
+      warns once and returns None (Gymnasium's convention).
+    * ``max_steps``: the horizon (default 200, the registered ``max_episode_steps``).
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; the ``"lava_corridor"`` map added.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
     MODES = ("none", "left", "right")
+    END_REASONS = ("goal", "lava", "time_limit")
+    RESET_OPTIONS: tuple[str, ...] = ("start_cell",)
     CELL_PX = 24  # pixels per cell in render()
 
     def __init__(
@@ -199,8 +223,7 @@ class GridWorldEnv(gym.Env):
             raise ValueError(f"slip must be a probability in [0, 1), e.g. 0.0 or 0.1; got {slip!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        max_steps = check_max_steps("GridWorldEnv", max_steps)
 
         self.map_name = map_name
         self.layout: tuple[str, ...] = MAPS[map_name]
@@ -281,10 +304,18 @@ class GridWorldEnv(gym.Env):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        """Start at ``S`` (or ``options["start_cell"]``). Returns obs (O,) and info."""
+        """Start an episode at ``S``; returns ``(obs (2 + H * W,) float32, info)``.
+
+        ``seed`` reseeds ``self.np_random`` (the only source of randomness: the
+        slips). ``options``: None or a dict with the key ``"start_cell"``, a
+        ``(row, col)`` floor cell to start from instead of ``S`` (None: ``S``).
+        An unknown key, a non-dict or a start cell that is a wall, lava, the goal
+        or outside the map raises ValueError.
+        """
         super().reset(seed=seed)
+        options = check_reset_options(self, options)
         cell = self.start_cell
-        if options and options.get("start_cell") is not None:
+        if options.get("start_cell") is not None:
             cell = self._check_start(options["start_cell"])
         self._cell = cell[0] * self.shape[1] + cell[1]
         self._t = 0
@@ -293,7 +324,16 @@ class GridWorldEnv(gym.Env):
         return self._obs_table[self._cell].copy(), self._info(False, None, False)
 
     def step(self, action: int | np.integer | np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """Move one cell. Returns obs (O,), reward, terminated, truncated, info."""
+        """Move one cell; returns ``(obs (O,) float32, reward, terminated, truncated, info)``.
+
+        ``action``: 0 up, 1 right, 2 down, 3 left, as a Python int, a NumPy
+        integer or a 0-d integer array; anything else (floats, NaN, bools, shaped
+        arrays, values outside 0..3) raises ValueError, nothing is clipped. With
+        probability ``slip`` the move turns perpendicular; a move into a wall
+        stays put. Terminated on entering the goal or lava, truncated after
+        ``max_steps`` steps. A step before ``reset`` or after the episode ended
+        raises RuntimeError.
+        """
         if type(action) is not int or not 0 <= action < 4:
             action = self._check_action(action)
         if self._cell < 0:
@@ -448,10 +488,17 @@ class GridWorldEnv(gym.Env):
         ax.set_aspect("equal")
         return ax
 
-    def render(self) -> np.ndarray:
-        """An (H * CELL_PX, W * CELL_PX, 3) uint8 image of the map with the agent as a disk."""
-        if self.render_mode != "rgb_array":
-            raise RuntimeError("this GridWorldEnv was made with render_mode=None: create it with render_mode='rgb_array'")
+    def render(self) -> np.ndarray | None:
+        """An (H * CELL_PX, W * CELL_PX, 3) uint8 image of the map with the agent as a disk.
+
+        Without a render mode: warns once and returns None (Gymnasium's
+        convention). Before the first ``reset``: raises ``ResetNeeded``.
+        """
+        if self.render_mode is None:
+            warn_no_render_mode(self)
+            return None
+        if self._cell < 0:
+            raise ResetNeeded("GridWorldEnv.render() called before reset(): call env.reset(seed=...) first")
         px = self.CELL_PX
         if self._background is None:
             img = np.repeat(np.repeat(self._cell_rgb(), px, axis=0), px, axis=1)
