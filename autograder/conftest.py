@@ -52,7 +52,7 @@ def _candidates(config: pytest.Config, notebook: str) -> list[Path]:
 @pytest.fixture(scope="session")
 def submissions(request: pytest.FixtureRequest):
     """``submissions(notebook) -> [Path]``: the files to grade for one notebook of the contract."""
-    from course_il.grading import GradingError, identify
+    from autograder.grading import GradingError, identify
 
     def pick(notebook: str) -> list[Path]:
         out = []
@@ -73,7 +73,7 @@ def submissions(request: pytest.FixtureRequest):
 def grading_limits(timeout: float | None, memory_mb: int | None) -> tuple[float, int | None]:
     """``(timeout, memory_mb)`` for the runner from the options: None is course-il grade's default,
     and a memory limit of 0 means no limit (None), as in ``course-il grade --memory-mb 0``."""
-    from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+    from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
 
     timeout = DEFAULT_TIMEOUT if timeout is None else timeout
     if timeout <= 0:
@@ -86,7 +86,7 @@ def grading_limits(timeout: float | None, memory_mb: int | None) -> tuple[float,
 @pytest.fixture(scope="session")
 def grade_exercise(request: pytest.FixtureRequest):
     """``grade_exercise(path, exercise) -> ExerciseResult``, recorded for the points summary."""
-    from course_il.grading import grade_notebook
+    from autograder.grading import grade_notebook
 
     timeout, memory = grading_limits(request.config.getoption("--grade-timeout"),
                                      request.config.getoption("--grade-memory-mb"))

@@ -4,7 +4,7 @@ One ``Exercise`` per nbgrader autograder-test cell. Its ``points`` equal that
 cell's points in ``solutions/`` (a test asserts it), so ``course-il grade`` and
 ``nbgrader autograde`` hand out the same points. An exercise is all-or-nothing,
 like an nbgrader test cell: its visible and (for grading) hidden cases must all
-pass. ``course-il grade --list`` prints this table; ``docs/exercises.md``
+pass. ``course-il grade --list`` prints this table (``course_il.commands.grade``); ``docs/exercises.md``
 documents the signatures.
 """
 
@@ -84,18 +84,3 @@ def get(exercise_id: str) -> Exercise:
 def total_points(notebook: str) -> float:
     return float(sum(ex.points for ex in exercises(notebook)))
 
-
-def format_table(notebook: str | None = None) -> str:
-    """The contract as a text table: id, notebook, function, points, nbgrader test cell."""
-    rows = [(ex.id, ex.notebook, ex.function, f"{ex.points:g}", ex.grade_id) for ex in exercises(notebook)]
-    head = ("id", "notebook", "function", "points", "nbgrader cell")
-    widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
-
-    def line(row: tuple[str, ...]) -> str:
-        cells = (str(v).rjust(w) if i == 3 else str(v).ljust(w) for i, (v, w) in enumerate(zip(row, widths)))
-        return "  ".join(cells).rstrip()
-
-    out = [line(head), "  ".join("-" * w for w in widths), *map(line, rows)]
-    for nb in ([notebook] if notebook else list(NOTEBOOKS)):
-        out.append(f"{'':{widths[0]}}  {nb}: {total_points(nb):g} points auto-graded")
-    return "\n".join(out)

@@ -233,8 +233,9 @@ def run_in_process(
 ) -> dict[str, Any]:
     """Probe and judge in the caller's process (notebook test cells, nbgrader); returns the probe data.
 
-    Raises the judge's ``AssertionError`` when the check fails, or whatever the
-    student's function raised. While the check runs, whatever is written to
+    Raises ``ExerciseNotDone`` (one sentence) when a function is still the
+    release's stub, the judge's ``AssertionError`` when the check fails, or
+    whatever the student's function raised. While the check runs, whatever is written to
     ``sys.stderr`` (tqdm bars, logging) goes to ``sys.stdout`` instead and
     warnings are ignored: nbgrader gives 0 points to a test cell with any output
     on stderr, ``course-il grade`` does not, and both must reach the same verdict.
@@ -245,6 +246,11 @@ def run_in_process(
     for name, fn in zip(check.functions, functions):
         if not callable(fn):
             raise TypeError(f"check_{check.name} needs the function `{name}`, got {type_name(fn)}: pass the function itself")
+    from course_il.exercises import ExerciseNotDone, is_stub
+
+    stubs = [name for name, fn in zip(check.functions, functions) if is_stub(fn)]
+    if stubs:  # one sentence, not a traceback through the checks
+        raise ExerciseNotDone(stubs)
     expected = expected_for(notebook, check.name, case) if check.uses_expected else None
     with warnings.catch_warnings(), contextlib.redirect_stderr(sys.stdout):
         warnings.simplefilter("ignore")

@@ -30,6 +30,15 @@ Python (``%%time``, ``%%capture``, ``%%prun``) runs its body; any other cell
 magic (``%%bash``, ``%%writefile``, ``%%timeit``, ...) is skipped, since its body
 defines nothing in Jupyter either.
 
+Asked for some functions (``load(nb, ["fit"])``), the loader runs only what
+they need, as the notebook's own test cell would see it: the setup cells and
+the solution cells up to the last one that defines a wanted function. A cell
+that does not compile or raises is skipped and reported (``Exercises.skipped``),
+so one broken cell costs only the exercises whose functions it should have
+defined, as under ``nbgrader autograde``, which runs every cell and keeps going.
+What a cell defined before it raised stays defined, as in Jupyter. Without
+names, every cell must load (the first failure raises).
+
 The cells run inside ``warnings.catch_warnings()``, and torch's thread count is
 restored afterwards, so a setup cell's ``warnings.filterwarnings("ignore")`` or
 ``torch.set_num_threads(1)`` does not leak into the caller's process.
@@ -53,15 +62,19 @@ from typing import Any
 __all__ = [
     "CellInfo",
     "ExerciseLoadError",
+    "ExerciseNotDone",
     "Exercises",
     "NAME_ERROR_HINT",
     "StudentLine",
     "cell_name",
     "defined_functions",
     "exercise_cells",
+    "is_stub",
     "list_exercises",
     "load",
+    "meant_functions",
     "read_notebook",
+    "require",
     "student_line",
     "to_python",
 ]
@@ -86,7 +99,8 @@ class ExerciseLoadError(Exception):
 
     Attributes: ``notebook`` (path), ``cell_index`` (0-based, into the notebook's
     cells; messages show it counted from 1) and ``grade_id`` of the cell at fault
-    (None when no cell is), ``lineno`` (line in that cell) and ``line`` (its text).
+    (None when no cell is), ``lineno`` (line in that cell), ``line`` (its text) and
+    ``functions`` (what that cell defines or, when it does not parse, means to define).
     """
 
     def __init__(
@@ -104,6 +118,7 @@ class ExerciseLoadError(Exception):
         self.grade_id = grade_id
         self.lineno = lineno
         self.line = line
+        self.functions: tuple[str, ...] = ()  # what the cell at fault defines (or means to)
 
 
 @dataclass(frozen=True)
@@ -161,12 +176,16 @@ class StudentLine:
 class Exercises(Mapping[str, Callable[..., Any]]):
     """The functions a notebook's solution cells define: a read-only mapping, with attribute access.
 
-    ``namespace`` is the whole namespace the cells ran in (setup imports included).
+    ``namespace`` is the whole namespace the cells ran in (setup imports included);
+    ``skipped`` the cells that did not compile or raised while loading (only when
+    names were asked for: otherwise such a cell is an error), one
+    ``ExerciseLoadError`` each, in notebook order.
     """
 
     notebook: Path
     functions: dict[str, Callable[..., Any]]
     namespace: dict[str, Any] = field(repr=False, default_factory=dict)
+    skipped: list[ExerciseLoadError] = field(repr=False, default_factory=list)
 
     def __getitem__(self, name: str) -> Callable[..., Any]:
         try:
@@ -175,7 +194,7 @@ class Exercises(Mapping[str, Callable[..., Any]]):
             raise KeyError(_missing_message(self.notebook, name, self.functions)) from None
 
     def __getattr__(self, name: str) -> Callable[..., Any]:
-        if name.startswith("__") or name in ("notebook", "functions", "namespace"):
+        if name.startswith("__") or name in ("notebook", "functions", "namespace", "skipped"):
             raise AttributeError(name)
         try:
             return self.functions[name]
@@ -190,6 +209,45 @@ class Exercises(Mapping[str, Callable[..., Any]]):
 
     def __repr__(self) -> str:
         return f"Exercises({self.notebook.name}: {', '.join(self.functions) or 'no functions'})"
+
+
+class ExerciseNotDone(Exception):
+    """An exercise function is still the release's stub: said in one sentence.
+
+    In Jupyter (IPython) it shows as that sentence alone, without a traceback
+    (``_render_traceback_``); the cell still ends with an error, so nbgrader gives
+    its test cell no points.
+    """
+
+    def __init__(self, names: Iterable[str] | str):
+        self.names = (names,) if isinstance(names, str) else tuple(names)
+        shown = " and ".join(f"`{n}`" for n in self.names)
+        verb = "is" if len(self.names) == 1 else "are"
+        super().__init__(f"{shown} {verb} not implemented yet: write {'it' if len(self.names) == 1 else 'them'} "
+                         "in the exercise cell above")
+
+    def _render_traceback_(self) -> list[str]:
+        return [f"{type(self).__name__}: {self}"]
+
+
+def is_stub(fn: Callable[..., Any]) -> bool:
+    """True for a function whose body only raises ``NotImplementedError`` (an exercise not done yet)."""
+    code = getattr(fn, "__code__", None)
+    if code is None:
+        return False
+    names = set(code.co_names)
+    return "NotImplementedError" in names and names <= {"NotImplementedError"}
+
+
+def require(*functions: Callable[..., Any]) -> None:
+    """Raise ``ExerciseNotDone`` (one sentence) if any of ``functions`` is still a stub.
+
+    The first line of an experiment cell that runs the student's functions, so an
+    unfinished exercise stops it with that sentence instead of a traceback.
+    """
+    missing = [getattr(fn, "__name__", repr(fn)) for fn in functions if is_stub(fn)]
+    if missing:
+        raise ExerciseNotDone(missing)
 
 
 # ------------------------------------------------------------------ reading
@@ -254,6 +312,9 @@ def _cell_kind(cell: dict[str, Any]) -> str | None:
     return None
 
 
+_DEF_LINE_RE = re.compile(r"^(?:async\s+)?def\s+([A-Za-z_]\w*)", re.MULTILINE)
+
+
 def defined_functions(source: str) -> tuple[str, ...]:
     """Names of the top-level functions a cell defines (empty when it does not parse)."""
     try:
@@ -261,6 +322,12 @@ def defined_functions(source: str) -> tuple[str, ...]:
     except SyntaxError:
         return ()
     return tuple(n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)))
+
+
+def meant_functions(source: str) -> tuple[str, ...]:
+    """The top-level functions a cell defines or, when it does not parse, the ``def`` lines at
+    its left margin say it means to define: which exercise a broken cell belongs to."""
+    return defined_functions(source) or tuple(dict.fromkeys(_DEF_LINE_RE.findall(source)))
 
 
 def exercise_cells(notebook: str | Path | dict[str, Any]) -> list[CellInfo]:
@@ -418,11 +485,17 @@ def load(notebook: str | Path, names: Iterable[str] | None = None) -> Exercises:
     Returns:
         ``Exercises``: a mapping name -> function (``ex["fit"]`` or ``ex.fit``).
 
+    With ``names``, only the setup cells and the solution cells up to the last one
+    that defines a wanted function run; a solution cell that does not compile or
+    raises is skipped (listed in ``Exercises.skipped``) unless a wanted function
+    is missing because of it.
+
     Raises:
-        ExerciseLoadError: the file is missing or not a notebook; a cell has a
-            syntax error or raises while it runs (the message names the cell by
-            grade_id and 1-based position and shows the line); a required
-            function is not defined. A stub that raises ``NotImplementedError`` *when called*
+        ExerciseLoadError: the file is missing or not a notebook; a setup cell has
+            a syntax error or raises; a required function is not defined (when its
+            cell failed, the message is that cell's error: name by grade_id and
+            1-based position, and the line). Without ``names``, any solution cell
+            that fails. A stub that raises ``NotImplementedError`` *when called*
             loads fine.
     """
     path = Path(notebook)
@@ -439,9 +512,10 @@ def load(notebook: str | Path, names: Iterable[str] | None = None) -> Exercises:
     # sets globally (warning filters, torch's thread count) is put back afterwards.
     torch = sys.modules.get("torch")
     threads = torch.get_num_threads() if torch is not None else None
+    skipped: list[ExerciseLoadError] = []
     try:
         with warnings.catch_warnings():
-            defined = _run_cells(path, nb, namespace)
+            defined = _run_cells(path, nb, namespace, wanted, skipped)
     finally:
         if torch is not None and torch.get_num_threads() != threads:
             torch.set_num_threads(threads)
@@ -452,59 +526,79 @@ def load(notebook: str | Path, names: Iterable[str] | None = None) -> Exercises:
     for name in wanted:
         obj = defined.get(name, namespace.get(name))
         if not callable(obj):
+            # the cell that was to define it failed: its error is the reason
+            for problem in skipped:
+                if name in problem.functions:
+                    raise problem
             raise ExerciseLoadError(_missing_message(path, name, defined), path)
         functions[name] = obj
-    return Exercises(path, functions, namespace)
+    return Exercises(path, functions, namespace, skipped)
 
 
-def _run_cells(path: Path, nb: dict[str, Any], namespace: dict[str, Any]) -> dict[str, Callable[..., Any]]:
-    """Execute the setup and solution code cells of ``nb`` in ``namespace``; the solution cells' functions."""
+def _cell_error(path: Path, cell: CellInfo, exc: BaseException) -> ExerciseLoadError:
+    """The ``ExerciseLoadError`` of a cell that does not compile (``SyntaxError``) or raised ``exc``."""
+    where = cell_name(cell.index, cell.grade_id)
+    if isinstance(exc, SyntaxError) and exc.filename == _cell_filename(cell.index, cell.grade_id, path):
+        line = (exc.text or "").rstrip("\n")
+        col = f", column {exc.offset}" if exc.offset else ""
+        err = ExerciseLoadError(
+            f"{path.name}: {type(exc).__name__} in {where}, line {exc.lineno}{col}: {exc.msg}\n"
+            f"    {line.strip()}\n"
+            "Fix this line (in Jupyter, run the cell to see the same error) and save the notebook.",
+            path, cell.index, cell.grade_id, exc.lineno, line,
+        )
+    else:
+        where_line = student_line(exc, path)
+        at = f", line {where_line.lineno}:\n    {where_line.line.strip()}" if where_line else ""
+        kind = "called sys.exit()" if isinstance(exc, SystemExit) else f"raised {type(exc).__name__}: {exc}"
+        if isinstance(exc, SystemExit):
+            hint = "a cell that runs at import time must not exit"
+        elif isinstance(exc, NameError):
+            hint = NAME_ERROR_HINT
+        else:
+            hint = "run the setup cell and this cell in Jupyter to see the full error; a cell should only define functions"
+        err = ExerciseLoadError(
+            f"{path.name}: {where} {kind}{at}\n({hint})",
+            path, cell.index, cell.grade_id,
+            where_line.lineno if where_line else None,
+            where_line.line if where_line else None,
+        )
+        err.__cause__ = exc
+    err.functions = meant_functions(cell.source)
+    return err
+
+
+def _run_cells(path: Path, nb: dict[str, Any], namespace: dict[str, Any], wanted: list[str] | None = None,
+               skipped: list[ExerciseLoadError] | None = None) -> dict[str, Callable[..., Any]]:
+    """Execute the setup and solution code cells of ``nb`` in ``namespace``; the solution cells' functions.
+
+    ``wanted`` None: every cell, the first failure raises. Otherwise the solution
+    cells up to the last that (means to) define a wanted function, each failure
+    appended to ``skipped``; a failing setup cell still raises.
+    """
     defined: dict[str, Callable[..., Any]] = {}
-    for cell in exercise_cells(nb):
-        if cell.kind not in ("setup", "solution") or cell.cell_type != "code":
-            continue
+    cells = [c for c in exercise_cells(nb) if c.kind in ("setup", "solution") and c.cell_type == "code"]
+    if wanted is not None:
+        last = max((i for i, c in enumerate(cells) if c.kind == "solution" and set(wanted) & set(meant_functions(c.source))),
+                   default=len(cells) - 1)
+        cells = cells[: last + 1]
+    for cell in cells:
         filename = _cell_filename(cell.index, cell.grade_id, path)
         _register_source(filename, cell.source)
-        where = cell_name(cell.index, cell.grade_id)
         try:
             code = compile(to_python(cell.source), filename, "exec", dont_inherit=True)
-        except SyntaxError as exc:
-            line = (exc.text or "").rstrip("\n")
-            col = f", column {exc.offset}" if exc.offset else ""
-            raise ExerciseLoadError(
-                f"{path.name}: {type(exc).__name__} in {where}, line {exc.lineno}{col}: {exc.msg}\n"
-                f"    {line.strip()}\n"
-                "Fix this line (in Jupyter, run the cell to see the same error) and save the notebook.",
-                path,
-                cell.index,
-                cell.grade_id,
-                exc.lineno,
-                line,
-            ) from None
-        try:
             exec(code, namespace)
         except KeyboardInterrupt:
             raise
         except BaseException as exc:  # SystemExit too: a cell must not end the grader
-            where_line = student_line(exc, path)
-            at = f", line {where_line.lineno}:\n    {where_line.line.strip()}" if where_line else ""
-            kind = "called sys.exit()" if isinstance(exc, SystemExit) else f"raised {type(exc).__name__}: {exc}"
-            if isinstance(exc, SystemExit):
-                hint = "a cell that runs at import time must not exit"
-            elif isinstance(exc, NameError):
-                hint = NAME_ERROR_HINT
-            else:
-                hint = "run the setup cell and this cell in Jupyter to see the full error; a cell should only define functions"
-            raise ExerciseLoadError(
-                f"{path.name}: {where} {kind}{at}\n({hint})",
-                path,
-                cell.index,
-                cell.grade_id,
-                where_line.lineno if where_line else None,
-                where_line.line if where_line else None,
-            ) from exc
+            err = _cell_error(path, cell, exc)
+            if wanted is None or cell.kind == "setup" or skipped is None:
+                if isinstance(exc, SyntaxError):
+                    raise err from None
+                raise err from exc
+            skipped.append(err)
         if cell.kind == "solution":
-            for fn in cell.functions:
+            for fn in meant_functions(cell.source):
                 obj = namespace.get(fn)
                 if callable(obj):
                     defined[fn] = obj

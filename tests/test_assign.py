@@ -11,7 +11,7 @@ import pytest
 
 from autograder.core import EXPECTED_DIR, dumps_expected
 from course_il.commands import assign as assign_cmd
-from course_il.grading import release
+from autograder.grading import release
 from wrong.build import RELEASE_01, ROOT, SOLUTION_01
 
 

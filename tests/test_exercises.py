@@ -301,3 +301,72 @@ def test_loads_the_course_solutions_and_the_release() -> None:
     stubs = load(RELEASE_01, ["mse_bc_loss", "fit"])
     with pytest.raises(NotImplementedError, match="mse_bc_loss"):
         stubs.mse_bc_loss(net, obs, act)
+
+
+# ------------------------------------------------------------------ one broken cell costs only its own exercises
+
+
+def test_asked_for_names_a_broken_cell_costs_only_its_functions(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "partly.ipynb", [
+        SETUP,
+        solution("good", "def good(x):\n    return SCALE * x"),
+        solution("broken", "def broken(x)\n    return x"),
+        solution("later", "def later(x):\n    return good(x) + 1"),
+    ])
+    ex = load(nb, ["good", "later"])
+    assert ex.good(1) == 2.0 and ex.later(1) == 3.0
+    assert [e.grade_id for e in ex.skipped] == ["broken"]
+    assert "SyntaxError in cell 'broken' (cell 3 of the notebook), line 1" in str(ex.skipped[0])
+    assert ex.skipped[0].functions == ("broken",)  # known although the cell does not parse
+    with pytest.raises(ExerciseLoadError, match=r"SyntaxError in cell 'broken' \(cell 3 of the notebook\), line 1") as exc:
+        load(nb, ["broken"])  # the wanted function's own cell: its error is the reason
+    assert exc.value.lineno == 1
+    with pytest.raises(ExerciseLoadError, match="SyntaxError"):
+        load(nb)  # without names every cell must load
+
+
+def test_asked_for_names_only_the_cells_up_to_the_last_wanted_run(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "order.ipynb", [
+        SETUP,
+        solution("first", "def first():\n    return 1"),
+        solution("boom", "raise SystemExit('must not run: it comes after the wanted cell')"),
+    ])
+    ex = load(nb, ["first"])
+    assert ex.first() == 1 and ex.skipped == []
+
+
+def test_a_cell_that_raises_after_its_def_keeps_the_function_as_jupyter_does(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "after.ipynb", [
+        SETUP,
+        solution("loss", "def loss():\n    return 1\n\nprint(undefined_name)\n"),
+        solution("other", "undefined_call()\n\ndef other():\n    return 2\n"),
+    ])
+    ex = load(nb, ["loss"])
+    assert ex.loss() == 1 and "NameError" in str(ex.skipped[0])
+    with pytest.raises(ExerciseLoadError, match=r"cell 'other' \(cell 3 of the notebook\) raised NameError"):
+        load(nb, ["other"])  # raised before its def: the function never existed, in Jupyter neither
+
+
+def test_a_broken_setup_cell_is_fatal_even_for_one_function(tmp_path: Path) -> None:
+    nb = make_notebook(tmp_path / "setup.ipynb", [
+        ("code", "import no_such_module_xyz", {"tags": ["setup"]}),
+        solution("f", "def f():\n    return 1"),
+    ])
+    with pytest.raises(ExerciseLoadError, match="No module named 'no_such_module_xyz'"):
+        load(nb, ["f"])
+
+
+def test_stubs_are_told_in_one_sentence() -> None:
+    from course_il.exercises import ExerciseNotDone, is_stub, require
+
+    stubs = load(RELEASE_01, ["mse_bc_loss", "fit"])
+    ref = load(SOLUTION_01, ["mse_bc_loss", "fit"])
+    assert is_stub(stubs.fit) and is_stub(stubs.mse_bc_loss)
+    assert not is_stub(ref.fit) and not is_stub(ref.mse_bc_loss) and not is_stub(len)
+    require(ref.fit, ref.mse_bc_loss)  # done: nothing happens
+    with pytest.raises(ExerciseNotDone) as exc:
+        require(ref.mse_bc_loss, stubs.fit)
+    assert str(exc.value) == "`fit` is not implemented yet: write it in the exercise cell above"
+    assert exc.value._render_traceback_() == [f"ExerciseNotDone: {exc.value}"]  # IPython shows this line only
+    with pytest.raises(ExerciseNotDone, match="`mse_bc_loss` and `fit` are not implemented yet"):
+        require(stubs.mse_bc_loss, stubs.fit)

@@ -13,7 +13,7 @@ import pytest
 from autograder import contract
 from course_il.commands import grade as grade_cmd
 from course_il.exercises import exercise_cells
-from course_il.grading import (GRADER_ERROR, ExerciseResult, GradingError, NotebookResult, StaleExpectedError,
+from autograder.grading import (GRADER_ERROR, ExerciseResult, GradingError, NotebookResult, StaleExpectedError,
                                format_result, grade_notebook, gradescope_results, identify, results_file_names,
                                ungradable)
 from wrong.build import RELEASE_01, ROOT, SOLUTION_01, replace_cells, solved_release
@@ -132,15 +132,16 @@ def test_unit_exercises_of_solved_release_pass(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_syntax_error_scores_0_everywhere_with_the_load_error(tmp_path: Path) -> None:
+def test_a_syntax_error_costs_only_the_exercises_of_its_cell(tmp_path: Path) -> None:
     nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb",
                        {"fit": "def fit(policy, loss_fn, dataset, n_steps, batch_size=256, lr=1e-3, generator=None):\n"
                                "    for step in range(n_steps)\n        pass\n"})
     result = grade_notebook(nb, exercise_ids=UNIT)
-    for r in result.results:
-        assert r.score == 0 and r.status == "error"
-        assert "SyntaxError in cell 'fit' (cell 9 of the notebook), line 2" in r.summary
-        assert "for step in range(n_steps)" in r.message
+    loss, fit = result.results
+    assert (loss.status, loss.score) == ("passed", 3.0)  # its own cell is fine
+    assert fit.score == 0 and fit.status == "error"
+    assert "SyntaxError in cell 'fit' (cell 9 of the notebook), line 2" in fit.summary
+    assert "for step in range(n_steps)" in fit.message
     assert "SyntaxError" in format_result(result)
 
 
@@ -183,8 +184,11 @@ def test_sys_exit_is_an_error_of_that_exercise(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_infinite_loop_times_out(tmp_path: Path) -> None:
-    r = _graded(tmp_path, SIG + "    while True:\n        pass\n", timeout=6.0)
-    assert r.status == "timeout" and r.summary == "timeout after 6s"
+    # the timeout is per exercise: only the looping one is graded with a short one
+    nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb",
+                       {"mse_bc_loss": SIG + "    while True:\n        pass\n"})
+    r = grade_notebook(nb, timeout=6.0, exercise_ids=["01.mse_bc_loss"]).results[0]
+    assert r.status == "timeout" and r.summary == "timeout after 6s" and r.score == 0
     assert r.seconds < 12
 
 
@@ -262,8 +266,8 @@ def _not_implemented(exercise_id: str, case: str) -> dict:
 @pytest.fixture
 def fake_probes(monkeypatch):
     """Replace the child process by canned probe data: ``fake_probes(fn)`` with ``fn(exercise_id, case) -> record``."""
-    from course_il.grading import runner
-    from course_il.grading.sandbox import ProbeRun
+    from autograder.grading import runner
+    from autograder.grading.sandbox import ProbeRun
 
     calls: list[str] = []
 
@@ -392,9 +396,9 @@ def test_judge_crash_is_a_grader_error_and_an_assertion_a_failure(tmp_path: Path
 
 def test_name_error_record_says_the_other_cells_do_not_run(tmp_path: Path) -> None:
     from course_il.exercises import NAME_ERROR_HINT, load
-    from course_il.grading.child import _error_record
-    from course_il.grading.runner import _verdict
-    from course_il.grading.sandbox import ProbeRun
+    from autograder.grading.child import _error_record
+    from autograder.grading.runner import _verdict
+    from autograder.grading.sandbox import ProbeRun
 
     nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb",
                        {"mse_bc_loss": SIG + "    return squared_error(policy(obs), act)\n"})
@@ -412,7 +416,7 @@ def test_name_error_record_says_the_other_cells_do_not_run(tmp_path: Path) -> No
 
 def test_pytest_front_end_limits_match_the_cli() -> None:
     from autograder.conftest import grading_limits
-    from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+    from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
 
     assert grading_limits(None, None) == (DEFAULT_TIMEOUT, DEFAULT_MEMORY_MB)
     assert grading_limits(None, 0) == (DEFAULT_TIMEOUT, None)  # 0: no limit, as --memory-mb 0

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from autograder import contract
-from course_il.grading import release
+from autograder.grading import release
 from wrong.build import RELEASE_01, SOLUTION_01, solved_release
 
 ASSIGNMENT = "01_behavior_cloning"

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from autograder import checks_01
 from autograder.core import expected_for
 from course_il.exercises import load
-from course_il.grading import grade_notebook
+from autograder.grading import grade_notebook
 from wrong.build import SOLUTION_01, replace_cells
 from wrong.corpus_01 import CORPUS, Wrong
 

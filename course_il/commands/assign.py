@@ -61,7 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from course_il.grading.release import (ReleaseError, build_release, compare_trees, compute_expected,
+    from autograder.grading.release import (ReleaseError, build_release, compare_trees, compute_expected,
                                            marker_problems)
 
     solutions = args.solutions or _repo_default("solutions")

@@ -42,7 +42,7 @@ EXIT_GRADER_ERROR = 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+    from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
 
     parser.add_argument("notebooks", nargs="*", type=Path, metavar="NOTEBOOK", help="notebook files (.ipynb) to grade")
     parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
@@ -59,6 +59,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--list", action="store_true", help="print the exercise contract (id, notebook, function, points)")
 
 
+def contract_table(notebook: str | None = None) -> str:
+    """The exercise contract as a table: id, notebook, function, points, nbgrader test cell, and the
+    auto-graded points per notebook."""
+    from autograder import contract
+    from course_il.evaluate import format_table
+
+    rows = [{"id": ex.id, "notebook": ex.notebook, "function": ex.function, "points": float(ex.points),
+             "nbgrader cell": ex.grade_id} for ex in contract.exercises(notebook)]
+    table = format_table(rows, ["id", "notebook", "function", "points", "nbgrader cell"], formats={"points": "g"})
+    totals = [f"{nb}: {contract.total_points(nb):g} points auto-graded" for nb in ([notebook] if notebook else contract.NOTEBOOKS)]
+    return "\n".join([table, *totals])
+
+
 def _usage(message: str) -> int:
     print(f"course-il grade: {message}", file=sys.stderr)
     return EXIT_NOTHING_GRADED
@@ -66,11 +79,11 @@ def _usage(message: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     from autograder import contract
-    from course_il.grading import (GradingError, StaleExpectedError, format_result, grade_notebook,
+    from autograder.grading import (GradingError, StaleExpectedError, format_result, grade_notebook,
                                    results_file_names, ungradable, write_gradescope)
 
     if args.list:
-        print(contract.format_table())
+        print(contract_table())
         return 0
     if not args.notebooks:
         return _usage("give one or more notebook files, e.g. notebooks/01_behavior_cloning.ipynb "

@@ -18,21 +18,21 @@ DEFAULT_TIMEOUT = 60.0  # wall-clock seconds per exercise
 DEFAULT_MEMORY_MB = 3072  # address space per exercise; torch alone maps ~650 MB
 
 _LAZY = {
-    "GRADER_ERROR": "course_il.grading.runner",
-    "ExerciseResult": "course_il.grading.runner",
-    "GradingError": "course_il.grading.runner",
-    "NotebookResult": "course_il.grading.runner",
-    "StaleExpectedError": "course_il.grading.runner",
-    "check_expected": "course_il.grading.runner",
-    "grade_notebook": "course_il.grading.runner",
-    "identify": "course_il.grading.runner",
-    "ungradable": "course_il.grading.runner",
-    "ProbeRun": "course_il.grading.sandbox",
-    "run_probes": "course_il.grading.sandbox",
-    "format_result": "course_il.grading.report",
-    "gradescope_results": "course_il.grading.report",
-    "results_file_names": "course_il.grading.report",
-    "write_gradescope": "course_il.grading.report",
+    "GRADER_ERROR": "autograder.grading.runner",
+    "ExerciseResult": "autograder.grading.runner",
+    "GradingError": "autograder.grading.runner",
+    "NotebookResult": "autograder.grading.runner",
+    "StaleExpectedError": "autograder.grading.runner",
+    "check_expected": "autograder.grading.runner",
+    "grade_notebook": "autograder.grading.runner",
+    "identify": "autograder.grading.runner",
+    "ungradable": "autograder.grading.runner",
+    "ProbeRun": "autograder.grading.sandbox",
+    "run_probes": "autograder.grading.sandbox",
+    "format_result": "autograder.grading.report",
+    "gradescope_results": "autograder.grading.report",
+    "results_file_names": "autograder.grading.report",
+    "write_gradescope": "autograder.grading.report",
 }
 
 __all__ = ["DEFAULT_MEMORY_MB", "DEFAULT_TIMEOUT", *_LAZY]
@@ -41,4 +41,4 @@ __all__ = ["DEFAULT_MEMORY_MB", "DEFAULT_TIMEOUT", *_LAZY]
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'course_il.grading' has no attribute {name!r}")
+    raise AttributeError(f"module 'autograder.grading' has no attribute {name!r}")

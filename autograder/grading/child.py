@@ -1,6 +1,6 @@
 """The child process of ``course-il grade``: load a notebook, run one exercise's probes.
 
-``python -m course_il.grading.child SPEC.json RESULT.json``. SPEC names the
+``python -m autograder.grading.child SPEC.json RESULT.json``. SPEC names the
 notebook, the exercise id and the cases; RESULT receives JSON, rewritten after
 every case so that a crash later leaves the earlier cases readable::
 
@@ -8,6 +8,9 @@ every case so that a crash later leaves the earlier cases readable::
     {"cases": {"visible": {"status": "error", "exception": "NameError", "message": ..., "hint": ...,
                            "student_line": "cell 'fit', line 3", "student_cell": ..., "traceback": ...}}}
     {"load_error": {"message": ..., "cell_index": ..., "grade_id": ..., "lineno": ..., "line": ...}}
+
+``skipped`` lists the load errors of cells the loader skipped (not this
+exercise's own cells: the exercise is graded without them).
 
 Only plain data crosses back (JSON, never pickle), so the parent never
 unpickles anything a student's code could have shaped.
@@ -81,6 +84,8 @@ def main(argv: list[str]) -> int:
         _write(result_path, {"load_error": {"message": str(exc), "cell_index": exc.cell_index, "grade_id": exc.grade_id,
                                             "lineno": exc.lineno, "line": exc.line}})
         return 0
+    # cells skipped while loading (they did not compile or raised): reported, not fatal
+    payload["skipped"] = [str(err) for err in functions.skipped]
     fns = tuple(functions[name] for name in check.functions)
     for case in spec["cases"]:
         try:

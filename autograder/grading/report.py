@@ -14,13 +14,27 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from course_il.grading.runner import NotebookResult
+from autograder.grading.runner import NotebookResult
 
 _SUMMARY_WIDTH = 100
+_FORMATS = {"points": "g", "score": "g"}
 
 
 def _clip(text: str, width: int) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def score_rows(result: NotebookResult) -> list[dict[str, Any]]:
+    """One row per exercise (``exercise``, ``points``, ``score``, ``status``) and a ``total`` row,
+    for ``course_il.evaluate.format_table``."""
+    rows: list[dict[str, Any]] = [
+        {"exercise": r.exercise.id, "points": r.max_score, "score": r.score, "status": _clip(r.summary, _SUMMARY_WIDTH)}
+        for r in result.results
+    ]
+    pct = 100.0 * result.score / result.max_score if result.max_score else 0.0
+    rows.append({"exercise": "total", "points": result.max_score, "score": result.score,
+                 "status": f"{pct:.0f} %  ({result.seconds:.1f} s)"})
+    return rows
 
 
 def format_result(result: NotebookResult) -> str:
@@ -29,24 +43,21 @@ def format_result(result: NotebookResult) -> str:
     A file that could not be graded shows its error first (and, when its name says
     which assignment it is, that assignment's exercises at 0 points).
     """
+    from course_il.evaluate import format_table
+
     title = f"{result.path}  ({result.notebook or 'not graded'})"
     if result.error is not None and not result.results:
         return "\n".join([title, f"could not be graded: {result.error}", "total  0 points"])
-    rows = [(r.exercise.id, f"{r.max_score:g}", f"{r.score:g}", _clip(r.summary, _SUMMARY_WIDTH)) for r in result.results]
-    head = ("exercise", "points", "score", "status")
-    widths = [max(len(row[i]) for row in [head, *rows]) for i in range(3)]
-
-    def line(row: tuple[str, ...]) -> str:
-        return f"{row[0]:<{widths[0]}}  {row[1]:>{widths[1]}}  {row[2]:>{widths[2]}}  {row[3]}".rstrip()
-
-    pct = 100.0 * result.score / result.max_score if result.max_score else 0.0
-    out = [title, line(head), line(tuple("-" * w for w in [*widths, 6])), *map(line, rows),
-           line(("total", f"{result.max_score:g}", f"{result.score:g}", f"{pct:.0f} %  ({result.seconds:.1f} s)"))]
+    table = format_table(score_rows(result), ["exercise", "points", "score", "status"], formats=_FORMATS)
+    out = [title, table]
     if result.error is not None:
         out += ["", f"--- could not be graded: {result.error}"]
         return "\n".join(out)
     for r in (r for r in result.results if r.status != "passed"):
         out += ["", f"--- {r.exercise.id} ({r.exercise.function}): {r.status}", r.message.rstrip() or r.summary]
+    shown = {r.message for r in result.results}
+    for message in (m for m in result.skipped if m not in shown):
+        out += ["", "--- note: a cell was skipped (it cost only the exercises it defines)", message.rstrip()]
     return "\n".join(out)
 
 

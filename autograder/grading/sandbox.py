@@ -1,6 +1,6 @@
 """Run one exercise's probes on a student's notebook in a child process.
 
-The child is a fresh interpreter (``python -m course_il.grading.child``) with
+The child is a fresh interpreter (``python -m autograder.grading.child``) with
 one torch thread, a memory limit (``RLIMIT_AS``), no stdin, its own process
 group and a wall-clock timeout, so an exception, an infinite loop, a crash
 (segfault, ``os._exit``, ``sys.exit``) or a memory blow-up in student code costs
@@ -27,7 +27,7 @@ from typing import Any
 
 import autograder.core
 import course_il
-from course_il.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
 
 _TAIL = 3000  # characters of the child's stdout/stderr kept for a crash report
 
@@ -39,12 +39,13 @@ class ProbeRun:
     ``status``: ``"ok"`` (see ``cases``), ``"load_error"``, ``"timeout"`` or
     ``"crashed"``. ``cases`` maps each case that ran to ``{"status": "ok", "data": ...}``
     or ``{"status": "error", "exception", "message", "memory", "hint", "student_line",
-    "student_cell", "traceback"}`` (see ``course_il.grading.child``).
+    "student_cell", "traceback"}`` (see ``autograder.grading.child``).
     """
 
     status: str
     cases: dict[str, dict[str, Any]] = field(default_factory=dict)
     load_error: dict[str, Any] | None = None
+    skipped: list[str] = field(default_factory=list)
     returncode: int | None = None
     seconds: float = 0.0
     stdout_tail: str = ""
@@ -120,7 +121,7 @@ def run_probes(
         t0 = time.perf_counter()
         with out.open("wb") as fout, err.open("wb") as ferr:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "course_il.grading.child", str(spec), str(result)],
+                [sys.executable, "-m", "autograder.grading.child", str(spec), str(result)],
                 cwd=str(notebook.parent),
                 env=_child_env(),
                 stdin=subprocess.DEVNULL,
@@ -156,6 +157,7 @@ def run_probes(
         if payload is not None:
             run.cases = payload.get("cases", {})
             run.load_error = payload.get("load_error")
+            run.skipped = [str(m) for m in payload.get("skipped", []) if isinstance(m, str)]
         if timed_out:
             run.status = "timeout"
         elif run.load_error is not None:

@@ -23,7 +23,7 @@ from pathlib import Path
 from autograder import contract
 from autograder.core import ExpectedDataError, expected_for, validate_expected
 from course_il.exercises import ExerciseLoadError, exercise_cells, read_notebook
-from course_il.grading.sandbox import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, ProbeRun, run_probes
+from autograder.grading.sandbox import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, ProbeRun, run_probes
 
 
 GRADER_ERROR = "grader error"  # the status of an exercise whose judge crashed: a bug in the grader
@@ -77,6 +77,8 @@ class NotebookResult:
     results: list[ExerciseResult] = field(default_factory=list)
     seconds: float = 0.0
     error: str | None = None
+    skipped: list[str] = field(default_factory=list)
+    """load errors of cells that were skipped (each costs only the exercises it defines)"""
 
     @property
     def grader_errors(self) -> list[ExerciseResult]:
@@ -209,6 +211,8 @@ def grade_notebook(
             continue
         run = run_probes(path, ex.id, ex.cases, timeout=timeout, memory_mb=memory_mb or None)
         out.results.append(_verdict(ex, run, timeout, memory_mb))
+        failed = {r.message for r in out.results}
+        out.skipped += [m for m in run.skipped if m not in out.skipped and m not in failed]
     out.seconds = time.perf_counter() - t0
     return out
 
