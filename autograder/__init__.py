@@ -3,5 +3,7 @@ contract (``contract``), and the reference data the judges compare with
 (``expected/*.json``, generated from ``solutions/`` by ``course-il assign``).
 
 Nothing in this package contains an answer: a student who installs it can read
-every check. ``pytest autograder --submission PATH`` grades a notebook.
+every check. ``python -m autograder --submission PATH`` (or, in a checkout, ``pytest autograder --submission PATH``)
+grades a notebook; ``grading/`` is the machinery that runs the checks (sandbox, verdicts,
+reports, the nbgrader release) and that ``course-il grade`` and ``course-il assign`` call.
 """

@@ -1,4 +1,5 @@
-"""pytest front end of the grader: ``pytest autograder --submission PATH``.
+"""pytest front end of the grader: ``python -m autograder --submission PATH`` (from anywhere, the kit
+installed), or ``pytest autograder --submission PATH`` in a checkout of the repository.
 
 ``--submission`` takes a notebook file or a folder holding ``NN_name.ipynb``
 files (repeat it for several). Each exercise is a test, graded by the same
@@ -100,6 +101,10 @@ def grade_exercise(request: pytest.FixtureRequest):
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Config) -> None:
+    from autograder.grading.report import score_rows
+    from autograder.grading.runner import NotebookResult
+    from course_il.evaluate import format_table
+
     results = config.stash.get(_RESULTS, [])
     if not results:
         return
@@ -108,8 +113,9 @@ def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Co
     for path, result in results:
         by_file.setdefault(path, []).append(result)
     for path, rows in by_file.items():
+        graded = NotebookResult(path, rows[0].exercise.notebook, rows, seconds=sum(r.seconds for r in rows))
         terminalreporter.write_line(str(path))
-        for r in rows:
-            terminalreporter.write_line(f"  {r.exercise.id:<20} {r.score:>4g} / {r.max_score:<4g} {r.summary[:90]}")
-        score, best = sum(r.score for r in rows), sum(r.max_score for r in rows)
-        terminalreporter.write_line(f"  {'total':<20} {score:>4g} / {best:<4g}")
+        table = format_table(score_rows(graded), ["exercise", "points", "score", "status"],
+                             formats={"points": "g", "score": "g"})
+        for line in table.splitlines():
+            terminalreporter.write_line("  " + line)

@@ -257,7 +257,7 @@ def read_notebook(notebook: str | Path) -> dict[str, Any]:
     """The notebook as a JSON dict (nbformat 4); raises ``ExerciseLoadError`` if it is not one."""
     path = Path(notebook)
     if not path.exists():
-        raise ExerciseLoadError(f"notebook {path} does not exist: check the path (e.g. notebooks/01_behavior_cloning.ipynb)", path)
+        raise ExerciseLoadError(f"notebook {path} does not exist (looked in {Path.cwd()}): check the path and the folder you are in", path)
     if path.is_dir():
         raise ExerciseLoadError(f"{path} is a directory, not a notebook: give the .ipynb file inside it", path)
     try:

@@ -64,9 +64,30 @@ def test_list_prints_the_contract(capsys) -> None:
 # ------------------------------------------------------------------ grading errors of the grader itself
 
 
-def test_missing_file_exits_2(tmp_path: Path, capsys) -> None:
+def test_missing_file_exits_2_and_says_so_once_on_stderr(tmp_path: Path, capsys) -> None:
     assert run_grade([str(tmp_path / "nope.ipynb")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    out, err = capsys.readouterr()
+    assert err.count("does not exist") == 1 and "does not exist" not in out
+
+
+def test_a_missing_path_says_the_command_that_works_from_here(tmp_path: Path, monkeypatch, capsys) -> None:
+    (tmp_path / "notebooks").mkdir()
+    (tmp_path / "notebooks" / "01_behavior_cloning.ipynb").write_bytes(RELEASE_01.read_bytes())
+    monkeypatch.chdir(tmp_path)
+    assert run_grade(["01_behavior_cloning.ipynb"]) == 2
+    assert "(from this folder: course-il grade notebooks/01_behavior_cloning.ipynb)" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_notebooks_own_command_works_from_inside_notebooks(tmp_path: Path, monkeypatch, capsys) -> None:
+    # the notebook says `course-il grade notebooks/01_behavior_cloning.ipynb`; a Jupyter terminal opens in notebooks/
+    (tmp_path / "notebooks").mkdir()
+    (tmp_path / "notebooks" / "01_behavior_cloning.ipynb").write_bytes(RELEASE_01.read_bytes())
+    monkeypatch.chdir(tmp_path / "notebooks")
+    assert run_grade(["notebooks/01_behavior_cloning.ipynb", "--exercise", "01.fit"]) == 0
+    out = capsys.readouterr().out
+    assert "note: you are in notebooks/ already: grading 01_behavior_cloning.ipynb" in out
+    assert "01.fit" in out and "not implemented yet" in out
 
 
 def test_not_a_notebook_exits_2(tmp_path: Path, capsys) -> None:
@@ -116,11 +137,12 @@ def test_stub_release_scores_0_with_not_implemented_per_exercise(tmp_path: Path,
     out = capsys.readouterr().out
     for ex in contract.exercises("01_behavior_cloning"):
         row = next(line for line in out.splitlines() if line.startswith(ex.id))
-        assert "error: NotImplementedError" in row and f" {ex.points:g}  " in row
+        assert "not done: " in row and "not implemented yet" in row and f" {ex.points:g}  " in row
     assert "0 %" in out
     results = json.loads(out_json.read_text())
     assert results["score"] == 0
-    assert all("NotImplementedError" in t["output"] for t in results["tests"])
+    assert all("is not implemented yet" in t["output"] or "are not implemented yet" in t["output"]
+               for t in results["tests"])
 
 
 @pytest.mark.slow
@@ -459,11 +481,18 @@ def test_pytest_autograder_front_end(tmp_path: Path) -> None:
     sub = solved_release(tmp_path / "01_behavior_cloning.ipynb")
     wrong = replace_cells(sub, tmp_path / "wrong" / "01_behavior_cloning.ipynb",
                           {"mse_bc_loss": SIG + "    return ((policy(obs) - act) ** 2).sum()\n"})
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", str(ROOT / "autograder"),
-                           "--submission", str(wrong), "-k", "mse_bc_loss or fit and not integration"],
-                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    # from the student's folder, as with an installed kit: no checkout around, a relative path
+    proc = subprocess.run([sys.executable, "-m", "autograder", "--submission", "wrong/01_behavior_cloning.ipynb",
+                           "-k", "mse_bc_loss or fit and not integration"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
     out = proc.stdout
-    assert proc.returncode == 1, out  # a failing exercise is a failing test
+    assert proc.returncode == 1, out + proc.stderr  # a failing exercise is a failing test
     assert "points" in out and "summed over the batch" in out
-    assert "01.mse_bc_loss" in out and "0 / 3" in out
-    assert "01.fit" in out and "4 / 4" in out
+    rows = {line.split()[0]: line.split()[1:3] for line in out.splitlines() if line.strip().startswith("01.")}
+    assert rows == {"01.mse_bc_loss": ["3", "0"], "01.fit": ["4", "4"]}
+    assert "cache" not in " ".join(p.name for p in (ROOT / "autograder").iterdir())
+
+
+def test_pytest_front_end_without_a_submission_says_how(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "autograder"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 2 and "--submission" in proc.stderr

@@ -73,7 +73,7 @@ def main(argv: list[str]) -> int:
 
     from autograder import contract
     from autograder.core import plain
-    from course_il.exercises import ExerciseLoadError, load
+    from course_il.exercises import ExerciseLoadError, ExerciseNotDone, is_stub, load
 
     exercise = contract.get(spec["exercise"])
     check = exercise.get_check()
@@ -87,6 +87,14 @@ def main(argv: list[str]) -> int:
     # cells skipped while loading (they did not compile or raised): reported, not fatal
     payload["skipped"] = [str(err) for err in functions.skipped]
     fns = tuple(functions[name] for name in check.functions)
+    stubs = [name for name, fn in zip(check.functions, fns) if is_stub(fn)]
+    if stubs:  # the release's stub, untouched: one sentence, as in the notebook
+        payload["cases"][spec["cases"][0]] = {"status": "error", "exception": "ExerciseNotDone",
+                                               "message": str(ExerciseNotDone(stubs)), "memory": False, "hint": None,
+                                               "student_line": None, "student_cell": None, "traceback": ""}
+        payload["finished"] = True
+        _write(result_path, payload)
+        return 0
     for case in spec["cases"]:
         try:
             data = plain(check.probe(*fns, hidden=case == "hidden"))

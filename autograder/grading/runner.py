@@ -43,7 +43,8 @@ class ExerciseResult:
     """The verdict on one exercise.
 
     ``status`` is ``passed``, ``failed`` (a check's assertion), ``error`` (the
-    student's code raised, or the notebook does not load), ``timeout``,
+    student's code raised, the notebook does not load, or a function is still
+    the release's stub: summary ``not done: ...``), ``timeout``,
     ``crashed`` or ``grader error`` (a bug in the grader); ``summary`` is the
     one-line status the table shows (``failed: <first line>``), ``message`` the
     full feedback.
@@ -145,6 +146,8 @@ def _verdict(ex: contract.Exercise, run: ProbeRun, timeout: float, memory_mb: in
                           f"the grading process ended ({run.crash_description()}) before the {case} checks finished: "
                           "does your code call os._exit, crash the interpreter, or run out of memory?"
                           + (f"\nlast output:\n{out[-1500:]}" if out else ""))
+        if rec["status"] == "error" and rec.get("exception") == "ExerciseNotDone":
+            return result("error", f"not done: {rec['message']}", rec["message"])
         if rec["status"] == "error":
             where = f" at {rec['student_line']}" if rec.get("student_line") else ""
             exc = f"{rec['exception']}: {rec['message']}" if rec["message"] else rec["exception"]

@@ -30,8 +30,13 @@ exit status:
   3  the grader itself failed while judging an exercise ("grader error" in the
      table): a bug in the grader, reported with the results
 
+A path that does not exist but names a notebook of the current folder (typing
+notebooks/01_behavior_cloning.ipynb in a terminal already in notebooks/) grades
+that notebook, with a note.
+
 examples:
   course-il grade notebooks/01_behavior_cloning.ipynb
+  course-il grade 01_behavior_cloning.ipynb           # from a terminal in notebooks/
   course-il grade alice.ipynb --json results.json
   course-il grade submissions/*/01_behavior_cloning.ipynb --json-dir results/
   course-il grade --list
@@ -72,6 +77,36 @@ def contract_table(notebook: str | None = None) -> str:
     return "\n".join([table, *totals])
 
 
+def resolve_notebook(path: Path, cwd: Path | None = None) -> tuple[Path, str | None]:
+    """The file to grade for the path typed, and a note when it is not that path.
+
+    ``notebooks/01_behavior_cloning.ipynb`` typed in a terminal that is already in
+    ``notebooks/`` (the notebook's own instruction, from a Jupyter terminal) grades
+    ``./01_behavior_cloning.ipynb``. A path that exists is always taken as it is.
+    """
+    cwd = cwd or Path.cwd()
+    if path.exists() or path.is_absolute() or len(path.parts) < 2:
+        return path, None
+    # drop leading folders the current folder already is inside of: notebooks/x.ipynb from notebooks/
+    for k in range(1, len(path.parts)):
+        head, rest = path.parts[:k], Path(*path.parts[k:])
+        if cwd.parts[-k:] == head and (cwd / rest).exists():
+            return rest, f"note: you are in {'/'.join(head)}/ already: grading {rest}"
+    return path, None
+
+
+def _missing_hint(path: Path, cwd: Path | None = None) -> str:
+    """A command that works from here, when a notebook of that name lies nearby."""
+    cwd = cwd or Path.cwd()
+    if path.exists():
+        return ""
+    found = [p for p in [cwd / path.name, *sorted(cwd.glob(f"*/{path.name}"))] if p.is_file()]
+    if not found:
+        return ""
+    rel = found[0].relative_to(cwd)
+    return f" (from this folder: course-il grade {rel})"
+
+
 def _usage(message: str) -> int:
     print(f"course-il grade: {message}", file=sys.stderr)
     return EXIT_NOTHING_GRADED
@@ -102,15 +137,18 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None and len(args.notebooks) > 1:
         return _usage(f"--json writes the results.json of one submission, but {len(args.notebooks)} notebooks were "
                       "given: use --json-dir DIR for one results file per notebook")
+    resolved = [resolve_notebook(p) for p in args.notebooks]
     names: dict[Path, str] = {}
     if args.json_dir is not None:
         try:
-            names = results_file_names(args.notebooks)
+            names = results_file_names([p for p, _ in resolved])
         except ValueError as exc:
             return _usage(str(exc))
 
     results = []
-    for path in args.notebooks:
+    for path, note in resolved:
+        if note:
+            print(note)
         try:
             result = grade_notebook(path, timeout=args.timeout, memory_mb=args.memory_mb or None,
                                     exercise_ids=args.exercise)
@@ -118,8 +156,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"course-il grade: the grader cannot grade anything: {exc}", file=sys.stderr)
             return EXIT_NOTHING_GRADED
         except GradingError as exc:
-            print(f"course-il grade: {path}: {exc}", file=sys.stderr)
+            # said once, on stderr; the results files still record it with 0 points
+            print(f"course-il grade: {path}: {exc}{_missing_hint(path)}", file=sys.stderr)
             result = ungradable(path, str(exc), args.exercise)
+            results.append(result)
+            continue
         print(format_result(result))
         print()
         results.append(result)
