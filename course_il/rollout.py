@@ -129,6 +129,8 @@ class Trajectory:
         final_obs: (O,) float32, the observation after the last step.
         terminated / truncated: as returned by the last ``env.step``.
         frames: the rendered frames (T+1 of (H, W, 3) uint8) if asked for.
+        final_info: the env's ``info`` after the last step (e.g. ObstacleAvoid's
+            ``fork_sides``, the side taken at each fork).
     """
 
     obs: np.ndarray
@@ -144,6 +146,7 @@ class Trajectory:
     terminated: bool = False
     truncated: bool = False
     frames: list[np.ndarray] | None = field(default=None, repr=False)
+    final_info: dict | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return int(self.obs.shape[0])
@@ -238,6 +241,7 @@ class _Recorder:
             terminated=bool(terminated),
             truncated=bool(truncated),
             frames=self.frames,
+            final_info=dict(info),
         )
 
 

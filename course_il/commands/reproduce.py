@@ -13,7 +13,8 @@ check each claim: a table in the terminal, results/report.md with figures, and
 optionally JSON.
 
 examples:
-  course-il reproduce                      # reference solutions, full profile (a few minutes)
+  course-il reproduce                      # solutions/ (or notebooks/ without it), full profile
+  course-il reproduce --seeds 10,11,12,13,14   # the same claims on training seeds nobody tuned on
   course-il reproduce --fast               # reduced data and training (COURSE_IL_FAST=1 does the same)
   course-il reproduce --impl notebooks/    # your own implementations
   course-il reproduce --json results/claims.json
@@ -21,30 +22,49 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--impl", default="solutions", metavar="DIR",
-                   help="folder with the notebooks whose exercise functions are used (default: solutions)")
+    p.add_argument("--impl", default=None, metavar="DIR",
+                   help="folder with the notebooks whose exercise functions are used "
+                        "(default: solutions/ if it exists, else notebooks/)")
+    p.add_argument("--seeds", type=_seeds, default=None, metavar="S,S,...",
+                   help="training seeds to run every experiment on (default: the profile's, 0-4 in full)")
     p.add_argument("--out", default="results", metavar="DIR", help="where report.md and figures go (default: results)")
     p.add_argument("--fast", action="store_true", help="reduced profile: less data, training and evaluation")
     p.add_argument("--json", metavar="FILE", help="also write the claims as JSON")
     p.add_argument("--only", action="append", metavar="EXPERIMENT",
-                   help="run only this experiment (repeatable): bc_mode_averaging (claims C1, C1b)")
+                   help="run only this experiment (repeatable); see the list with --list")
+    p.add_argument("--list", action="store_true", help="list the experiments and their claims, then exit")
     p.add_argument("--no-tour", action="store_true", help="skip the expert tour section")
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds takes integers separated by commas (e.g. 10,11,12,13,14), got {text!r}")
+    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"--seeds needs distinct integers >= 0 (e.g. 10,11,12,13,14), got {text!r}")
+    return seeds
 
 
 def run(args: argparse.Namespace) -> int:
     from course_il.exercises import ExerciseLoadError
     from course_il import fast_mode
-    from course_il.reproduce import EXPERIMENTS, reproduce
+    from course_il.reproduce import registry, reproduce
 
+    experiments, claims, _ = registry()
+    if args.list:
+        for name in experiments:
+            print(f"{name:24s} {', '.join(claims[name])}")
+        return 0
     if args.only:
-        unknown = [o for o in args.only if o not in EXPERIMENTS]
+        unknown = [o for o in args.only if o not in experiments]
         if unknown:
-            print(f"course-il reproduce: unknown experiment {', '.join(unknown)}; known: {', '.join(EXPERIMENTS)}",
+            print(f"course-il reproduce: unknown experiment {', '.join(unknown)}; known: {', '.join(experiments)}",
                   file=sys.stderr)
             return 2
     try:
         reproduce(impl=args.impl, out_dir=args.out, fast=args.fast or fast_mode(), json_path=args.json,
-                  only=args.only, tour=not args.no_tour)
+                  only=args.only, tour=not args.no_tour, seeds=args.seeds)
     except (FileNotFoundError, ExerciseLoadError) as exc:
         print(f"course-il reproduce: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,21 @@
+"""The lecture's experiments, one module per notebook, run by ``course-il reproduce``.
+
+Each module exposes ``EXPERIMENTS = {name: (fn, claim_ids)}`` and ``GOALS =
+{claim_id: goal}``; ``fn(ctx: course_il.reproduce.Context) -> list[Claim]``
+trains on ``ctx.recipe.train_seeds``, evaluates in batches and adds its
+section (and heads-table rows) to the report. A module joins the run by its
+name in ``MODULES``, in the order of the notebooks.
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+
+MODULES = (
+    "bc",  # 01: MSE behavior cloning averages the modes (C1, C1b, C1-Highway)
+)
+
+
+def modules() -> list[ModuleType]:
+    return [importlib.import_module(f"course_il.experiments.{name}") for name in MODULES]

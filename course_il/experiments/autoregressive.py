@@ -1,0 +1,153 @@
+"""Notebook 03's experiment: binned heads, autoregressive against factorized.
+
+Both heads cut each action dimension into ``N`` bins and are trained by
+maximum likelihood with the kit's ``train_loop``; the exercise functions of
+notebook 03 (``discretize``, ``undiscretize``, ``ar_log_prob``, ``ar_sample``,
+from ``--impl``) are their plug-ins. The only difference: the autoregressive
+head's dimension ``d`` sees the bins already chosen, the factorized head's
+does not.
+
+Claims:
+
+* **C4** (Highway, many demonstrators): at the decision states the
+  autoregressive head's *inconsistent-action rate* is <= 5 %, the factorized
+  head's >= 25 %; the autoregressive head succeeds >= 85 % and the factorized
+  head measurably less (its pooled 95 % interval lies below the autoregressive
+  one's pooled rate).
+* **C4-Obstacle** (ObstacleAvoid, many demonstrators): both binned heads
+  succeed >= 90 %.
+
+The **inconsistent-action rate** (:func:`inconsistent_rate`): the decision
+states are, in every demonstration episode, the first step at which the
+demonstrators disagree (asked at that very state, the styles' actions differ
+by more than ``DISAGREE`` in some dimension; before it they all do the same).
+At each decision state every style's own action is known (``expert.label``);
+a sampled joint action *belongs to a style* if it is within ``STYLE_TOL`` of
+that style's action in every dimension (max-norm), and is *inconsistent* if it
+belongs to none. The rate is the fraction of inconsistent samples over
+``N_SAMPLES`` samples at each decision state.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from course_il.reproduce import (Claim, Context, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
+                                 rate)
+
+HIGHWAY = "course_il/Highway-v0"
+OBSTACLE = "course_il/ObstacleAvoid-v0"
+NOTEBOOK = "03_autoregressive"
+HEAD_NAMES = {"autoregressive": "autoregressive bins", "factorized": "factorized bins"}
+
+DISAGREE = 0.5
+"""the styles disagree at a state when their actions differ by more than this in some dimension"""
+STYLE_TOL = 0.35
+"""a sampled action belongs to a style when it is within this of the style's action in every dimension"""
+N_SAMPLES = 20
+"""joint actions sampled per decision state"""
+
+GOALS = {
+    "C4": "on many-demonstrator Highway, at the decision states, the autoregressive head's inconsistent-action "
+          "rate is <= 5 % and the factorized head's >= 25 %; the autoregressive head succeeds >= 85 % and the "
+          "factorized head measurably less",
+    "C4-Obstacle": "on many-demonstrator ObstacleAvoid both binned heads (autoregressive, factorized) succeed >= 90 %",
+}
+
+
+# ------------------------------------------------------------------ decision states and styles
+
+
+@dataclass
+class DecisionStates:
+    """The states where the demonstrators part, with every style's action there."""
+
+    obs: np.ndarray
+    """(M, O) one state per demonstration episode"""
+    style_actions: np.ndarray
+    """(M, S, D): what each of the S styles does at each state"""
+    styles: tuple[str, ...]
+    steps: np.ndarray
+    """(M,) the step of its episode at which each state occurs"""
+
+
+def decision_states(demos, disagree: float = DISAGREE) -> DecisionStates:
+    """In each demonstration episode, the first state at which the styles' actions differ (see the module doc)."""
+    import gymnasium as gym
+
+    from course_il.experts import make_expert, styles
+
+    env = gym.make(demos.env_id)
+    names = tuple(styles(demos.env_id))
+    experts = [make_expert(env, s) for s in names]
+    labels = np.stack([np.asarray(e.label(demos.obs), dtype=np.float32) for e in experts], axis=1)  # (N, S, D)
+    env.close()
+    spread = (labels.max(axis=1) - labels.min(axis=1)).max(axis=1)  # (N,)
+    starts = np.concatenate([[0], demos.episode_ends[:-1]])
+    rows, steps = [], []
+    for s, e in zip(starts, demos.episode_ends):
+        hit = np.nonzero(spread[s:e] > disagree)[0]
+        if hit.size:
+            rows.append(s + hit[0])
+            steps.append(hit[0])
+    rows = np.asarray(rows, dtype=np.int64)
+    return DecisionStates(demos.obs[rows], labels[rows], names, np.asarray(steps, dtype=np.int64))
+
+
+def style_of(actions: np.ndarray, style_actions: np.ndarray, tol: float = STYLE_TOL) -> np.ndarray:
+    """actions (M, K, D), style_actions (M, S, D) -> (M, K) index of the style each action belongs to, -1 for none."""
+    dist = np.abs(actions[:, :, None, :] - style_actions[:, None, :, :]).max(axis=-1)  # (M, K, S)
+    nearest = dist.argmin(axis=-1)
+    return np.where(dist.min(axis=-1) <= tol, nearest, -1)
+
+
+def sample_at(policy, obs: np.ndarray, n_samples: int = N_SAMPLES, seed: int = 0, temperature: float = 1.0) -> np.ndarray:
+    """``n_samples`` sampled actions of a head at each state: (M, K, D)."""
+    g = torch.Generator().manual_seed(seed)
+    x = torch.as_tensor(np.repeat(obs, n_samples, axis=0), dtype=torch.float32)
+    with torch.no_grad():
+        act = policy.act(x, generator=g, temperature=temperature).numpy()
+    return act.reshape(len(obs), n_samples, -1)
+
+
+def inconsistent_rate(policy, ds: DecisionStates, n_samples: int = N_SAMPLES, seed: int = 0) -> dict[str, Any]:
+    """The head's inconsistent-action rate at the decision states, and the share of each style among its samples."""
+    acts = sample_at(policy, ds.obs, n_samples, seed)
+    which = style_of(acts, ds.style_actions)
+    n = which.size
+    out = {"rate": float(np.mean(which < 0)), "inconsistent": int(np.sum(which < 0)), "samples": int(n),
+           "states": len(ds.obs)}
+    out["style_share"] = {s: float(np.mean(which == i)) for i, s in enumerate(ds.styles)}
+    return out
+
+
+def demo_inconsistent_rate(ds: DecisionStates, demo_actions: np.ndarray) -> float:
+    """The same rate for the demonstrated actions themselves (0 by construction of the styles)."""
+    return float(np.mean(style_of(demo_actions[:, None, :], ds.style_actions) < 0))
+
+
+# ------------------------------------------------------------------ training
+
+
+def make_head(kind: str, env_id: str, recipe, seed: int, ex) -> Any:
+    from course_il.policies.autoregressive import HEADS, plugins
+
+    return HEADS[kind].for_env(env_id, n_bins=recipe.n_bins, hidden=recipe.hidden, depth=recipe.depth, seed=seed,
+                               **plugins(ex))
+
+
+def train_head(kind: str, env_id: str, demos, recipe, seed: int, ex) -> tuple[Any, list[float], float]:
+    """Train one binned head on ``demos`` with the kit's ``train_loop``: (policy, losses, seconds)."""
+    from course_il.policies.autoregressive import nll_loss
+    from course_il.train import train_loop
+
+    policy = make_head(kind, env_id, recipe, seed, ex)
+    t0 = time.perf_counter()
+    losses = train_loop(policy, nll_loss, demos, n_steps=recipe.n_steps, batch_size=recipe.batch_size, lr=recipe.lr,
+                        generator=torch.Generator().manual_seed(seed))
+    return policy, losses, time.perf_counter() - t0
