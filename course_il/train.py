@@ -77,8 +77,8 @@ def train_loop(
     for what, v, low in (("n_steps", n_steps, 1), ("batch_size", batch_size, 1), ("warmup", warmup, 0)):
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
             raise ValueError(f"train_loop: {what} must be an integer >= {low}, got {v!r}")
-    if not (isinstance(lr, (int, float)) and math.isfinite(lr) and lr > 0):
-        raise ValueError(f"train_loop: lr must be a finite number > 0, got {lr!r}")
+    if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not math.isfinite(lr) or lr < 0:
+        raise ValueError(f"train_loop: lr must be a finite number >= 0, got {lr!r}")
     obs_all, act_all = dataset.tensors() if hasattr(dataset, "tensors") else (None, None)
     if obs_all is None or len(obs_all) == 0:
         raise ValueError("train_loop: the dataset is empty; collect some demonstrations first")

@@ -151,3 +151,98 @@ def test_format_table_aligns_columns() -> None:
         "|---|---:|---|",
         "| GridWorld | 100 | left 50 / right 47 |",
     ]
+
+
+# ------------------------------------------------------------------ batched, seeded evaluation
+
+import torch  # noqa: E402
+
+from course_il.policies import MLPPolicy, TorchAgent  # noqa: E402
+
+
+class _NoisyHead(torch.nn.Module):
+    """A stochastic head: the mean of a small MLP plus noise drawn from the agent's generator."""
+
+    def __init__(self, obs_dim: int, act_dim: int):
+        super().__init__()
+        self.mean = MLPPolicy(obs_dim, act_dim, hidden=16)
+
+    def act(self, obs, generator=None, scale: float = 0.3):
+        noise = torch.randn(obs.shape[0], 2, generator=generator)
+        return (self.mean(obs) + scale * noise).clamp(-1, 1)
+
+
+@pytest.fixture(scope="module")
+def trained_obstacle_policy():
+    from course_il.data import collect_demos
+    from course_il.experts import mixes
+    from course_il.train import train_loop
+
+    env = "course_il/ObstacleAvoid-v0"
+    demos = collect_demos(env, mixes(env)["one"], 4, seed=0, progress=False)
+    torch.manual_seed(0)
+    policy = MLPPolicy(demos.obs.shape[1], 2)
+    train_loop(policy, lambda p, o, a: ((p(o) - a) ** 2).sum(-1).mean(), demos, 400, 128, 3e-3,
+               torch.Generator().manual_seed(0))
+    return policy
+
+
+def _same(a, b) -> bool:
+    return all(np.array_equal(x.obs, y.obs) and np.array_equal(x.act, y.act) and x.end_reason == y.end_reason
+               for x, y in zip(a.trajectories, b.trajectories, strict=True))
+
+
+@pytest.mark.parametrize("env_id", ["course_il/ObstacleAvoid-v0", "course_il/Highway-v0"])
+def test_batched_evaluation_of_a_deterministic_policy_equals_the_sequential_one(env_id, trained_obstacle_policy):
+    import gymnasium as gym
+
+    obs_dim = gym.make(env_id).observation_space.shape[0]
+    torch.manual_seed(1)
+    policy = trained_obstacle_policy if obs_dim == trained_obstacle_policy.obs_dim else MLPPolicy(obs_dim, 2)
+    agent = TorchAgent(policy)
+    seq = evaluate(env_id, agent, n_episodes=12, seed=7, batched=False, keep_trajectories=True)
+    bat = evaluate(env_id, agent, n_episodes=12, seed=7, keep_trajectories=True)  # act_batch: lockstep by default
+    assert _same(seq, bat)  # bit for bit, although episodes end at different steps
+    assert max(len(t) for t in bat.trajectories) > 20
+
+
+def test_a_stochastic_policy_repeats_with_its_seed_and_differs_with_another():
+    import gymnasium as gym
+
+    env_id = "course_il/ObstacleAvoid-v0"
+    torch.manual_seed(0)
+    head = _NoisyHead(gym.make(env_id).observation_space.shape[0], 2)
+    agent = TorchAgent(head, scale=0.5)
+    state = torch.random.get_rng_state()
+    a = evaluate(env_id, agent, n_episodes=6, seed=3, keep_trajectories=True)
+    b = evaluate(env_id, agent, n_episodes=6, seed=3, keep_trajectories=True)
+    c = evaluate(env_id, agent, n_episodes=6, seed=4, keep_trajectories=True)
+    assert _same(a, b) and not _same(a, c)
+    assert torch.equal(state, torch.random.get_rng_state())  # the global RNG is not used
+
+
+def test_an_agent_with_episode_state_gets_the_live_episode_ids():
+    env_id = "course_il/ObstacleAvoid-v0"
+    seen: list[list[int]] = []
+
+    class Chunked:
+        wants_episode_ids = True
+
+        def act(self, obs):
+            return np.zeros(2, np.float32)
+
+        def act_batch(self, obs, episode_ids):
+            seen.append(list(episode_ids))
+            assert len(obs) == len(episode_ids)
+            return np.tile(np.array([1.0, 0.0], np.float32), (len(obs), 1))
+
+    res = evaluate(env_id, Chunked(), n_episodes=5, seed=0)
+    assert seen[0] == [0, 1, 2, 3, 4] and res.n_episodes == 5
+    assert all(set(s) <= set(seen[0]) for s in seen)
+
+
+def test_batched_rollout_needs_act_batch():
+    from course_il.rollout import FnAgent
+
+    with pytest.raises(TypeError, match="needs an agent with act_batch"):
+        evaluate("course_il/ObstacleAvoid-v0", FnAgent(lambda o: np.zeros(2, np.float32)), n_episodes=2, batched=True)

@@ -1,0 +1,67 @@
+"""The kit's training loop (notebooks 02-06) and train_bc."""
+
+import numpy as np
+import pytest
+import torch
+
+from autograder import checks_01
+from autograder.core import expected_for
+from course_il.data import collect_demos
+from course_il.experts import mixes
+from course_il.policies import MLPPolicy
+from course_il.recipe import FAST
+from course_il.train import train_bc, train_loop
+
+OBSTACLE = "course_il/ObstacleAvoid-v0"
+
+
+def _mse(policy, obs, act):
+    return ((policy(obs) - act) ** 2).sum(-1).mean()
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return collect_demos(OBSTACLE, mixes(OBSTACLE)["one"], 3, seed=0, progress=False)
+
+
+def test_train_loop_learns_and_is_reproducible(demos):
+    def run(seed):
+        torch.manual_seed(0)
+        policy = MLPPolicy(demos.obs.shape[1], 2)
+        return train_loop(policy, _mse, demos, 300, 64, 3e-3, torch.Generator().manual_seed(seed)), policy
+
+    (a, pa), (b, _), (c, _) = run(1), run(1), run(2)
+    assert len(a) == 300 and all(isinstance(x, float) for x in a)
+    assert a == b and a != c
+    assert np.mean(a[-20:]) < 0.2 * np.mean(a[:20])
+
+
+def test_train_loop_says_what_is_wrong(demos):
+    policy = MLPPolicy(demos.obs.shape[1], 2)
+    with pytest.raises(ValueError, match="n_steps must be an integer >= 1"):
+        train_loop(policy, _mse, demos, 0)
+    with pytest.raises(TypeError, match="loss_fn must return a scalar tensor, got Tensor of shape"):
+        train_loop(policy, lambda p, o, a: (p(o) - a) ** 2, demos, 2)
+    with pytest.raises(FloatingPointError, match="the loss became nan at step 0"):
+        train_loop(policy, lambda p, o, a: _mse(p, o, a) * float("nan"), demos, 2)
+
+
+def test_train_loop_does_not_hand_out_the_fit_exercise():
+    """Pasted in as notebook 01's fit, the kit's loop fails check_fit (it is another algorithm)."""
+    check = checks_01.CHECKS["fit"]
+    data = check.probe(train_loop, hidden=False)
+    with pytest.raises(AssertionError):
+        check.judge(data, expected_for("01_behavior_cloning", "fit", "visible"), False)
+
+
+def test_train_bc_takes_the_recipe_and_its_changes(demos):
+    small = FAST.replace(n_demos=2, n_steps=20, hidden=16)
+    t = train_bc(OBSTACLE, "one", train_loop, _mse, small, seed=3)
+    assert t.policy.hidden == 16 and len(t.losses) == 20 and t.demos.n_episodes == 2 and t.seconds > 0
+    t2 = train_bc(OBSTACLE, "one", train_loop, _mse, small, seed=3, hidden=8, demos=demos)
+    assert t2.policy.hidden == 8 and t2.demos is demos
+    with pytest.raises(ValueError, match="Recipe.hidden must be an integer >= 1"):
+        train_bc(OBSTACLE, "one", train_loop, _mse, small, hidden=0)
+    made = train_bc(OBSTACLE, "one", train_loop, _mse, small, seed=3,
+                    make_policy=lambda o, d, r: MLPPolicy(o, d, hidden=r.hidden, depth=1))
+    assert made.policy.depth == 1
