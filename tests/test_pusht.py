@@ -1,9 +1,14 @@
-"""PushT: the environment's API and rules, exact coverage, and its scripted expert."""
+"""PushT: the environment's API and rules, exact coverage, and its scripted expert.
+
+The 200-episode expert statistics step many envs in lockstep (one batched ``label``
+call per style and step) and are cached per module, so the slow tests share them.
+"""
 
 from __future__ import annotations
 
 import math
 import warnings
+from collections import Counter
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +16,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import course_il  # noqa: F401  (registers the environments)
+import lockstep  # tests/lockstep.py
 from course_il.envs.pusht import (
     GOAL_POSE,
     MAX_STEPS,
@@ -23,6 +29,8 @@ from course_il.envs.pusht import (
     polygon_area,
     t_boxes,
 )
+from course_il.experts import make_expert, mixes, styles
+from course_il.experts.pusht import PushTExpert
 
 ENV_ID = "course_il/PushT-v0"
 INFO_KEYS = {"success", "end_reason", "coverage", "max_coverage", "agent_pos", "block_pose", "turn", "mode"}
@@ -300,3 +308,106 @@ def test_render_shows_goal_block_and_agent() -> None:
     assert count((144, 238, 144)) == pytest.approx(T_AREA, rel=0.03)  # goal and block do not overlap here
     with pytest.warns(UserWarning, match="without a render mode"):
         assert PushTEnv().render() is None  # no render mode: a warning and None
+
+
+# --- the expert ------------------------------------------------------------------------------
+
+N_EPISODES = 200
+_FINALS: dict[str, list[dict]] = {}
+
+
+def style_finals(style: str) -> list[dict]:
+    """Final infos of 200 seeded episodes of one style, stepped in lockstep (cached for the module)."""
+    if style not in _FINALS:
+        expert = PushTExpert(PushTEnv(), style)
+        _FINALS[style] = lockstep.run_lockstep(PushTEnv, [expert.label] * N_EPISODES, list(range(N_EPISODES)))
+    return _FINALS[style]
+
+
+def wilson_low(k: int, n: int, z: float = 1.96) -> float:
+    p = k / n
+    return (p + z * z / (2 * n) - z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / (1 + z * z / n)
+
+
+def test_expert_interface_styles_and_mixes() -> None:
+    assert styles(ENV_ID) == PushTExpert.STYLES == ("short", "cw", "ccw")
+    assert set(mixes(ENV_ID)) == {"one", "many"} and mixes(ENV_ID)["many"].styles == ("cw", "ccw")
+    expert = make_expert(ENV_ID, "cw")
+    assert isinstance(expert, PushTExpert) and expert.style == "cw"
+    assert isinstance(make_expert(gym.make(ENV_ID), "ccw"), PushTExpert)
+    with pytest.raises(ValueError, match="style"):
+        PushTExpert(PushTEnv(), "left")
+    with pytest.raises(TypeError, match="PushTEnv"):
+        PushTExpert(gym.make("course_il/GridWorld-v0"), "cw")
+
+
+def test_label_is_batched_and_reads_both_obs_types() -> None:
+    rng = np.random.default_rng(5)
+    states = np.column_stack([rng.uniform(60, 450, (64, 2)), rng.uniform(120, 390, (64, 2)), rng.uniform(-np.pi, np.pi, 64)])
+    for style in PushTExpert.STYLES:
+        expert = PushTExpert(PushTEnv(), style)
+        obs = PushTEnv.state_to_obs(states, "state")
+        batch = expert.label(obs)
+        assert batch.shape == (64, 2) and batch.dtype == np.float32 and np.all(np.abs(batch) <= 1.0)
+        rows = np.stack([expert.label(o) for o in obs])
+        np.testing.assert_allclose(batch, rows, atol=1e-6)
+        np.testing.assert_array_equal(expert.act(obs[0]), rows[0])
+        # the keypoint observation describes the same states: the same actions (up to float32 rounding)
+        kp = expert.label(PushTEnv.state_to_obs(states, "keypoints"))
+        assert np.mean(np.abs(kp - batch) < 0.01) > 0.9
+
+
+def test_label_rejects_bad_observations() -> None:
+    expert = PushTExpert(PushTEnv(), "short")
+    for bad, msg in [(np.zeros(4), r"\(5,\)"), (np.zeros((2, 2, 5)), r"\(5,\)"), (np.array([0.0, np.nan, 0, 0, 0]), "finite")]:
+        with pytest.raises(ValueError, match=msg):
+            expert.label(bad)
+
+
+def test_the_styles_turn_the_t_their_own_way() -> None:
+    goal = GOAL_POSE[2]
+    angles = goal - np.radians(np.arange(-179.0, 180.0, 1.0))  # errors from -179 to +179 degrees
+    short, cw, ccw = (PushTExpert(PushTEnv(), s).angle_error(angles) for s in ("short", "cw", "ccw"))
+    np.testing.assert_allclose(short, np.radians(np.arange(-179.0, 180.0, 1.0)), atol=1e-9)
+    assert cw.min() >= -math.pi / 3 - 1e-9 and cw.max() <= 2 * math.pi
+    assert ccw.max() <= math.pi / 3 + 1e-9 and ccw.min() >= -2 * math.pi
+    small = np.abs(short) < math.pi / 3
+    np.testing.assert_allclose(cw[small], short[small])  # near the goal angle all styles agree
+    np.testing.assert_allclose(ccw[small], short[small])
+    assert np.all(np.sign(cw[~small]) == 1) and np.all(np.sign(ccw[~small]) == -1)
+
+
+def test_each_style_succeeds_on_a_few_seeds() -> None:
+    policies, seeds = [], []
+    for style in PushTExpert.STYLES:
+        expert = PushTExpert(PushTEnv(), style)
+        policies += [expert.label] * 4
+        seeds += [1, 2, 3, 4]
+    finals = lockstep.run_lockstep(PushTEnv, policies, seeds)
+    assert sum(f["success"] for f in finals) >= 11, [f["max_coverage"] for f in finals]
+    # seeds 1-4 start 170-300 degrees clockwise of the goal angle: cw turns clockwise, ccw the other way
+    assert [f["mode"] for f in finals[4:8]].count("cw") >= 3
+    assert [f["mode"] for f in finals[8:]].count("ccw") >= 3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("style", PushTExpert.STYLES)
+def test_each_style_succeeds_in_at_least_90_percent_of_200_episodes(style: str) -> None:
+    finals = style_finals(style)
+    k = sum(f["success"] for f in finals)
+    assert k / N_EPISODES >= 0.9 and wilson_low(k, N_EPISODES) >= 0.8, k  # measured: 97.5-99.5 %
+    assert np.mean([f["max_coverage"] for f in finals]) >= 0.93
+
+
+@pytest.mark.slow
+def test_cw_and_ccw_demonstrators_split_the_modes_and_their_average_fails() -> None:
+    cw, ccw = style_finals("cw"), style_finals("ccw")
+    assert Counter(f["mode"] for f in cw)["cw"] >= 0.6 * N_EPISODES
+    assert Counter(f["mode"] for f in ccw)["ccw"] >= 0.6 * N_EPISODES
+    a, b = PushTExpert(PushTEnv(), "cw"), PushTExpert(PushTEnv(), "ccw")
+
+    def averaged(obs: np.ndarray) -> np.ndarray:
+        return 0.5 * (a.label(obs) + b.label(obs))
+
+    finals = lockstep.run_lockstep(PushTEnv, [averaged] * 60, list(range(60)))
+    assert np.mean([f["success"] for f in finals]) <= 0.5  # measured 0.28: only starts near the goal angle

@@ -1,0 +1,249 @@
+"""The scripted expert of PushT: greedy quasi-static pushes, turning the T one way or the other.
+
+The block of PushT moves only while it is pushed (no damping term: velocities
+are zeroed every substep) and every contact is frictionless, so a push is
+fully described by where the disk touches the T and the face's normal ``n``:
+the block takes an impulse along ``d = -n`` at the contact point. Per unit
+of travel of the contact point along ``d``, the block's centre of gravity
+moves by ``d / (1 + L^2 / I)`` and it turns by ``(L / I) / (1 + L^2 / I)``,
+where ``L = r x d`` is the lever of the contact about the centre of gravity
+and ``I`` the moment of inertia (mass 1).
+
+The expert scores a fixed set of candidate contacts on the T's outline by how
+fast a push there decreases the pose error ``|e_p|^2 + w^2 e_theta^2``
+(``e_p`` the centre of gravity's offset from the goal's, ``e_theta`` the angle
+still to turn, ``w`` = 60 px per radian, which weighs both as coverage does:
+a 1 px shift and a 1/60 rad turn each cost about 2 % of coverage), and
+pushes at the best one by the travel that minimises the error along that
+push, scaled by 0.8 so that model errors do not overshoot. A contact is
+scored by the error decrease its push achieves per step spent walking there
+and pushing, which keeps the disk pushing where it is unless a contact
+elsewhere is much better. To reach a contact it walks around the T on a
+circle that clears it, then comes in along the face's normal and stops just
+off the face, so that every push starts from rest.
+
+Styles differ in the way they turn the T (on screen, where a growing angle is
+clockwise):
+
+* ``"short"`` turns the short way round (|e_theta| <= pi);
+* ``"cw"`` turns clockwise, unless counter-clockwise is less than 60 degrees;
+* ``"ccw"`` the mirror image.
+
+So for a start whose angle is off by more than 60 degrees the ``cw`` and
+``ccw`` demonstrators disagree in the very same state (one turns the T up to
+300 degrees one way, the other the other way): the multimodal demonstrations
+of the lecture. Their average turns it neither way. ``label`` is a
+deterministic function of the observation (state or keypoints), batched.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from course_il.envs.pusht import AGENT_RADIUS, BLOCK_COG, BLOCK_MASS, GOAL_POSE, PushTEnv
+
+# candidate contacts on the T outline, in the body frame: (face start, face end, outward normal)
+_FACES = (
+    ((-55.0, 0.0), (55.0, 0.0), (0.0, -1.0)),  # the bar's outer edge
+    ((60.0, 5.0), (60.0, 25.0), (1.0, 0.0)),  # the bar's ends
+    ((-60.0, 5.0), (-60.0, 25.0), (-1.0, 0.0)),
+    ((34.0, 30.0), (55.0, 30.0), (0.0, 1.0)),  # the bar's underside, beside the stem (the disk clears it by 4)
+    ((-55.0, 30.0), (-34.0, 30.0), (0.0, 1.0)),
+    ((15.0, 47.0), (15.0, 115.0), (1.0, 0.0)),  # the stem's sides
+    ((-15.0, 47.0), (-15.0, 115.0), (-1.0, 0.0)),
+    ((-10.0, 120.0), (10.0, 120.0), (0.0, 1.0)),  # the stem's end
+)
+_SPACING = 6.0  # px between candidate contacts along a face
+_SAMPLES = np.linspace(0.0, 1.0, 12)[None, :, None]  # where a walk is checked for clearance
+
+
+def _candidates() -> tuple[np.ndarray, np.ndarray]:
+    points, normals = [], []
+    for (x0, y0), (x1, y1), n in _FACES:
+        k = max(int(round(math.hypot(x1 - x0, y1 - y0) / _SPACING)), 1)
+        for t in np.linspace(0.0, 1.0, k + 1):
+            points.append((x0 + t * (x1 - x0), y0 + t * (y1 - y0)))
+            normals.append(n)
+    return np.array(points), np.array(normals)
+
+
+class PushTExpert:
+    """Demonstrator and oracle for ``course_il/PushT-v0``.
+
+    Styles: ``"short"``, ``"cw"``, ``"ccw"`` (the way the T is turned; see the
+    module docstring). ``act`` and ``label`` are the same deterministic
+    function of the observation.
+
+    Args:
+        env: the PushT env (or a wrapper of it); its ``obs_type`` is read from
+            the observation's length, so either kind works.
+        style: one of ``STYLES``.
+    """
+
+    STYLES = ("short", "cw", "ccw")
+    MIXES = {
+        "one": {"short": 1.0},
+        "many": {"cw": 0.5, "ccw": 0.5},
+    }
+
+    W = 60.0  # px per radian in the pose error
+    LONG_WAY_LIMIT = math.pi / 3  # cw / ccw turn the other way only when it is shorter than this
+    MAX_PUSH = 40.0  # px of contact travel commanded per step at most
+    WALK_SPEED = 40.0  # px per step the disk walks (to weigh a far contact's gain by the time to get there)
+    PUSH_SPEED = 20.0  # px per step of pushing
+    RELAX = 0.8  # push this fraction of the way to the error's minimum: model errors do not overshoot
+    GAP = 4.0  # px between disk and face when coming in
+    APPROACH = 45.0  # px out along the normal where the approach corridor starts
+    CLEARANCE = 100.0  # radius of the circle (about the centre of gravity) to walk around the T on
+    ORBIT_STEP = 0.7  # radians along that circle per command
+
+    def __init__(self, env: PushTEnv, style: str) -> None:
+        env = getattr(env, "unwrapped", env)
+        if not isinstance(env, PushTEnv):
+            raise TypeError(f"PushTExpert needs a PushTEnv (or a wrapper of one), got {type(env).__name__}")
+        if style not in self.STYLES:
+            raise ValueError(f"PushT has no demonstrator style {style!r}; styles: {', '.join(self.STYLES)}")
+        self.env = env
+        self.style = style
+        self._points, self._normals = _candidates()  # (N, 2) each, body frame
+        bar = np.array([(-60.0, 0.0), (60.0, 0.0), (60.0, 30.0), (-60.0, 30.0)])
+        self._moment = 2.0 * _poly_moment(BLOCK_MASS, bar)
+        self._cog = np.array(BLOCK_COG)
+        gx, gy, ga = GOAL_POSE
+        self._goal_cog = np.array([gx, gy]) + _rot(np.array(ga)) @ self._cog
+        self._goal_angle = ga
+
+    def reset(self, seed: int | None = None) -> None:
+        """Nothing to draw: every style is deterministic."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The action (2,) float32 of this demonstrator at ``obs`` (5,) or (18,)."""
+        return self.label(obs)
+
+    def label(self, obs: np.ndarray) -> np.ndarray:
+        """Oracle actions: obs (O,) -> (2,) or (B, O) -> (B, 2), float32 in [-1, 1]; O = 5 or 18."""
+        obs = np.asarray(obs)
+        if obs.ndim not in (1, 2) or obs.shape[-1] not in (5, 18):
+            raise ValueError(f"PushT observations have shape (5,) or (18,), or (B, 5) / (B, 18), got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("PushTExpert.label got a non-finite observation")
+        state = PushTEnv.obs_to_state(obs.reshape(-1, obs.shape[-1]))
+        target = self._targets(state)
+        return PushTEnv.target_to_action(target).reshape(obs.shape[:-1] + (2,))
+
+    # ------------------------------------------------------------------ planning
+
+    def angle_error(self, angle: np.ndarray) -> np.ndarray:
+        """The turn (B,) this style still has to make, radians (positive: clockwise on screen)."""
+        e = np.mod(self._goal_angle - angle + math.pi, 2 * math.pi) - math.pi  # short way, in [-pi, pi)
+        if self.style == "cw":
+            e = np.where(e < -self.LONG_WAY_LIMIT, e + 2 * math.pi, e)
+        elif self.style == "ccw":
+            e = np.where(e > self.LONG_WAY_LIMIT, e - 2 * math.pi, e)
+        return e
+
+    def _targets(self, state: np.ndarray) -> np.ndarray:
+        """Pixel states (B, 5) -> pixel targets (B, 2)."""
+        B = len(state)
+        agent, origin, angle = state[:, 0:2], state[:, 2:4], state[:, 4]
+        R = _rot(angle)  # (B, 2, 2)
+        cog = origin + R @ self._cog  # (B, 2)
+        e_p = self._goal_cog - cog  # (B, 2)
+        e_t = self.angle_error(angle)  # (B,)
+
+        # every candidate contact in the world: points p (B, N, 2), outward normals n, push direction d = -n
+        p = origin[:, None, :] + np.einsum("bij,nj->bni", R, self._points)
+        n = np.einsum("bij,nj->bni", R, self._normals)
+        d = -n
+        r = p - cog[:, None, :]
+        lever = r[..., 0] * d[..., 1] - r[..., 1] * d[..., 0]  # (B, N)
+        scale = 1.0 / (1.0 + lever**2 / self._moment)
+        dp = d * scale[..., None]  # centre of gravity's motion per unit contact travel (B, N, 2)
+        dt = lever / self._moment * scale  # turn per unit contact travel (B, N)
+        w2 = self.W**2
+        gain = np.einsum("bni,bi->bn", dp, e_p) + w2 * dt * e_t[:, None]  # error decrease rate
+        curvature = np.einsum("bni,bni->bn", dp, dp) + w2 * dt**2
+
+        contact = p + AGENT_RADIUS * n  # where the disk's centre is when it touches candidate i
+        hover = contact + self.GAP * n
+        entry = contact + self.APPROACH * n
+        reachable = np.all((entry > 0.0) & (entry < 512.0), axis=-1) & np.all((hover > 2.0) & (hover < 510.0), axis=-1)
+        gain = np.where(reachable, gain, -1.0)
+
+        # score: the error decrease a push there achieves (gain^2 / curvature) per step it takes to walk
+        # there and push; this prefers the contact at hand unless one elsewhere is much better
+        travel_all = np.clip(gain / np.maximum(curvature, 1e-9), 0.0, self.MAX_PUSH)
+        value = np.maximum(gain, 0.0) * travel_all
+        dist = np.linalg.norm(hover - agent[:, None, :], axis=-1)  # (B, N), a lower bound on the walk
+        score = np.where(reachable & (gain > 0), value / (1.0 + dist / self.WALK_SPEED + travel_all / self.PUSH_SPEED), -1.0)
+        rows = np.arange(B)
+        i = np.argmax(score, axis=1)  # (B,)
+        gi, ci = gain[rows, i], curvature[rows, i]
+        travel = self.RELAX * np.clip(gi / np.maximum(ci, 1e-9), 0.0, self.MAX_PUSH)  # towards the error's minimum along this push
+        di, ni = d[rows, i], n[rows, i]
+        contact_i, hover_i, entry_i = contact[rows, i], hover[rows, i], entry[rows, i]
+
+        # at the contact (or coming in along its corridor): push by `travel` past the touching point
+        rel = agent - contact_i
+        along = np.einsum("bi,bi->b", rel, ni)  # how far out along the normal
+        across = np.abs(rel[:, 0] * ni[:, 1] - rel[:, 1] * ni[:, 0])
+        in_corridor = (along > -3.0) & (along < self.APPROACH + 10.0) & (across < 6.0)
+        touching = in_corridor & (along < self.GAP + 2.0)
+        push_target = contact_i + di * travel[:, None]
+        come_in = hover_i  # stop at the hover point: the push then starts from rest
+
+        # elsewhere: straight to the corridor's entry if the way is clear, else around the T
+        clear = self._segment_clear(agent, entry_i, origin, angle)
+        orbit, aligned = self._orbit_target(agent, cog, entry_i)
+        clear |= aligned  # round the T as far as the entry's bearing: go in, even if it grazes the T
+        target = np.where(touching[:, None], push_target,
+                          np.where(in_corridor[:, None], come_in,
+                                   np.where(clear[:, None], entry_i, orbit)))
+        return target
+
+    def _segment_clear(self, a: np.ndarray, b: np.ndarray, origin: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        """(B,) True where a disk moving from ``a`` to ``b`` (B, 2) keeps clear of the T."""
+        pts = a[:, None, :] + _SAMPLES * (b - a)[:, None, :]  # (B, 12, 2)
+        local = np.einsum("bji,bkj->bki", _rot(angle), pts - origin[:, None, :])  # R^T (p - o)
+        gap = np.minimum(_box_distance(local, -60.0, 60.0, 0.0, 30.0), _box_distance(local, -15.0, 15.0, 30.0, 120.0))
+        return np.all(gap > AGENT_RADIUS + 2.0, axis=1)
+
+    def _orbit_target(self, agent: np.ndarray, cog: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The next point (B, 2) on the clearing circle about ``cog``, the short way round towards ``goal``,
+        and (B,) whether the agent is already at ``goal``'s bearing (within 0.15 rad)."""
+        rel_a, rel_g = agent - cog, goal - cog
+        phi_a = np.arctan2(rel_a[:, 1], rel_a[:, 0])
+        phi_g = np.arctan2(rel_g[:, 1], rel_g[:, 0])
+        dphi = np.mod(phi_g - phi_a + math.pi, 2 * math.pi) - math.pi
+        step = np.clip(dphi, -self.ORBIT_STEP, self.ORBIT_STEP)
+        phi = phi_a + step
+        return cog + self.CLEARANCE * np.stack([np.cos(phi), np.sin(phi)], axis=-1), np.abs(dphi) < 0.15
+
+
+def _rot(angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 2, 2) for angles (...)."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.empty(np.shape(angle) + (2, 2))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+    return out
+
+
+def _box_distance(p: np.ndarray, x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
+    """Distance (...) from points (..., 2) to the axis-aligned box [x0, x1] x [y0, y1] (0 inside)."""
+    dx = np.maximum(np.maximum(x0 - p[..., 0], p[..., 0] - x1), 0.0)
+    dy = np.maximum(np.maximum(y0 - p[..., 1], p[..., 1] - y1), 0.0)
+    return np.hypot(dx, dy)
+
+
+def _poly_moment(mass: float, verts: np.ndarray) -> float:
+    """Moment of inertia of a solid polygon about the origin of its vertex frame (pymunk's moment_for_poly)."""
+    total_a = total_b = 0.0
+    n = len(verts)
+    for k in range(n):
+        v1, v2 = verts[k], verts[(k + 1) % n]
+        a = v2[0] * v1[1] - v2[1] * v1[0]
+        total_a += a * (v1 @ v1 + v1 @ v2 + v2 @ v2)
+        total_b += a
+    return mass * total_a / (6.0 * total_b)
