@@ -16,11 +16,13 @@ steps/s, ObstacleAvoid and Highway >= 20,000. Run: ``python benchmarks/run.py``.
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # the section modules beside this file
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
@@ -29,6 +31,11 @@ import course_il  # noqa: E402
 from course_il.data import collect_demos, collect_trajectories  # noqa: E402
 from course_il.evaluate import format_table  # noqa: E402
 from course_il.experts import make_expert, mixes  # noqa: E402
+
+# further sections, one module each in benchmarks/: TITLE and bench(seconds) -> rows (dicts; "met" column optional)
+SECTIONS = [
+    "evaluation",  # batched vs sequential evaluation
+]
 
 TARGETS = {  # env steps/s
     "course_il/GridWorld-v0": 50_000,
@@ -129,8 +136,15 @@ def main(argv: list[str] | None = None) -> int:
     print("label/s: expert.label on one state per call; B=...: states/s of batched label; collect/s: collect_demos transitions/s")
     print(format_table(rows))
     missed = [r["env"] for r in rows if r["met"] == "MISSED"]
+    for name in SECTIONS if not args.env else ():
+        module = importlib.import_module(name)
+        print(f"\nmeasuring {module.TITLE} ...", file=sys.stderr, flush=True)
+        section = module.bench(args.seconds)
+        print(f"\n{module.TITLE}")
+        print(format_table(section))
+        missed += [f"{name} ({r.get('policy', r.get('what', ''))})" for r in section if r.get("met") == "MISSED"]
     # a benchmark reports; it does not fail a build on a slower machine
-    print("targets: " + (f"missed by {', '.join(missed)}" if missed else "all met"))
+    print("\ntargets: " + (f"missed by {', '.join(missed)}" if missed else "all met"))
     return 0
 
 
