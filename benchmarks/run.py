@@ -35,6 +35,7 @@ from course_il.experts import make_expert, mixes  # noqa: E402
 # further sections, one module each in benchmarks/: TITLE and bench(seconds) -> rows (dicts; "met" column optional)
 SECTIONS = [
     "evaluation",  # batched vs sequential evaluation
+    "pusht",  # PushT against gym-pusht (pymunk 6, in a second Python): steps/s and trajectory parity
 ]
 
 TARGETS = {  # env steps/s
