@@ -411,3 +411,20 @@ def test_cw_and_ccw_demonstrators_split_the_modes_and_their_average_fails() -> N
 
     finals = lockstep.run_lockstep(PushTEnv, [averaged] * 60, list(range(60)))
     assert np.mean([f["success"] for f in finals]) <= 0.5  # measured 0.28: only starts near the goal angle
+
+
+def test_draw_lays_out_the_workspace_in_pixels_with_y_down() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    env = PushTEnv()
+    env.reset(seed=0)
+    ax = Figure().subplots()
+    env.draw(ax, agent=True)
+    assert ax.get_xlim() == (0.0, 512.0) and ax.get_ylim() == (512.0, 0.0)
+    polygons = [p for p in ax.patches if type(p).__name__ == "Polygon"]
+    assert len(polygons) == 4  # the goal's two boxes and the block's
+    circles = [p for p in ax.patches if type(p).__name__ == "Circle"]
+    assert len(circles) == 1 and circles[0].center == pytest.approx(tuple(env.state[:2]))

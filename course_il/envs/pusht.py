@@ -527,6 +527,35 @@ class PushTEnv(gym.Env):
 
     # ----------------------------------------------------------------- drawing
 
+    def draw(self, ax: Any, *, agent: bool = False) -> Any:
+        """Draw the workspace on a matplotlib axis in pixels, ``y`` down as in ``render``; returns ``ax``.
+
+        Walls (grey), the goal T (green); ``agent=True`` also draws the block
+        and the agent where they are. Trajectories of ``info["agent_pos"]``
+        plotted on top land where the agent was.
+        """
+        from matplotlib.patches import Circle, Polygon, Rectangle
+
+        def rgb(name: str) -> tuple[float, ...]:
+            return tuple(v / 255 for v in _RGB[name])
+
+        lo, hi = WALL_LO + WALL_RADIUS, WALL_HI - WALL_RADIUS
+        for xy, w, h in (((0, 0), WORKSPACE, lo), ((0, hi), WORKSPACE, WORKSPACE - hi),
+                         ((0, 0), lo, WORKSPACE), ((hi, 0), WORKSPACE - hi, WORKSPACE)):
+            ax.add_patch(Rectangle(xy, w, h, color=rgb("wall"), linewidth=0))
+        for box in t_boxes(GOAL_POSE):
+            ax.add_patch(Polygon(box, closed=True, color=rgb("goal"), linewidth=0))
+        if agent and self._started:
+            for box in t_boxes(self._pose):
+                ax.add_patch(Polygon(box, closed=True, color=rgb("block"), linewidth=0, alpha=0.8))
+            ax.add_patch(Circle(self._agent_xy, AGENT_RADIUS, color=rgb("agent")))
+        ax.set_xlim(0, WORKSPACE)
+        ax.set_ylim(WORKSPACE, 0)  # y down, as the image
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (px)")
+        ax.set_ylabel("y (px, down)")
+        return ax
+
     def render(self) -> np.ndarray | None:
         """(512, 512, 3) uint8 top view drawn with numpy (row = y, as the benchmark's images).
 
