@@ -57,7 +57,9 @@ def test_committed_release_holds_no_answer_and_no_marker() -> None:
     manual = [c for c in json.loads(text)["cells"]
               if c["cell_type"] == "markdown" and c.get("metadata", {}).get("nbgrader", {}).get("solution")]
     assert len(manual) == 2
-    assert ["".join(c["source"]) for c in manual] == ["YOUR ANSWER HERE"] * 2  # nbgrader's own placeholder, nothing else
+    # the marked placeholder, nothing else: it says it is an answer cell and how to edit it
+    assert ["".join(c["source"]) for c in manual] == [release.TEXT_STUB] * 2
+    assert "YOUR ANSWER HERE" in release.TEXT_STUB and "Your answer" in release.TEXT_STUB
 
 
 def test_leak_check_catches_an_indented_answer_line() -> None:

@@ -22,9 +22,10 @@ def test_color_map_is_stable_and_semantic() -> None:
     b = color_map(["left", "right", "none", "mixed"], order=("left", "right", "mixed", "none"))
     assert a["left"] == b["left"] == PALETTE[0] and a["right"] == b["right"] == PALETTE[1]
     assert len(set(b.values())) == 4
-    hw = color_map(["stay", "overtake_left", "overtake_right"], order=("stay", "overtake_left", "overtake_right", "none"))
+    hw = color_map(["patient", "overtake_left", "overtake_right"],
+                   order=("patient", "overtake_left", "overtake_right", "none"))
     assert hw["overtake_left"] == PALETTE[0] and hw["overtake_right"] == PALETTE[1]
-    assert hw["stay"] not in (PALETTE[0], PALETTE[1])
+    assert hw["patient"] not in (PALETTE[0], PALETTE[1])
     # two keys never share a colour, even if both mean "left"
     both = color_map(["left", "overtake_left"])
     assert both["left"] == PALETTE[0] and both["overtake_left"] != PALETTE[0]
@@ -56,8 +57,53 @@ def test_failed_episodes_are_marked() -> None:
     trajs[1].success = False
     ax = plot_trajectories(GRID, trajs, ax=Figure().subplots(), color_by="success")
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert labels == ["success (2)", "failure (1)", "failed (1)"]
+    assert labels == ["success (2)", "failure (1)"]  # the colour says it: no second "failed (1)" entry
     assert sum(line.get_marker() == "x" for line in ax.lines) == 1
+    ax = plot_trajectories(GRID, trajs, ax=Figure().subplots(), color_by="mode")
+    assert [t.get_text() for t in ax.get_legend().get_texts()][-1] == "failed (1)"
+
+
+def test_one_colour_one_meaning() -> None:
+    from course_il.viz.plots import END_COLORS, MODE_COLORS
+
+    # a mode is never also an end reason: the two palettes share no colour
+    assert not set(MODE_COLORS.values()) & set(END_COLORS.values())
+    for env_id in ("course_il/ObstacleAvoid-v0", "course_il/Highway-v0", GRID):
+        env = gym.make(env_id).unwrapped
+        modes = color_map(list(env.MODES), env.MODES)
+        ends = color_map(list(env.END_REASONS), env.END_REASONS)
+        assert len(set(modes.values())) == len(modes) and len(set(ends.values())) == len(ends), env_id
+        assert not set(modes.values()) & set(ends.values()), (env_id, modes, ends)
+        if "goal" in ends or "completed" in ends:  # success is green everywhere
+            assert END_COLORS["success"] in ends.values()
+
+
+def test_map_labels_stay_above_the_paths() -> None:
+    ax = plot_trajectories(GRID, collect_trajectories(GRID, "many", 4, seed=0, progress=False), ax=Figure().subplots())
+    texts = {t.get_text(): t.get_zorder() for t in ax.texts}
+    assert {"S", "G"} <= set(texts) and min(texts.values()) > max(line.get_zorder() for line in ax.lines)
+
+
+def test_action_field_draws_no_arrow_inside_an_obstacle_or_past_the_goal() -> None:
+    import torch
+
+    from course_il.viz.action_field import _free_positions, plot_action_field
+
+    env = gym.make("course_il/ObstacleAvoid-v0").unwrapped
+    c = env.course
+    grid = np.stack(np.meshgrid(np.linspace(0, c.length, 200), np.linspace(-3, 3, 60)), -1).reshape(-1, 2)
+    free = _free_positions(env, grid)
+    assert len(free) > 100
+    assert np.all(np.abs(free[:, 1]) < c.half_width_at(free[:, 0]))  # not in a wall
+    for xk in c.fork_x:
+        assert np.all(np.hypot(free[:, 0] - xk, free[:, 1]) > c.obstacle_radius)
+    assert np.all(free[:, 0] < c.goal_x)
+    demos = __import__("course_il.data", fromlist=["collect_demos"]).collect_demos(
+        "course_il/ObstacleAvoid-v0", "many", 2, seed=0, progress=False)
+    ax = plot_action_field(env, lambda obs: torch.zeros(len(obs), 2), demos, ax=Figure().subplots())
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[-1] == "policy's action" and all(l.startswith("demos: ") for l in labels[:-1])
+    assert all(h.get_linestyle() == "-" for h in ax.get_legend().legend_handles[:-1])  # demos are lines, shown as lines
 
 
 def test_frames_gif_and_png_round_trip(tmp_path) -> None:

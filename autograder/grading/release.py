@@ -27,6 +27,8 @@ from typing import Any
 COURSE_ID = "course_il"
 FORBIDDEN_MARKERS = ("BEGIN SOLUTION", "END SOLUTION", "HIDDEN TESTS")
 NBGRADER_STUB = "raise NotImplementedError()"
+TEXT_STUB = ("\u270f\ufe0f **Your answer** (double-click this cell to write it, Shift+Enter to show it):\n\n"
+             "YOUR ANSWER HERE")
 
 NBGRADER_CONFIG = '''\
 # nbgrader configuration of a course_il course directory (written by course-il).
@@ -39,6 +41,8 @@ c.CourseDirectory.db_url = "sqlite:///" + {db!r}
 c.Execute.timeout = {timeout}
 c.Execute.interrupt_on_timeout = True
 c.ClearSolutions.code_stub = {{"python": "# YOUR CODE HERE\\n{stub}"}}
+# a written answer looks like one: marked, and it says how to edit it
+c.ClearSolutions.text_stub = {text_stub!a}
 '''
 
 
@@ -86,7 +90,7 @@ def make_course_dir(root: str | Path, notebooks: Iterable[str | Path], timeout: 
     root.mkdir(parents=True, exist_ok=True)
     (root / "nbgrader_config.py").write_text(
         NBGRADER_CONFIG.format(course_id=COURSE_ID, root=str(root), db=str(root / "gradebook.db"), timeout=timeout,
-                               stub=NBGRADER_STUB)
+                               stub=NBGRADER_STUB, text_stub=TEXT_STUB)
     )
     for nb in notebooks:
         nb = Path(nb)

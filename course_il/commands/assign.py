@@ -61,6 +61,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    if importlib.util.find_spec("nbgrader") is None:
+        print("course-il assign: nbgrader is not installed; it is an instructor tool: "
+              "pip install 'course_il[instructor]' (or pip install nbgrader)", file=sys.stderr)
+        return 2
     from autograder.grading.release import (ReleaseError, build_release, compare_trees, compute_expected,
                                            marker_problems)
 

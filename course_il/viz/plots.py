@@ -13,12 +13,14 @@ from course_il.rollout import Trajectory, env_modes, resolve_env_id
 
 # Okabe-Ito: distinguishable with the common colour-vision deficiencies and in grey print
 PALETTE = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000")
-# the same mode names get the same colour in every env and figure: left blue, right orange
-_FIXED = {"left": "#0072B2", "right": "#E69F00", "mixed": "#CC79A7", "none": "#7F7F7F",
-          "success": "#009E73", "failure": "#D55E00",
-          # how an episode ended (color_by="end_reason")
-          "goal": "#009E73", "collision": "#D55E00", "time_limit": "#E69F00", "between_lanes": "#CC79A7",
-          "off_road": "#000000", "lava": "#D55E00"}
+# One colour, one meaning, in every env and figure. Modes (which way): left blue, right orange,
+# neither (mixed, patient) purple, none grey. How an episode ended uses other colours only:
+# success green, a crash dark red, running out of time brown, off the road black, between lanes gold.
+MODE_COLORS = {"left": "#0072B2", "right": "#E69F00", "mixed": "#CC79A7", "patient": "#CC79A7", "none": "#7F7F7F"}
+END_COLORS = {"success": "#009E73", "goal": "#009E73", "completed": "#009E73",
+              "failure": "#A50026", "collision": "#A50026", "lava": "#A50026",
+              "time_limit": "#8C564B", "off_road": "#000000", "between_lanes": "#B8860B"}
+_FIXED = {**MODE_COLORS, **END_COLORS}
 _COLOR_BY = ("mode", "style", "success", "end_reason", None)
 
 
@@ -40,7 +42,7 @@ def _semantic_color(key: str) -> str | None:
     words = key.lower().replace("-", "_").split("_")
     for word in ("left", "right"):
         if word in words:
-            return _FIXED[word]
+            return MODE_COLORS[word]
     return None
 
 
@@ -98,10 +100,12 @@ def plot_trajectories(
 
     ``color_by``: ``"mode"`` (default), ``"style"``, ``"success"``, ``"end_reason"`` or None. The
     legend gives each colour's episode count; a black ``x`` marks where a failed
-    episode ended, a dot where episodes started. ``jitter`` (world units)
+    episode ended, a dot where episodes started. Labels the map draws (GridWorld's
+    S and G) stay on top of the paths. ``jitter`` (world units)
     shifts each path by a small random offset, seeded by ``seed``, so that
     identical paths on a grid stay countable. ``legend="outside"`` puts the
-    legend to the right of the axis (for wide, flat maps). Returns the axis.
+    legend to the right of the axis, ``legend="below"`` in a row under it (for
+    wide, flat maps, where it would cover the goal). Returns the axis.
     """
     if color_by not in _COLOR_BY:
         raise ValueError(f"color_by must be one of {', '.join(map(repr, _COLOR_BY))}, got {color_by!r}")
@@ -128,6 +132,11 @@ def plot_trajectories(
     if trajectories:
         starts = np.stack([np.asarray(t.agent_pos[0]) for t in trajectories])
         ax.scatter(starts[:, 0], starts[:, 1], s=12, color="black", zorder=4)
+    for text in ax.texts:  # the map's own labels (S, G) above the paths, on a light halo
+        import matplotlib.patheffects as pe
+
+        text.set_zorder(6)
+        text.set_path_effects([pe.withStroke(linewidth=3, foreground="white")])
 
     if legend and trajectories:
         from matplotlib.lines import Line2D
@@ -135,12 +144,14 @@ def plot_trajectories(
         counts = Counter(keys)
         handles = [Line2D([], [], color=c, lw=2.5, label=f"{k} ({counts[k]})") for k, c in colors.items()]
         n_fail = sum(not t.success for t in trajectories)
-        if n_fail:
+        if n_fail and color_by not in ("success", "end_reason"):  # there the colours already say it
             handles.append(Line2D([], [], color="black", marker="x", ls="", mew=1.5, label=f"failed ({n_fail})"))
         if legend == "outside":
-            ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+            ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+        elif legend == "below":  # wide maps: a row under the axis, clear of the goal
+            below_axis(ax, handles)
         else:
-            ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
+            ax.legend(handles=handles, loc="best", fontsize=9, framealpha=0.85)
     if title:
         ax.set_title(title, fontsize=10)
     if made:
@@ -148,4 +159,28 @@ def plot_trajectories(
     return ax
 
 
-__all__ = ["PALETTE", "color_map", "map_aspect", "plot_trajectories"]
+def below_axis(ax: Any, handles: Sequence[Any], fontsize: float = 9) -> Any:
+    """A one-row legend under the axis, below its x label (offset in points, not in axis heights,
+    so it clears the label on a flat map as on a tall one)."""
+    return ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=len(handles),
+                     fontsize=fontsize, frameon=False, borderaxespad=3.6, handlelength=2.2)
+
+
+def figure_for(env: gym.Env | str, rows: int = 1, width: float = 12.0, extra: float = 0.9):
+    """``(fig, axes)`` of ``rows`` map panels stacked, sized to the map's aspect (no empty bands).
+
+    ``extra`` is the height in inches each panel adds for its title, labels and legend.
+    """
+    import matplotlib.pyplot as plt
+
+    made = isinstance(env, str)
+    env = gym.make(resolve_env_id(env)) if made else env
+    aspect, fixed = map_aspect(env)
+    if made:
+        env.close()
+    panel = width / aspect if fixed else 2.2
+    fig, axes = plt.subplots(rows, 1, figsize=(width, rows * (panel + extra)), layout="constrained", squeeze=False)
+    return fig, axes[:, 0] if rows > 1 else axes[0, 0]
+
+
+__all__ = ["END_COLORS", "MODE_COLORS", "PALETTE", "below_axis", "color_map", "figure_for", "map_aspect", "plot_trajectories"]
