@@ -1,0 +1,162 @@
+"""Notebook 03's grader can fail: every typical wrong answer is rejected by the check meant for it.
+
+The corpus (``tests/wrong/corpus_03.py``) replaces one solution cell in a copy of
+``solutions/03_autoregressive.ipynb``. The check for that exercise must fail with
+a message that names the mistake (and has expected / got / hint lines), and the
+checks of the other exercises must still pass on the same notebook.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import pytest
+import torch
+
+from autograder import checks_03
+from autograder.core import expected_for
+from course_il.exercises import load
+from wrong.build import ROOT, replace_cells
+from wrong.corpus_03 import CORPUS, Wrong
+
+NOTEBOOK = "03_autoregressive"
+SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
+FUNCTIONS = ["discretize", "undiscretize", "ar_log_prob", "ar_sample"]
+UNIT_CHECKS = ("discretize", "ar_log_prob", "ar_sample")
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _judge(check_name: str, ex, case: str) -> None:
+    check = checks_03.CHECKS[check_name]
+    data = check.probe(*(ex[f] for f in check.functions), hidden=case == "hidden")
+    expected = expected_for(NOTEBOOK, check_name, case) if check.uses_expected else None
+    check.judge(data, expected, case == "hidden")
+
+
+def test_corpus_has_at_least_five_wrong_answers_per_exercise() -> None:
+    for name in UNIT_CHECKS:
+        assert sum(w.check == name for w in CORPUS) >= 5, name
+    assert sum(w.cell == "undiscretize" for w in CORPUS) >= 5
+    assert len({w.name for w in CORPUS}) == len(CORPUS)
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
+def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
+    nb = replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
+    ex = load(nb, FUNCTIONS)
+    with pytest.raises(AssertionError) as exc:
+        _judge(wrong.check, ex, case)
+    message = str(exc.value)
+    assert wrong.says.lower() in message.lower(), message
+    assert "expected:" in message and "hint:" in message  # what was expected, what came back, a hint
+    for other in UNIT_CHECKS:
+        if other != wrong.check:
+            _judge(other, ex, case)  # the neighbouring exercises are untouched and pass
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+def test_reference_passes_its_own_checks(case: str) -> None:
+    ex = load(SOLUTION, FUNCTIONS)
+    for name in UNIT_CHECKS:
+        _judge(name, ex, case)
+
+
+def test_in_process_checks_print_and_keep_stderr_clean(capfd) -> None:
+    ref = load(SOLUTION, FUNCTIONS)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        checks_03.check_discretize(ref.discretize, ref.undiscretize)
+        checks_03.check_ar_log_prob(ref.ar_log_prob, hidden=True)
+        checks_03.check_ar_sample(ref.ar_sample)
+    out = capfd.readouterr()
+    assert "check_discretize: all visible checks passed" in out.out
+    assert "check_ar_log_prob: all hidden checks passed" in out.out
+    assert "check_ar_sample: all visible checks passed" in out.out
+    assert out.err == "" and [str(w.message) for w in caught] == []
+
+
+def test_checks_leave_the_callers_random_state_alone() -> None:
+    ref = load(SOLUTION, ["ar_sample"])
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    checks_03.check_ar_sample(ref.ar_sample)
+    assert torch.equal(torch.rand(3), expected)
+
+
+def test_known_joint_model_is_the_judges_model() -> None:
+    """The torch model the probes call and the NumPy model the judges rebuild agree, and its
+    conditionals multiply up to the joint table (so the brute-force reference is the joint itself)."""
+    import itertools
+
+    import numpy as np
+
+    spec = checks_03._LP_CASES["visible"]["main"]
+    model = checks_03.JointModel(spec)
+    states, bins = checks_03._lp_inputs(spec)
+    obs = model.obs(states)
+    total = torch.zeros(len(states), dtype=torch.float64)
+    for d in range(spec["D"]):
+        logits = model.logits(obs, torch.from_numpy(bins[:, :d]).long())
+        np.testing.assert_allclose(logits.numpy(), checks_03._np_logits(spec, states, bins[:, :d]), rtol=1e-4, atol=1e-4)
+        total += torch.log_softmax(logits.double(), -1).gather(1, torch.from_numpy(bins[:, d:d + 1])).squeeze(1)
+    joint = checks_03._np_joint(spec)
+    np.testing.assert_allclose(total.numpy(), np.log(joint[states, checks_03._flat_index(bins, spec["N"])]), atol=1e-4)
+    assert len(list(itertools.product(range(spec["N"]), repeat=spec["D"]))) * spec["C"] == len(states)
+
+
+def test_chi_square_survival_function_matches_known_values() -> None:
+    # chi-square quantiles: P(X >= 3.841) = 0.05 for df 1, P(X >= 15.507) = 0.05 for df 8
+    assert checks_03.chi2_sf(3.841, 1) == pytest.approx(0.05, abs=1e-4)
+    assert checks_03.chi2_sf(15.507, 8) == pytest.approx(0.05, abs=1e-4)
+
+
+@pytest.mark.parametrize("hidden", [False, True])
+def test_a_correct_sampler_with_other_seeds_passes_the_statistical_test(hidden: bool) -> None:
+    """The chi-square tests' false-rejection rate is ALPHA_TOTAL per check run; a correct sampler under
+    other generator seeds (here 8 runs) passes every time, and the test's power is seen in the corpus."""
+    import numpy as np
+
+    case = checks_03._SAMPLE_CASES["hidden" if hidden else "visible"]
+    spec = case["model"]
+    p = checks_03._np_joint(spec)
+    states = checks_03._sample_states(case)
+    for seed in range(8):
+        g = torch.Generator().manual_seed(1000 + seed)
+        joint = torch.from_numpy(p[states]).float()
+        flat = torch.multinomial(joint, 1, generator=g).squeeze(1).numpy()
+        counts = np.zeros_like(p, dtype=np.int64)
+        np.add.at(counts, (states, flat), 1)
+        for s in range(spec["C"]):
+            assert checks_03.chi2_test(counts[s], p[s])[1] >= checks_03.ALPHA_TOTAL / (2 * spec["C"])
+
+
+@pytest.mark.slow
+def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
+    try:
+        from autograder.grading import grade_notebook
+    except ImportError:  # the grader's older home
+        from course_il.grading import grade_notebook
+
+    units = ["03.discretize", "03.ar_log_prob", "03.ar_sample"]
+    picks = {"03.discretize": "round_instead_of_floor", "03.ar_log_prob": "log_softmax_over_batch",
+             "03.ar_sample": "temperature_after_softmax"}
+    for bad_id, name in picks.items():
+        wrong = next(w for w in CORPUS if w.name == name)
+        nb = replace_cells(SOLUTION, tmp_path / wrong.name / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
+        result = grade_notebook(nb, exercise_ids=units)
+        by_id = {r.exercise.id: r for r in result.results}
+        assert by_id[bad_id].score == 0 and by_id[bad_id].status == "failed"
+        assert wrong.says.lower() in by_id[bad_id].message.lower()
+        for good in units:
+            if good != bad_id:
+                assert by_id[good].status == "passed" and by_id[good].score == by_id[good].max_score
