@@ -468,49 +468,22 @@ def test_demonstrator_mixes_give_the_expected_modes(experts) -> None:
 
 @pytest.mark.slow
 def test_mse_behavior_cloning_succeeds_on_one_demonstrator_and_fails_on_many() -> None:
-    """The geometry's purpose (claim C1, one training seed): same recipe, two datasets."""
+    """The geometry's purpose (claim C1, one training seed): the fast recipe, two datasets, the kit's loop."""
     import torch
-    from torch import nn
+
+    from course_il.evaluate import evaluate
+    from course_il.policies import TorchAgent
+    from course_il.recipe import FAST
+    from course_il.train import train_bc, train_loop
 
     torch.set_num_threads(1)
-    env = gym.make(ENV_ID)
-    expert_of = {s: make_expert(env, s) for s in ("left", "right")}
+
+    def mse(policy, obs, act):
+        return ((policy(obs) - act) ** 2).sum(-1).mean()
 
     def success_after_training(mix: str, seed: int = 0) -> float:
-        demonstrators = mixes(ENV_ID)[mix]
-        rng = np.random.default_rng(seed)
-        obs_l, act_l = [], []
-        for i in range(60):
-            expert = expert_of[demonstrators.draw(rng)]
-            obs, _ = env.reset(seed=1000 + i)
-            while True:
-                act = expert.act(obs)
-                obs_l.append(obs)
-                act_l.append(act)
-                obs, _, terminated, truncated, _ = env.step(act)
-                if terminated or truncated:
-                    break
-        O, A = torch.as_tensor(np.array(obs_l)), torch.as_tensor(np.array(act_l))
-        torch.manual_seed(seed)
-        net = nn.Sequential(nn.Linear(3, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, 2), nn.Tanh())
-        opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-        g = torch.Generator().manual_seed(seed)
-        for _ in range(2000):
-            idx = torch.randint(len(O), (256,), generator=g)
-            loss = ((net(O[idx]) - A[idx]) ** 2).sum(-1).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        wins = 0
-        with torch.no_grad():
-            for s in range(30):
-                obs, _ = env.reset(seed=50_000 + s)
-                while True:
-                    obs, _, terminated, truncated, info = env.step(net(torch.as_tensor(obs)).numpy())
-                    if terminated or truncated:
-                        break
-                wins += info["success"]
-        return wins / 30
+        trained = train_bc(ENV_ID, mixes(ENV_ID)[mix], train_loop, mse, FAST, seed=seed)
+        return evaluate(ENV_ID, TorchAgent(trained.policy), n_episodes=30, seed=50_000).success_rate
 
     assert success_after_training("one") >= 0.9
     assert success_after_training("many") <= 0.3
