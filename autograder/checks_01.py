@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from autograder.core import Check, allclose, close, fail, plain, run_in_process, type_name
+from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
 
@@ -348,6 +349,9 @@ def _run_fit(fit: Callable[..., Any], case: dict[str, Any], gen_seed: int, n_ste
         "returned_type": type_name(out),
         "length": len(out) if hasattr(out, "__len__") else None,
         "element_types": sorted({type_name(x) for x in out}) if isinstance(out, (list, tuple)) else None,
+        # tensors still on the autograd graph (each keeps its step's graph alive), not merely tensors
+        "elements_attached": (any(isinstance(x, torch.Tensor) and x.grad_fn is not None for x in out)
+                              if isinstance(out, (list, tuple)) else None),
         "losses": _as_floats(out),
         "loss_fn_values": loss_fn.values,
         "n_loss_calls": len(loss_fn.values),
@@ -449,9 +453,12 @@ def judge_fit(data: dict[str, Any], expected: dict[str, Any] | None, hidden: boo
              hint="run the loop exactly n_steps times and append one loss each time (inside the loop)")
     if main["element_types"] != ["float"]:
         hint = "append loss.item() (a Python float)"
-        if "torch.Tensor" in (main["element_types"] or []):
+        if main.get("elements_attached"):
             hint = ("append loss.item(), not the tensor: a list of loss tensors keeps every step's autograd graph "
                     "alive (memory grows with n_steps)")
+        elif "torch.Tensor" in (main["element_types"] or []):
+            hint = ("append loss.item(): a detached tensor holds no graph, but it is a tensor, not a number "
+                    "(a list of 0-dim tensors prints, compares and saves unlike the floats the caller expects)")
         fail("the losses fit returns must be Python floats", expected="[float, float, ...]",
              got=f"a list of {', '.join(main['element_types'] or ['?'])}", hint=hint)
     # 2. it uses what it is given
@@ -536,15 +543,20 @@ def check_fit(fit: Callable[..., Any], hidden: bool = False) -> None:
 # ====================================================================== integration
 
 ENV_ID = "course_il/ObstacleAvoid-v0"
+# The check's budget: the kit's fast recipe (course_il.recipe.FAST: its batch size and learning rate),
+# with more steps and fewer evaluation episodes; data and evaluation seeds of its own.
+INTEGRATION_RECIPE = FAST.replace(name="check_01", n_steps=2000, n_eval=20, train_seeds=(0,))
 INTEGRATION = {
-    "mix": "one",          # one demonstrator (always left)
-    "n_demos": 40,         # demonstration episodes
-    "n_steps": 2000,       # gradient steps of the student's fit
-    "batch_size": 256,
-    "lr": 1e-3,
-    "n_eval": 20,          # seeded evaluation episodes
-    "seed": 0,
-    "eval_seed": 900_000,  # far from the seeds the notebook uses
+    "mix": "one",                                # one demonstrator (always left)
+    "n_demos": INTEGRATION_RECIPE.n_demos,       # demonstration episodes
+    "n_steps": INTEGRATION_RECIPE.n_steps,       # gradient steps of the student's fit
+    "batch_size": INTEGRATION_RECIPE.batch_size,
+    "lr": INTEGRATION_RECIPE.lr,
+    "hidden": INTEGRATION_RECIPE.hidden,         # the MLP policy's width and depth
+    "depth": INTEGRATION_RECIPE.depth,
+    "n_eval": INTEGRATION_RECIPE.n_eval,         # seeded evaluation episodes
+    "seed": INTEGRATION_RECIPE.train_seeds[0],
+    "eval_seed": 900_000,                        # far from the seeds the notebook uses
 }
 SUCCESS_MIN = 0.8          # success rate the trained policy must reach
 ACTION_ERROR_MAX = 0.05    # mean |pi(s) - a| over the demonstrations after training
@@ -566,7 +578,7 @@ def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., An
 
     t0 = time.perf_counter()
     demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
-    policy = policy_for_env(ENV_ID, seed=cfg["seed"])  # seeds its own init: the global RNG is still fresh
+    policy = policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"], seed=cfg["seed"])  # seeds its own init: the global RNG is still fresh
     t_fit = time.perf_counter()
     losses = _as_floats(fit(policy, mse_bc_loss, demos, cfg["n_steps"], batch_size=cfg["batch_size"],
                             lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"])))

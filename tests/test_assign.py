@@ -46,6 +46,7 @@ def _leaks(answers: list[str], release_text: str) -> list[str]:
     return [line for line in answers if line in released]
 
 
+@pytest.mark.requires_solutions
 def test_committed_release_holds_no_answer_and_no_marker() -> None:
     text = RELEASE_01.read_text()
     for marker in release.FORBIDDEN_MARKERS:
@@ -62,6 +63,7 @@ def test_committed_release_holds_no_answer_and_no_marker() -> None:
     assert "YOUR ANSWER HERE" in release.TEXT_STUB and "Your answer" in release.TEXT_STUB
 
 
+@pytest.mark.requires_solutions
 def test_leak_check_catches_an_indented_answer_line() -> None:
     nb = json.loads(RELEASE_01.read_text())
     code = next(c for c in nb["cells"] if c["cell_type"] == "code" and c["metadata"].get("nbgrader", {}).get("solution"))
@@ -123,6 +125,7 @@ def test_expected_defaults_to_the_repository_folder_when_there_is_one(tmp_path: 
 
 
 @pytest.mark.slow
+@pytest.mark.requires_solutions
 def test_assign_check_passes_on_the_committed_tree(capsys, monkeypatch) -> None:
     monkeypatch.chdir(ROOT)
     assert run_assign(["--check"]) == 0
@@ -131,6 +134,7 @@ def test_assign_check_passes_on_the_committed_tree(capsys, monkeypatch) -> None:
     assert f"compared {ROOT / 'notebooks'}/ and {ROOT / 'autograder' / 'expected'}/" in out  # says which folders
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_assign_is_deterministic_and_check_catches_drift(tmp_path: Path, capsys) -> None:
     sols = tmp_path / "solutions"

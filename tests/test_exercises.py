@@ -291,6 +291,7 @@ def test_exercise_cells_and_listing(simple: Path) -> None:
     assert list_exercises(simple) == {"double": "double", "_helper": "double", "stub": "stub"}
 
 
+@pytest.mark.requires_solutions
 def test_loads_the_course_solutions_and_the_release() -> None:
     ref = load(SOLUTION_01, ["mse_bc_loss", "fit"])
     net = torch.nn.Linear(2, 2)
@@ -356,6 +357,7 @@ def test_a_broken_setup_cell_is_fatal_even_for_one_function(tmp_path: Path) -> N
         load(nb, ["f"])
 
 
+@pytest.mark.requires_solutions
 def test_stubs_are_told_in_one_sentence() -> None:
     from course_il.exercises import ExerciseNotDone, is_stub, require
 

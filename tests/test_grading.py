@@ -30,6 +30,7 @@ def run_grade(argv: list[str]) -> int:
 # ------------------------------------------------------------------ the contract
 
 
+@pytest.mark.requires_solutions
 def test_contract_points_equal_the_notebook_test_cells() -> None:
     for stem, group in contract.NOTEBOOKS.items():
         cells = {c.grade_id: c for c in exercise_cells(ROOT / "solutions" / f"{stem}.ipynb") if c.kind == "test"}
@@ -42,6 +43,7 @@ def test_contract_points_equal_the_notebook_test_cells() -> None:
         assert {ex.grade_id for ex in group} == set(cells), "every autograded cell is in the contract"
 
 
+@pytest.mark.requires_solutions
 def test_contract_functions_exist_in_solutions_and_release() -> None:
     from course_il.exercises import list_exercises
 
@@ -122,6 +124,7 @@ def test_a_renamed_submission_is_identified_by_its_test_cells(tmp_path: Path) ->
 # ------------------------------------------------------------------ scores
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_solution_scores_100_percent(capsys) -> None:
     assert run_grade([str(SOLUTION_01)]) == 0
@@ -145,6 +148,7 @@ def test_stub_release_scores_0_with_not_implemented_per_exercise(tmp_path: Path,
                for t in results["tests"])
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_unit_exercises_of_solved_release_pass(tmp_path: Path) -> None:
     result = grade_notebook(solved_release(tmp_path / "01_behavior_cloning.ipynb"), exercise_ids=UNIT)
@@ -153,6 +157,7 @@ def test_unit_exercises_of_solved_release_pass(tmp_path: Path) -> None:
     assert result.score == 7.0 and result.max_score == 7.0
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_a_syntax_error_costs_only_the_exercises_of_its_cell(tmp_path: Path) -> None:
     nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb",
@@ -185,18 +190,21 @@ def _graded(tmp_path: Path, loss_source: str, timeout: float = 60.0) -> dict:
 SIG = "def mse_bc_loss(policy, obs, act):\n"
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_os_exit_is_a_crash_of_that_exercise(tmp_path: Path) -> None:
     r = _graded(tmp_path, "import os\n" + SIG + "    os._exit(1)\n")
     assert r.status == "crashed" and r.summary == "crashed (exit code 1)"
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_segfault_is_a_crash_of_that_exercise(tmp_path: Path) -> None:
     r = _graded(tmp_path, "import ctypes\n" + SIG + "    return ctypes.string_at(0)\n")
     assert r.status == "crashed" and r.summary == "crashed (signal SIGSEGV)"
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_sys_exit_is_an_error_of_that_exercise(tmp_path: Path) -> None:
     r = _graded(tmp_path, "import sys\n" + SIG + "    sys.exit(0)\n")
@@ -204,6 +212,7 @@ def test_sys_exit_is_an_error_of_that_exercise(tmp_path: Path) -> None:
     assert "at cell 'mse_bc_loss', line 3" in r.summary
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_infinite_loop_times_out(tmp_path: Path) -> None:
     # the timeout is per exercise: only the looping one is graded with a short one
@@ -214,6 +223,7 @@ def test_infinite_loop_times_out(tmp_path: Path) -> None:
     assert r.seconds < 12
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_memory_blow_up_is_an_error_of_that_exercise(tmp_path: Path) -> None:
     r = _graded(tmp_path, SIG + "    hog = bytearray(64 * 1024 ** 3)\n    return hog\n")
@@ -223,6 +233,7 @@ def test_memory_blow_up_is_an_error_of_that_exercise(tmp_path: Path) -> None:
         assert "memory limit is" in r.message
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_exception_reports_the_students_line(tmp_path: Path) -> None:
     nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb",
@@ -339,6 +350,7 @@ def test_exit_2_when_no_file_could_be_graded(tmp_path: Path, fake_probes, capsys
     assert [json.loads(p.read_text())["score"] for p in sorted(out_dir.iterdir())] == [0, 0]  # still written
 
 
+@pytest.mark.requires_solutions
 def test_json_is_for_one_submission(tmp_path: Path, capsys) -> None:
     assert run_grade([str(RELEASE_01), str(SOLUTION_01), "--json", str(tmp_path / "r.json")]) == 2
     err = capsys.readouterr().err
@@ -389,6 +401,7 @@ def _probe_data(source: str | None = None) -> dict:
         torch.set_num_threads(threads)
 
 
+@pytest.mark.requires_solutions
 def test_expected_data_without_a_part_the_judge_needs_are_stale(tmp_path: Path, monkeypatch, fake_probes) -> None:
     data = _probe_data()
     fake_probes(lambda ex, case: {"status": "ok", "data": data[case]})
@@ -398,6 +411,7 @@ def test_expected_data_without_a_part_the_judge_needs_are_stale(tmp_path: Path, 
         grade_notebook(RELEASE_01, exercise_ids=["01.mse_bc_loss"])
 
 
+@pytest.mark.requires_solutions
 def test_judge_crash_is_a_grader_error_and_an_assertion_a_failure(tmp_path: Path, fake_probes, capsys) -> None:
     good = _probe_data()
     wrong = _probe_data(("import torch\n" + SIG + "    return ((policy(obs) - act) ** 2).sum()\n",
@@ -416,6 +430,7 @@ def test_judge_crash_is_a_grader_error_and_an_assertion_a_failure(tmp_path: Path
     assert json.loads(out_json.read_text())["score"] == 0  # the results are still written
 
 
+@pytest.mark.requires_solutions
 def test_name_error_record_says_the_other_cells_do_not_run(tmp_path: Path) -> None:
     from course_il.exercises import NAME_ERROR_HINT, load
     from autograder.grading.child import _error_record
@@ -449,6 +464,7 @@ def test_pytest_front_end_limits_match_the_cli() -> None:
         grading_limits(None, -1)
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_json_dir_writes_one_results_file_per_submission(tmp_path: Path, capsys) -> None:
     alice = solved_release(tmp_path / "submissions" / "alice" / "01_behavior_cloning.ipynb")
@@ -476,6 +492,7 @@ def test_cli_json_and_exit_code_through_the_console_script(tmp_path: Path) -> No
 # ------------------------------------------------------------------ the pytest front end
 
 
+@pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_pytest_autograder_front_end(tmp_path: Path) -> None:
     sub = solved_release(tmp_path / "01_behavior_cloning.ipynb")

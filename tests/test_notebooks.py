@@ -28,6 +28,11 @@ def test_solution_notebook_executes(path, tmp_path, monkeypatch):
     assert not any(s.strip() for s in stderr), f"{path.name} wrote to stderr (nbgrader zeroes such test cells): {stderr[:2]}"
 
 
+@pytest.mark.requires_solutions
+def test_solution_notebook_is_there_to_run():
+    assert SOLUTIONS, "solutions/ holds no notebook"
+
+
 def test_solution_notebooks_are_committed_without_outputs():
     for path in SOLUTIONS + sorted((ROOT / "notebooks").glob("*.ipynb")):
         nb = nbformat.read(path, as_version=4)

@@ -24,6 +24,8 @@ from autograder.grading import grade_notebook
 from wrong.build import SOLUTION_01, replace_cells
 from wrong.corpus_01 import CORPUS, Wrong
 
+pytestmark = pytest.mark.requires_solutions  # the reference notebook is the corpus's base
+
 NOTEBOOK = "01_behavior_cloning"
 UNIT_CHECKS = ("mse_bc_loss", "fit")
 

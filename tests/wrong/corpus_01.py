@@ -90,7 +90,10 @@ CORPUS: tuple[Wrong, ...] = (
          _loop(**{"dataset.sample_batch(batch_size, generator)": "dataset.sample_batch(batch_size, torch.Generator())"})),
     _fit("ignores_loss_fn", "call the loss_fn",
          _loop(**{"loss_fn(policy, obs, act)": "((policy(obs) - act) ** 2).sum(dim=-1).mean()"})),
-    _fit("returns_tensors", "Python floats", _loop(**{"losses.append(loss.item())": "losses.append(loss)"})),
+    _fit("returns_tensors", "autograd graph alive", _loop(**{"losses.append(loss.item())": "losses.append(loss)"})),
+    # a detached tensor keeps no graph: the hint must not claim it does
+    _fit("returns_detached_tensors", "a detached tensor holds no graph",
+         _loop(**{"losses.append(loss.item())": "losses.append(loss.detach())"})),
     _fit("optimizer_in_loop", "created anew in each step",
          _loop(**{"    optimizer = torch.optim.Adam(policy.parameters(), lr=lr)\n": "",
                   "        obs, act =": "        optimizer = torch.optim.Adam(policy.parameters(), lr=lr)\n        obs, act ="})),

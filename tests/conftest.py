@@ -1,0 +1,56 @@
+"""Shared helpers of the kit's tests.
+
+``requires_solutions``: a test that needs the instructor's ``solutions/`` (the
+reference notebooks) is skipped, with a reason that says so, in a student copy
+of the repository that has no ``solutions/`` folder (the README tells
+instructors to hand out such a copy, or a wheel)::
+
+    import pytest
+
+    pytestmark = pytest.mark.requires_solutions                  # every test of the module
+    @pytest.mark.requires_solutions                              # one test: solutions/ (any notebook)
+    @pytest.mark.requires_solutions("02_gaussian_mixtures")      # one test: that solutions notebook
+
+Module-level code must not read ``solutions/`` (it runs before any skip): read
+it inside the tests or fixtures. ``have_solutions()`` answers the same
+question in code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SOLUTIONS = ROOT / "solutions"
+
+
+def have_solutions(notebook: str | None = None) -> bool:
+    """Does this copy hold ``solutions/`` (or ``solutions/<notebook>.ipynb``)?"""
+    if notebook is None:
+        return SOLUTIONS.is_dir() and any(SOLUTIONS.glob("*.ipynb"))
+    return (SOLUTIONS / f"{Path(notebook).stem}.ipynb").is_file()
+
+
+def skip_reason(notebook: str | None = None) -> str:
+    what = f"solutions/{Path(notebook).stem}.ipynb" if notebook else "solutions/"
+    return (f"needs {what}, the instructor's reference notebooks: this copy has none "
+            "(a student copy; the test runs in the instructor's repository)")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers",
+        "requires_solutions(notebook=None): needs solutions/ (or solutions/<notebook>.ipynb); skipped with that "
+        "reason in a copy without it",
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        for mark in item.iter_markers("requires_solutions"):
+            notebook = mark.args[0] if mark.args else mark.kwargs.get("notebook")
+            if not have_solutions(notebook):
+                item.add_marker(pytest.mark.skip(reason=skip_reason(notebook)))
+                break
