@@ -286,6 +286,9 @@ class ObstacleAvoidEnv(gym.Env):
         self._offset = np.array([-1.0, 0.0])
         self._fork_x = np.array(c.fork_x)
         self._half_spacing = 0.5 * c.fork_spacing
+        # the same numbers as Python floats, for one position per step (_one_obs)
+        self._scale_f, self._offset_f = tuple(map(float, self._scale)), tuple(map(float, self._offset))
+        self._fork_x_f = tuple(map(float, self._fork_x))
         self._reward_scale = 1.0 / (c.goal_x - c.start_x)
 
         self._space, self._body = self._build_space()
@@ -356,9 +359,19 @@ class ObstacleAvoidEnv(gym.Env):
         pos = np.asarray(pos, dtype=np.float64)
         if pos.shape[-1:] != (2,):
             raise ValueError(f"positions have shape (2,) or (B, 2), got {pos.shape}")
+        if pos.shape == (2,):  # one position, every step: the same float64 arithmetic on Python floats (4x faster)
+            return self._one_obs(float(pos[0]), float(pos[1]))
         xy = np.clip(pos * self._scale + self._offset, -1.0, 1.0)
         phase = self.fork_phase(pos[..., 0])
         return np.concatenate([xy, phase[..., None]], axis=-1).astype(np.float32)
+
+    def _one_obs(self, x: float, y: float) -> np.ndarray:
+        c = self.course
+        (sx, sy), (ox, oy) = self._scale_f, self._offset_f
+        k = min(max(math.floor((x - c.chamber_x[0]) / c.fork_spacing), 0), c.n_forks - 1)
+        phase = (x - self._fork_x_f[k]) / self._half_spacing
+        return np.array([min(max(x * sx + ox, -1.0), 1.0), min(max(y * sy + oy, -1.0), 1.0),
+                         min(max(phase, -1.0), 1.0)], dtype=np.float32)
 
     def obs_to_pos(self, obs: np.ndarray) -> np.ndarray:
         """Observations (..., 3) -> world positions (..., 2) float64."""
