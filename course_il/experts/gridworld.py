@@ -106,6 +106,17 @@ class GridWorldExpert:
         return self.dist.reshape(self.env.shape).copy()
 
     # ---------------------------------------------------------------- helpers
+    def _one_cell(self, obs: np.ndarray) -> int | None:
+        """Fast path for one real observation (its one-hot and coordinates agree): the flat cell, else None."""
+        env = self.env
+        if self._layout is not env.layout or not isinstance(obs, np.ndarray) or obs.shape != (env.obs_dim,):
+            return None
+        i = int(obs[2:].argmax())
+        row = env._obs_table[i]
+        if obs[2 + i] == 1.0 and obs[0] == row[0] and obs[1] == row[1] and self.dist[i] != np.inf:
+            return i
+        return None
+
     def _cells(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         """obs (O,) or (B, O) -> flat cell indices (B,) and whether obs was a single state."""
         self._ensure_tables()
@@ -138,13 +149,16 @@ class GridWorldExpert:
 
     def act(self, obs: np.ndarray) -> int:
         """This demonstrator's action at obs (O,) in its own rollout."""
-        idx, single = self._cells(obs)
-        if not single:
-            raise ValueError(f"act() takes one observation of shape ({self.env.obs_dim},); use label() for a batch")
+        i = self._one_cell(obs)
+        if i is None:
+            idx, single = self._cells(obs)
+            if not single:
+                raise ValueError(f"act() takes one observation of shape ({self.env.obs_dim},); use label() for a batch")
+            i = int(idx[0])
         if self.style == "random":
-            options = self._opt_lists[int(idx[0])]
+            options = self._opt_lists[i]
             return options[0] if len(options) == 1 else options[int(self._act_rng.integers(len(options)))]
-        return self._table_l[self.style][int(idx[0])]
+        return self._table_l[self.style][i]
 
     def label(self, obs: np.ndarray) -> int | np.ndarray:
         """Oracle action for any state: obs (O,) -> int, obs (B, O) -> int64 (B,).
@@ -153,6 +167,10 @@ class GridWorldExpert:
         fresh coin among the optimal actions (from a generator separate from
         ``act``'s, so labelling does not change the expert's own rollouts).
         """
+        if self.style != "random":
+            i = self._one_cell(obs)
+            if i is not None:
+                return self._table_l[self.style][i]
         idx, single = self._cells(obs)
         if self.style == "random":
             keys = self._label_rng.random((idx.size, 4))

@@ -1,0 +1,102 @@
+"""Typical wrong answers to notebook 05's exercises, with what their check must say.
+
+Each entry replaces the body of one solution cell (``cell``: its grade_id) in a
+copy of ``solutions/05_covariate_shift.ipynb``. ``check`` names the check that
+must reject it and ``says`` a phrase its message must contain (case-insensitive).
+"""
+
+from __future__ import annotations
+
+from wrong.corpus_01 import Wrong
+
+_VISIT_SIG = "import numpy as np\n\ndef state_visitation(trajectories, shape):\n"
+_MISTAKES_SIG = "def expected_mistakes(env, policy, expert, horizon, n_episodes, seed):\n"
+
+
+def _visit(name: str, says: str, body: str) -> Wrong:
+    return Wrong(name, "state_visitation", "state_visitation", says, _VISIT_SIG + body)
+
+
+def _mistakes(name: str, says: str, body: str) -> Wrong:
+    return Wrong(name, "expected_mistakes", "expected_mistakes", says, _MISTAKES_SIG + body)
+
+
+_GOOD_VISIT = """\
+    counts = np.zeros(shape, dtype=np.float64)
+    for traj in trajectories:
+        pos = np.asarray(traj.agent_pos)[:-1]
+        cols = np.floor(pos[:, 0]).astype(np.int64)
+        rows = np.floor(pos[:, 1]).astype(np.int64)
+        np.add.at(counts, (rows, cols), 1.0)
+    return counts / counts.sum()
+"""
+
+_GOOD_MISTAKES = """\
+    total = 0
+    for i in range(n_episodes):
+        obs, info = env.reset(seed=seed + i)
+        policy.reset(seed + i)
+        mistakes = 0
+        for t in range(horizon):
+            act = policy.act(obs)
+            if int(act) != int(expert.label(obs)):
+                mistakes += 1
+            obs, reward, terminated, truncated, info = env.step(act)
+            if terminated and not info["success"]:
+                mistakes += horizon - (t + 1)
+            if terminated or truncated:
+                break
+        total += mistakes
+    return total / n_episodes
+"""
+
+
+def _edit(src: str, **replace: str) -> str:
+    for old, new in replace.items():
+        old = old.replace("__", " ")
+        assert old in src, old
+        src = src.replace(old, new)
+    return src
+
+
+def _v(**replace: str) -> str:
+    return _edit(_GOOD_VISIT, **replace)
+
+
+def _m(**replace: str) -> str:
+    return _edit(_GOOD_MISTAKES, **replace)
+
+
+CORPUS: tuple[Wrong, ...] = (
+    # ---------------------------------------------------------------- state_visitation
+    _visit("includes_final_position", "final position", _v(**{"[:-1]": ""})),
+    _visit("unnormalised_counts", "visit counts", _v(**{"return counts / counts.sum()": "return counts"})),
+    _visit("row_col_swapped", "swapped", _v(**{"(rows, cols), 1.0)": "(cols, rows), 1.0)"})),
+    _visit("transposed_shape", "rows first", _v(**{"np.zeros(shape,": "np.zeros(shape[::-1],",
+                                                   "(rows, cols), 1.0)": "(cols, rows), 1.0)"})),
+    _visit("per_trajectory_average", "averages per trajectory",
+           "    dists = []\n" + _v(**{"    counts = np.zeros(shape, dtype=np.float64)\n    for traj in trajectories:\n":
+                                     "    for traj in trajectories:\n        counts = np.zeros(shape, dtype=np.float64)\n",
+                                     "        np.add.at(counts, (rows, cols), 1.0)\n":
+                                     "        np.add.at(counts, (rows, cols), 1.0)\n        dists.append(counts / counts.sum())\n",
+                                     "    return counts / counts.sum()": "    return np.mean(dists, axis=0)"})),
+    _visit("fancy_index_add", "once per trajectory", _v(**{"np.add.at(counts, (rows, cols), 1.0)":
+                                                           "counts[rows, cols] += 1.0"})),
+    _visit("round_not_floor", "np.floor", _v(**{"np.floor(pos[:, 0])": "np.round(pos[:, 0])",
+                                                          "np.floor(pos[:, 1])": "np.round(pos[:, 1])"})),
+    # ---------------------------------------------------------------- expected_mistakes
+    _mistakes("no_lava_remainder", "remaining", _m(**{"                mistakes += horizon - (t + 1)\n": "                pass\n"})),
+    _mistakes("remainder_after_success_too", "reaches the goal",
+              _m(**{"if terminated and not info[\"success\"]:": "if terminated:"})),
+    _mistakes("ignores_horizon", "beyond the horizon",
+              _m(**{"for t in range(horizon):": "for t in range(10_000):"})),
+    _mistakes("sum_not_mean", "not the sum", _m(**{"return total / n_episodes": "return float(total)"})),
+    _mistakes("same_seed_every_episode", "seed + i",
+              _m(**{"env.reset(seed=seed + i)": "env.reset(seed=seed)", "policy.reset(seed + i)": "policy.reset(seed)"})),
+    _mistakes("never_resets_policy", "reset the policy", _m(**{"        policy.reset(seed + i)\n": ""})),
+    _mistakes("expert_drives", "learner",
+              _m(**{"obs, reward, terminated, truncated, info = env.step(act)":
+                    "obs, reward, terminated, truncated, info = env.step(expert.label(obs))"})),
+    _mistakes("off_by_one_horizon", "beyond the horizon",
+              _m(**{"for t in range(horizon):": "for t in range(horizon + 1):"})),
+)
