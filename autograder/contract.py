@@ -61,6 +61,12 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("01.bc_integration", "01_behavior_cloning", ("mse_bc_loss", "fit"), 3, "test_bc_integration",
                  "autograder.checks_01", "bc_integration"),
     ),
+    "05_covariate_shift": (
+        Exercise("05.state_visitation", "05_covariate_shift", ("state_visitation",), 3, "test_state_visitation",
+                 "autograder.checks_05", "state_visitation"),
+        Exercise("05.expected_mistakes", "05_covariate_shift", ("expected_mistakes",), 4, "test_expected_mistakes",
+                 "autograder.checks_05", "expected_mistakes"),
+    ),
 }
 
 
