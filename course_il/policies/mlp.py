@@ -79,8 +79,11 @@ class TorchAgent:
     Discrete heads may return long tensors; they come back as int64 arrays.
     """
 
-    def __init__(self, policy: nn.Module, seed: int = 0, name: str | None = None, **act_kwargs):
+    def __init__(self, policy: nn.Module, seed: int = 0, name: str | None = None, pad_rows: int = PAD_ROWS,
+                 **act_kwargs):
         self.policy = policy
+        self.pad_rows = int(pad_rows)
+        """a deterministic network sees batches padded to a multiple of this (1: no padding)"""
         self.act_kwargs = act_kwargs
         self.name = name
         self.generator = torch.Generator().manual_seed(int(seed))
@@ -106,7 +109,7 @@ class TorchAgent:
             # to whole blocks of 64 makes a row's action independent of how many episodes are live, so
             # batched and one-at-a-time rollouts of a deterministic policy agree bit for bit
             n = x.shape[0]
-            rows = -(-n // PAD_ROWS) * PAD_ROWS
+            rows = -(-n // self.pad_rows) * self.pad_rows
             out = self.policy(torch.cat([x, x.new_zeros(rows - n, *x.shape[1:])]) if rows > n else x)[:n]
         out = out.detach()
         if out.dtype in (torch.int64, torch.int32, torch.long):
