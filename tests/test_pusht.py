@@ -64,16 +64,16 @@ def test_coverage_of_shifts_has_the_closed_form(d: float) -> None:
 
 
 def test_coverage_of_the_t_turned_upside_down_about_the_bar_centre() -> None:
-    # turned by pi about the middle of the bar's outer edge, the two Ts share only the bar... shifted by 30:
-    # the turned bar spans body y in [-30, 0], which touches the goal bar [0, 30] only along a line
+    # turned by pi about the body origin (the middle of the bar's outer edge), the turned bar spans body
+    # y in [-30, 0] and its stem [-120, -30]: they touch the goal T only along a line
     assert coverage(goal_shifted(turn=math.pi)) == pytest.approx(0.0, abs=1e-12)
     # shifted back by 30 across, the bars coincide (3600 of 6300) and the stems point away from each other
     assert coverage(goal_shifted(across=30.0, turn=math.pi)) == pytest.approx(3600 / 6300, abs=1e-12)
 
 
 def test_coverage_of_a_small_turn_about_the_bar_centre() -> None:
-    # the bar turned by a small angle about (0, 15)... checked against the polygon clipper directly:
-    # symmetric turns lose the same area, and the loss grows with the angle
+    # turned about the body origin (the middle of the bar's outer edge): the T is mirror-symmetric about
+    # its stem's axis, so turns of +a and -a lose the same area, and the loss grows with the angle
     small, large = coverage(goal_shifted(turn=0.02)), coverage(goal_shifted(turn=0.05))
     assert small == pytest.approx(coverage(goal_shifted(turn=-0.02)), abs=1e-12)
     assert 1.0 > small > large > 0.8
@@ -84,8 +84,8 @@ def test_clip_convex_of_squares() -> None:
     shifted = [(1.0, 1.0), (3.0, 1.0), (3.0, 3.0), (1.0, 3.0)]
     assert polygon_area(clip_convex(square, shifted)) == pytest.approx(1.0)
     assert polygon_area(clip_convex(square, list(reversed(shifted)))) == pytest.approx(1.0)  # orientation-free
-    diamond = [(1.0, -1.0), (3.0, 1.0), (1.0, 3.0), (-1.0, 1.0)]  # area 8, contains the square's... corners cut
-    assert polygon_area(clip_convex(square, diamond)) == pytest.approx(4.0)
+    diamond = [(1.0, -0.5), (2.5, 1.0), (1.0, 2.5), (-0.5, 1.0)]  # |x-1| + |y-1| <= 1.5 cuts four corners
+    assert polygon_area(clip_convex(square, diamond)) == pytest.approx(4.0 - 4 * 0.5 * 0.5**2)
     assert clip_convex(square, [(5.0, 5.0), (6.0, 5.0), (6.0, 6.0)]) == []
 
 

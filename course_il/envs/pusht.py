@@ -29,7 +29,8 @@ Coverage is exact, not rasterised: the T is the union of two convex boxes
 with disjoint interiors, so area(B ∩ G) = sum over the four pairs of
 area(B_i ∩ G_j) (inclusion-exclusion whose overlap terms all have zero area),
 and each convex-convex intersection is a Sutherland-Hodgman clip. The result
-agrees with shapely's to floating-point precision (about 1e-12).
+agrees with gym-pusht's shapely to rounding (differences below 1e-14 on
+every step of the parity check, ``benchmarks/pusht.py``).
 """
 
 from __future__ import annotations
@@ -266,6 +267,9 @@ class PushTEnv(gym.Env):
     block's position is set before its angle, and the angle turns the T about
     its centre of gravity (as in the benchmark, so the body origin moves);
     one physics substep then separates an agent that starts inside the block.
+    The draws are gym-pusht 0.1.8's, in its order, so a seed gives the same
+    start in both envs (and, replayed with the same actions, the same
+    trajectory to the last bit: ``benchmarks/pusht.py``).
     ``reset(options={"state": [ax, ay, bx, by, angle]})`` starts from that
     pixel state instead, with the same procedure (gym-pusht's
     ``reset_to_state``).

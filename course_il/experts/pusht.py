@@ -34,6 +34,16 @@ So for a start whose angle is off by more than 60 degrees the ``cw`` and
 300 degrees one way, the other the other way): the multimodal demonstrations
 of the lecture. Their average turns it neither way. ``label`` is a
 deterministic function of the observation (state or keypoints), batched.
+
+Measured (500 episodes per style from the standard reset distribution,
+seeds 10000-10499, horizon 300; success with its 95 % Wilson interval):
+``short`` 99.8 % [98.9, 100.0], mean length 135 steps; ``cw`` 97.4 %
+[95.6, 98.5], 159 steps; ``ccw`` 98.6 % [97.1, 99.3], 158 steps. The
+average of the ``cw`` and ``ccw`` actions succeeds in 28 % of 60 episodes
+(those that start within 60 degrees of the goal angle, where both agree).
+The failures seen (rendered): the disk dithering between two contacts
+near the goal without touching the T (the scores of the two swap as it
+walks), and late pushes that overshoot and undo a near-success.
 """
 
 from __future__ import annotations
