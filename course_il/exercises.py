@@ -223,8 +223,8 @@ class ExerciseNotDone(Exception):
         self.names = (names,) if isinstance(names, str) else tuple(names)
         shown = " and ".join(f"`{n}`" for n in self.names)
         verb = "is" if len(self.names) == 1 else "are"
-        super().__init__(f"{shown} {verb} not implemented yet: write {'it' if len(self.names) == 1 else 'them'} "
-                         "in the exercise cell above")
+        where = "it in the exercise cell above" if len(self.names) == 1 else "them in their exercise cells above"
+        super().__init__(f"{shown} {verb} not implemented yet: write {where}")
 
     def _render_traceback_(self) -> list[str]:
         return [f"{type(self).__name__}: {self}"]

@@ -40,3 +40,28 @@ def test_parser_builds_without_heavy_imports():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "False", out.stderr
     assert build_parser().prog == "course-il"
+
+
+def test_install_steps_a_student_can_follow():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    students = readme.split("## For students")[1].split("## For instructors")[0]
+    # the venv, the Python version, and torch's CPU build (a plain `pip install torch` pulls GBs of CUDA)
+    assert "python3 -m venv" in students and "Python 3.10" in students
+    assert "pip install torch --index-url https://download.pytorch.org/whl/cpu" in students
+    assert "course-il grade 01_behavior_cloning.ipynb" in students  # from the terminal JupyterLab opens in notebooks/
+    # one way to build the wheel, everywhere
+    docs = readme + (root / "docs" / "instructors.md").read_text()
+    assert "python -m build" not in docs and "pip wheel --no-deps ." in docs
+    assert "[instructor]" in docs  # how an instructor gets nbgrader's tools
+
+
+def test_assign_without_nbgrader_says_how_to_get_it(monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "nbgrader" else real(name, *a))
+    assert main(["assign", "--check"]) == 2
+    assert "course_il[instructor]" in capsys.readouterr().err

@@ -38,3 +38,52 @@ def test_solution_notebooks_are_committed_without_outputs():
         nb = nbformat.read(path, as_version=4)
         with_outputs = [i for i, c in enumerate(nb.cells) if c.cell_type == "code" and (c.outputs or c.execution_count)]
         assert not with_outputs, f"{path.relative_to(ROOT)} has outputs in cells {with_outputs}: strip them before committing"
+
+
+# ------------------------------------------------------------------ what the notebooks' sources promise (cheap, static)
+
+RELEASE = sorted((ROOT / "notebooks").glob("0[01]_*.ipynb"))
+OURS = [p for p in SOLUTIONS if p.name[:2] in ("00", "01")] + RELEASE
+
+
+def _code(path: Path) -> list[str]:
+    return ["".join(c.source) for c in nbformat.read(path, as_version=4).cells if c.cell_type == "code"]
+
+
+@pytest.mark.parametrize("path", OURS, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_warnings_stay_visible_and_the_budget_comes_from_the_recipe(path: Path) -> None:
+    code = "\n".join(_code(path))
+    assert "filterwarnings" not in code and "simplefilter" not in code  # a student needs to see F.mse_loss's warning
+    assert "from course_il.recipe import profile" in code and "course_il import reproduce" not in code
+    assert "reproduce.FAST" not in code and "reproduce.FULL" not in code
+
+
+@pytest.mark.parametrize("path", OURS, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_the_release_opens_without_unsaved_changes(path: Path) -> None:
+    # JupyterLab fills in a minimal language_info on opening, which marks the notebook as changed
+    info = nbformat.read(path, as_version=4).metadata["language_info"]
+    assert {"codemirror_mode", "file_extension", "mimetype", "nbconvert_exporter", "pygments_lexer", "version"} <= set(info)
+
+
+@pytest.mark.parametrize("path", [p for p in OURS if p.name.startswith("01")], ids=lambda p: p.parent.name)
+def test_experiments_say_in_one_sentence_that_an_exercise_is_not_done(path: Path) -> None:
+    cells = _code(path)
+    uses = [c for c in cells if any(name in c for name in ("run_bc(", "losses_", "result_one", "policy_one"))
+            and "def fit" not in c]
+    assert len(uses) >= 5
+    for cell in uses:
+        assert cell.lstrip().startswith("require(mse_bc_loss, fit)"), cell[:80]
+    text = "\n".join(cells)
+    assert "losses_wide" in text.split("result_wide =")[-1] or "np.mean(losses_wide" in text  # the wide net's loss
+    assert '"none" if it ended' in text  # what the mode 'none' means
+
+
+def test_written_answer_cells_are_marked() -> None:
+    from autograder.grading.release import TEXT_STUB
+
+    for path in [p for p in RELEASE if p.name.startswith("01")]:
+        nb = nbformat.read(path, as_version=4)
+        answers = [c for c in nb.cells if c.cell_type == "markdown" and c.metadata.get("nbgrader", {}).get("solution")]
+        assert answers and all(c.source == TEXT_STUB for c in answers)
+        questions = [nb.cells[i - 1].source for i, c in enumerate(nb.cells) if c in answers]
+        assert all("graded by hand" in q and "cell below" in q for q in questions)

@@ -64,14 +64,14 @@ def test_failed_episodes_are_marked() -> None:
 
 
 def test_one_colour_one_meaning() -> None:
-    from course_il.viz.plots import END_COLORS, MODE_COLORS
+    from course_il.viz.plots import END_COLORS, END_PALETTE, MODE_COLORS
 
     # a mode is never also an end reason: the two palettes share no colour
-    assert not set(MODE_COLORS.values()) & set(END_COLORS.values())
+    assert not set(MODE_COLORS.values()) & (set(END_COLORS.values()) | set(END_PALETTE))
     for env_id in ("course_il/ObstacleAvoid-v0", "course_il/Highway-v0", GRID):
         env = gym.make(env_id).unwrapped
         modes = color_map(list(env.MODES), env.MODES)
-        ends = color_map(list(env.END_REASONS), env.END_REASONS)
+        ends = color_map(list(env.END_REASONS), env.END_REASONS, END_PALETTE)
         assert len(set(modes.values())) == len(modes) and len(set(ends.values())) == len(ends), env_id
         assert not set(modes.values()) & set(ends.values()), (env_id, modes, ends)
         if "goal" in ends or "completed" in ends:  # success is green everywhere
@@ -161,3 +161,13 @@ def test_tour_module_entry_point_checks_its_arguments(capsys) -> None:
 
     assert main(["--episodes", "0"]) == 2
     assert "--episodes must be at least 1" in capsys.readouterr().err
+
+
+def test_map_figures_have_no_empty_band() -> None:
+    from course_il.viz import figure_for, map_aspect
+
+    env = gym.make("course_il/ObstacleAvoid-v0")
+    aspect, fixed = map_aspect(env)
+    fig, axes = figure_for(env, rows=2, width=10.0, extra=0.9)
+    assert fixed and len(axes) == 2
+    assert fig.get_size_inches()[1] == pytest.approx(2 * (10.0 / aspect + 0.9))  # the map's own height, per panel

@@ -19,7 +19,9 @@ PALETTE = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F
 MODE_COLORS = {"left": "#0072B2", "right": "#E69F00", "mixed": "#CC79A7", "patient": "#CC79A7", "none": "#7F7F7F"}
 END_COLORS = {"success": "#009E73", "goal": "#009E73", "completed": "#009E73",
               "failure": "#A50026", "collision": "#A50026", "lava": "#A50026",
-              "time_limit": "#8C564B", "off_road": "#000000", "between_lanes": "#B8860B"}
+              "time_limit": "#8C564B", "stalled": "#8C564B", "off_road": "#000000", "between_lanes": "#B8860B"}
+# colours for end reasons without a fixed one: none of them is a mode's colour
+END_PALETTE = ("#5C3317", "#808000", "#2F4F4F", "#8C564B", "#B8860B", "#000000")
 _FIXED = {**MODE_COLORS, **END_COLORS}
 _COLOR_BY = ("mode", "style", "success", "end_reason", None)
 
@@ -46,13 +48,15 @@ def _semantic_color(key: str) -> str | None:
     return None
 
 
-def color_map(keys: Sequence[str], order: Sequence[str] = ()) -> dict[str, str]:
+def color_map(keys: Sequence[str], order: Sequence[str] = (), palette: Sequence[str] = PALETTE) -> dict[str, str]:
     """A colour per distinct key, listed in ``order`` (e.g. the env's ``MODES``) first.
 
     Names with a meaning keep their colour everywhere (``left``/``*_left`` blue,
     ``right``/``*_right`` orange, ``mixed`` purple, ``none`` grey) unless two
     keys would share it; the others take the remaining palette colours by their
     place in ``order``, so a mode has the same colour in every figure of an env.
+    ``palette`` is where those come from (``END_PALETTE`` for end reasons, so
+    that an end reason never takes a mode's colour).
     """
     present = set(keys)
     slots = list(dict.fromkeys(order)) + sorted(k for k in present if k not in order)
@@ -63,7 +67,7 @@ def color_map(keys: Sequence[str], order: Sequence[str] = ()) -> dict[str, str]:
             c = _FIXED.get(k) if exact else _semantic_color(k)
             if k not in assigned and c is not None and c not in assigned.values():
                 assigned[k] = c
-    free = [c for c in PALETTE if c not in assigned.values()]
+    free = [c for c in palette if c not in assigned.values()] or list(palette)
     i = 0
     for k in slots:
         if k not in assigned:
@@ -119,8 +123,11 @@ def plot_trajectories(
     env.unwrapped.draw(ax)
 
     keys = [_key(t, color_by) for t in trajectories]
-    order = env_modes(env) if color_by == "mode" else ("success", "failure") if color_by == "success" else ()
-    colors = color_map(keys, order)
+    if color_by == "end_reason":
+        order: Sequence[str] = getattr(env.unwrapped, "END_REASONS", ())
+    else:
+        order = env_modes(env) if color_by == "mode" else ("success", "failure") if color_by == "success" else ()
+    colors = color_map(keys, order, END_PALETTE if color_by in ("end_reason", "success") else PALETTE)
     rng = np.random.default_rng(seed)
     for traj, key in zip(trajectories, keys):
         pos = np.asarray(traj.agent_pos, dtype=np.float64)
@@ -159,14 +166,14 @@ def plot_trajectories(
     return ax
 
 
-def below_axis(ax: Any, handles: Sequence[Any], fontsize: float = 9) -> Any:
+def below_axis(ax: Any, handles: Sequence[Any], fontsize: float = 10) -> Any:
     """A one-row legend under the axis, below its x label (offset in points, not in axis heights,
     so it clears the label on a flat map as on a tall one)."""
     return ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=len(handles),
                      fontsize=fontsize, frameon=False, borderaxespad=3.6, handlelength=2.2)
 
 
-def figure_for(env: gym.Env | str, rows: int = 1, width: float = 12.0, extra: float = 0.9):
+def figure_for(env: gym.Env | str, rows: int = 1, width: float = 10.0, extra: float = 0.9):
     """``(fig, axes)`` of ``rows`` map panels stacked, sized to the map's aspect (no empty bands).
 
     ``extra`` is the height in inches each panel adds for its title, labels and legend.
@@ -183,4 +190,4 @@ def figure_for(env: gym.Env | str, rows: int = 1, width: float = 12.0, extra: fl
     return fig, axes[:, 0] if rows > 1 else axes[0, 0]
 
 
-__all__ = ["END_COLORS", "MODE_COLORS", "PALETTE", "below_axis", "color_map", "figure_for", "map_aspect", "plot_trajectories"]
+__all__ = ["END_COLORS", "END_PALETTE", "MODE_COLORS", "PALETTE", "below_axis", "color_map", "figure_for", "map_aspect", "plot_trajectories"]
