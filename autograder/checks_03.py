@@ -879,11 +879,11 @@ def check_ar_sample(ar_sample: Callable[..., Any], hidden: bool = False) -> None
 INTEGRATION: dict[str, Any] = {
     "env_id": "course_il/ObstacleAvoid-v0",
     "mix": "many",         # left and right demonstrators, half each: two modes at every fork
-    "n_bins": 21,
+    "n_bins": 11,
     "n_demos": 40,
-    "n_steps": 1200,       # steps of the kit's train_loop
+    "n_steps": 800,        # steps of the kit's train_loop
     "batch_size": 256,
-    "lr": 2e-3,
+    "lr": 3e-3,
     "hidden": 128,
     "depth": 2,
     "temperature": 0.5,    # acting temperature of the evaluation

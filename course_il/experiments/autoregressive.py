@@ -237,3 +237,168 @@ def plot_bins_sweep(rows: list[dict[str, Any]], axes=None):
         ax.set_xticks(sorted({r["n_bins"] for r in rows}), [str(n) for n in sorted({r["n_bins"] for r in rows})])
         ax.legend(fontsize=8)
     return axes
+
+
+# ------------------------------------------------------------------ the experiment of `course-il reproduce`
+
+
+def _recipe(ctx: Context):
+    from course_il.policies.autoregressive import binned_recipe
+
+    return binned_recipe(ctx.fast).with_seeds(ctx.seeds)
+
+
+def _run_env(ctx: Context, env_id: str, recipe, ex, with_decisions: bool) -> dict[str, Any]:
+    """Both heads, one training run per seed: per-seed records, and the first seed's policies for the figures."""
+    from course_il.data import collect_demos
+    from course_il.evaluate import evaluate
+    from course_il.experts import mixes
+    from course_il.policies.autoregressive import binned_agent
+
+    runs: dict[str, list[dict]] = {"factorized": [], "autoregressive": []}
+    keep: dict[str, Any] = {}
+    for seed in recipe.train_seeds:
+        demos = collect_demos(env_id, mixes(env_id)["many"], recipe.n_demos, seed=seed, progress=False)
+        ds = decision_states(demos) if with_decisions else None
+        for kind in runs:
+            policy, losses, seconds = train_head(kind, env_id, demos, recipe, seed, ex)
+            t0 = time.perf_counter()
+            res = evaluate(env_id, binned_agent(policy, seed=seed, temperature=recipe.temperature),
+                           n_episodes=recipe.n_eval, seed=eval_seed(seed), keep_trajectories=True)
+            steps = sum(len(t) for t in res.trajectories)
+            run = {"seed": seed, "successes": res.n_success, "episodes": res.n_episodes,
+                   "final_loss": float(np.mean(losses[-50:])), "modes": dict(res.mode_counts),
+                   "end_reasons": dict(res.end_reasons), "train_s": seconds,
+                   "ms_per_action": 1000 * (time.perf_counter() - t0) / max(1, steps)}
+            if ds is not None:
+                inc = inconsistent_rate(policy, ds, seed=seed, temperature=recipe.temperature)
+                run.update(inconsistent=inc["inconsistent"], samples=inc["samples"], style_share=inc["style_share"])
+            runs[kind].append(run)
+            if seed == recipe.train_seeds[0]:
+                keep[kind] = (policy, res)
+        if seed == recipe.train_seeds[0]:
+            keep["demos"], keep["decisions"] = demos, ds
+    return {"runs": runs, "keep": keep}
+
+
+def _pooled_inconsistent(runs: list[dict], worst_high: bool) -> dict[str, Any]:
+    r = rate(sum(x["inconsistent"] for x in runs), sum(x["samples"] for x in runs))
+    per_seed = [{"seed": x["seed"], "rate": x["inconsistent"] / x["samples"]} for x in runs]
+    worst = (max if worst_high else min)(per_seed, key=lambda s: s["rate"])
+    r.update(per_seed=per_seed, worst_seed=worst["seed"], worst_seed_rate=worst["rate"])
+    return r
+
+
+def _modes(runs: list[dict]) -> str:
+    total: dict[str, int] = {}
+    for r in runs:
+        for k, v in r["modes"].items():
+            total[k] = total.get(k, 0) + v
+    return ", ".join(f"{k} {v}" for k, v in total.items() if v)
+
+
+def _ends(runs: list[dict]) -> str:
+    total: dict[str, int] = {}
+    for r in runs:
+        for k, v in r["end_reasons"].items():
+            total[k] = total.get(k, 0) + v
+    return ", ".join(f"{k} {v}" for k, v in total.items() if v)
+
+
+def binned_heads(ctx: Context) -> list[Claim]:
+    from course_il.evaluate import format_table
+
+    ex = ctx.exercises(NOTEBOOK)
+    recipe = _recipe(ctx)
+    hw = _run_env(ctx, HIGHWAY, recipe, ex, with_decisions=True)
+    ob = _run_env(ctx, OBSTACLE, recipe, ex, with_decisions=False)
+    success = {(env, kind): pooled(res["runs"][kind]) for env, res in (("Highway", hw), ("ObstacleAvoid", ob))
+               for kind in ("factorized", "autoregressive")}
+    inc = {"autoregressive": _pooled_inconsistent(hw["runs"]["autoregressive"], worst_high=True),
+           "factorized": _pooled_inconsistent(hw["runs"]["factorized"], worst_high=False)}
+    for (env, kind), res in success.items():
+        runs = (hw if env == "Highway" else ob)["runs"][kind]
+        ctx.heads.append(head_row(HEAD_NAMES[kind], HIGHWAY if env == "Highway" else OBSTACLE, "many", res,
+                                  modes=_modes(runs), train_s=float(np.mean([x["train_s"] for x in runs])),
+                                  ms_per_action=float(np.mean([x["ms_per_action"] for x in runs]))))
+    figures = _figures(ctx, hw, ob, recipe)
+    rows = []
+    for (env, kind), res in success.items():
+        row = {"env": env, "head": kind, "success [95% CI]": fmt_rate(res), "worst seed": fmt_worst(res),
+               "per seed": fmt_per_seed(res)}
+        if env == "Highway":
+            row["inconsistent [95% CI]"] = fmt_rate(inc[kind])
+            row["inconsistent worst seed"] = fmt_worst(inc[kind])
+            row["end reasons"] = _ends(hw["runs"][kind])
+        else:
+            row["inconsistent [95% CI]"] = row["inconsistent worst seed"] = "-"
+            row["end reasons"] = _ends(ob["runs"][kind])
+        rows.append(row)
+    ctx.sections.append("\n".join([
+        "## C4 / C4-Obstacle: binned heads, autoregressive against factorized", "",
+        f"Many demonstrators, {recipe.describe()}, {recipe.n_bins} bins per dimension, acting at temperature "
+        f"{recipe.temperature:g}. Inconsistent-action rate: at each demonstration episode's decision state (the "
+        f"first step where the styles disagree), the share of {N_SAMPLES} sampled joint actions that are within "
+        f"{STYLE_TOL} (max-norm) of no style's action and of no action demonstrated one step earlier. For the "
+        "factorized head's inconsistent rate the worst seed is the lowest.", "",
+        format_table(rows, list(rows[0]), markdown=True), "",
+        *[f"![{f.stem}]({f.name})" for f in figures], ""]))
+    ar_s, fa_s = success[("Highway", "autoregressive")], success[("Highway", "factorized")]
+    c4_holds = (inc["autoregressive"]["rate"] <= 0.05 and inc["factorized"]["rate"] >= 0.25
+                and ar_s["rate"] >= 0.85 and fa_s["ci95"][1] < ar_s["rate"])
+    ob_a, ob_f = success[("ObstacleAvoid", "autoregressive")], success[("ObstacleAvoid", "factorized")]
+    return [
+        Claim("C4", GOALS["C4"], {"inconsistent": inc, "success": {"autoregressive": ar_s, "factorized": fa_s},
+                                  "recipe": recipe.describe()}, c4_holds,
+              f"inconsistent AR {fmt_rate(inc['autoregressive'])} vs factorized {fmt_rate(inc['factorized'])}; "
+              f"success AR {fmt_rate(ar_s)} (worst {fmt_worst(ar_s)}) vs factorized {fmt_rate(fa_s)}"),
+        Claim("C4-Obstacle", GOALS["C4-Obstacle"], {"autoregressive": ob_a, "factorized": ob_f,
+                                                    "recipe": recipe.describe()},
+              ob_a["rate"] >= 0.90 and ob_f["rate"] >= 0.90,
+              f"AR {fmt_rate(ob_a)} (worst {fmt_worst(ob_a)}), factorized {fmt_rate(ob_f)} (worst {fmt_worst(ob_f)})"),
+    ]
+
+
+def _figures(ctx: Context, hw: dict, ob: dict, recipe) -> list:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from course_il.viz import plot_trajectories
+
+    paths = []
+    heads = {kind: hw["keep"][kind][0] for kind in ("factorized", "autoregressive")}
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharex=True, sharey=True, constrained_layout=True)
+    plot_joint_histograms(axes, hw["keep"]["decisions"], heads, n_bins=recipe.n_bins, temperature=recipe.temperature)
+    fig.suptitle(f"Highway decision states: joint (steer, accel), seed {recipe.train_seeds[0]}")
+    paths.append(ctx.figure("c4_joint_histogram"))
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(4, 1, figsize=(12, 11), constrained_layout=True)
+    for ax, (env, res, kind) in zip(axes, [(HIGHWAY, hw, "factorized"), (HIGHWAY, hw, "autoregressive"),
+                                           (OBSTACLE, ob, "factorized"), (OBSTACLE, ob, "autoregressive")]):
+        trajs = res["keep"][kind][1].trajectories[:20]
+        try:
+            plot_trajectories(env, trajs, ax=ax, color_by="mode")
+        except Exception as exc:  # an env whose drawing is broken must not cost the claims
+            ax.text(0.5, 0.5, f"could not draw: {type(exc).__name__}: {exc}", ha="center", transform=ax.transAxes)
+        ax.set_title(f"{env.split('/')[-1]}, {kind} head: {100 * res['keep'][kind][1].success_rate:.0f}% success")
+    paths.append(ctx.figure("c4_rollouts"))
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    if not ctx.fast:
+        sweep = bins_sweep(HIGHWAY, hw["keep"]["demos"], hw["keep"]["decisions"], recipe, ctx.exercises(NOTEBOOK),
+                           seed=recipe.train_seeds[0], n_eval=min(recipe.n_eval, 30))
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+        plot_bins_sweep(sweep, axes)
+        fig.suptitle("Highway: success and inconsistent actions against the number of bins")
+        paths.append(ctx.figure("c4_bins_sweep"))
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    return paths
+
+
+EXPERIMENTS = {"binned_heads": (binned_heads, ("C4", "C4-Obstacle"))}

@@ -63,7 +63,7 @@ def plugins(ex: Any) -> dict[str, Callable]:
 class BinnedRecipe(Recipe):
     """The budget of a binned head: the shared recipe plus the number of bins."""
 
-    n_bins: int = 21
+    n_bins: int = 11
     """bins per action dimension N"""
     temperature: float = 0.5
     """acting temperature: each factor is sampled from softmax(logits / T); 0 is greedy"""
@@ -236,8 +236,8 @@ class FactorizedPolicy(_BinnedPolicy):
 HEADS: dict[str, type[_BinnedPolicy]] = {"autoregressive": AutoregressivePolicy, "factorized": FactorizedPolicy}
 
 # the binned heads' budgets (calibrated in course_il/experiments/autoregressive.py)
-BINNED_FULL = BinnedRecipe.from_recipe(FULL, n_steps=3000, hidden=256, depth=2, lr=2e-3, n_bins=21)
-BINNED_FAST = BinnedRecipe.from_recipe(FAST, n_steps=1000, hidden=128, depth=2, lr=2e-3, n_bins=21, n_eval=20)
+BINNED_FULL = BinnedRecipe.from_recipe(FULL, n_steps=2000, hidden=128, depth=2, lr=3e-3, n_bins=11, n_eval=50)
+BINNED_FAST = BinnedRecipe.from_recipe(FAST, n_steps=600, hidden=128, depth=2, lr=3e-3, n_bins=11, n_eval=20)
 
 
 def binned_recipe(fast: bool | None = None) -> BinnedRecipe:
