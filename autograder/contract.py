@@ -67,6 +67,12 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("05.expected_mistakes", "05_covariate_shift", ("expected_mistakes",), 4, "test_expected_mistakes",
                  "autograder.checks_05", "expected_mistakes"),
     ),
+    "06_dagger": (
+        Exercise("06.dagger", "06_dagger", ("dagger",), 5, "test_dagger", "autograder.checks_06", "dagger"),
+        Exercise("06.hg_dagger", "06_dagger", ("hg_dagger",), 4, "test_hg_dagger", "autograder.checks_06", "hg_dagger"),
+        Exercise("06.dagger_integration", "06_dagger", ("dagger",), 3, "test_dagger_integration",
+                 "autograder.checks_06", "dagger_integration"),
+    ),
 }
 
 
