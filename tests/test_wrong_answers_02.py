@@ -1,0 +1,143 @@
+"""Notebook 02's grader can fail: every typical wrong answer is rejected by the check meant for it.
+
+The corpus (``tests/wrong/corpus_02.py``) replaces one solution cell in a copy of
+the solutions notebook. The check for that exercise must fail with a message
+that names the mistake, and the check of the other exercise must still pass.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from autograder import checks_02
+from course_il.exercises import load
+from autograder.grading import grade_notebook
+from wrong.build import ROOT, replace_cells
+from wrong.corpus_02 import CORPUS, Wrong
+
+NOTEBOOK = "02_gaussian_mixtures"
+SOLUTION_02 = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
+UNIT_CHECKS = ("gmm_log_prob", "gmm_sample")
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return load(SOLUTION_02, list(UNIT_CHECKS))
+
+
+def _judge(check_name: str, fn, case: str) -> None:
+    check = checks_02.CHECKS[check_name]
+    check.judge(check.probe(fn, hidden=case == "hidden"), None, case == "hidden")
+
+
+def test_corpus_has_at_least_five_wrong_answers_per_exercise() -> None:
+    for name in UNIT_CHECKS:
+        assert sum(w.check == name for w in CORPUS) >= 5, name
+    assert len({w.name for w in CORPUS}) == len(CORPUS)
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
+def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
+    nb = replace_cells(SOLUTION_02, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
+    ex = load(nb, list(UNIT_CHECKS))
+    with pytest.raises(AssertionError) as exc:
+        _judge(wrong.check, ex[wrong.check], case)
+    message = str(exc.value)
+    assert wrong.says.lower() in message.lower(), message
+    assert "expected:" in message and "hint:" in message  # what was expected, what came back, a hint
+    other = next(c for c in UNIT_CHECKS if c != wrong.check)
+    _judge(other, ex[other], case)  # the neighbouring exercise is untouched and passes
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+def test_reference_passes_its_own_checks(case: str, reference) -> None:
+    for name in UNIT_CHECKS:
+        _judge(name, reference[name], case)
+
+
+def test_log_prob_reference_is_mixture_same_family(reference) -> None:
+    for spec in checks_02._LP_CASES["visible"].values():
+        x = checks_02.lp_inputs(spec)
+        got = reference.gmm_log_prob(*x)
+        want = checks_02.reference_log_prob(*(t.double() for t in x))
+        assert torch.allclose(got.double(), want, rtol=1e-5, atol=1e-5)
+    # one component is a diagonal Gaussian
+    x = checks_02.lp_inputs(checks_02._LP_CASES["visible"]["one_component"])
+    normal = torch.distributions.Independent(torch.distributions.Normal(x[1][:, 0], x[2][:, 0].exp()), 1)
+    assert torch.allclose(reference.gmm_log_prob(*x), normal.log_prob(x[3]), rtol=1e-5, atol=1e-5)
+
+
+def test_a_correct_sampler_that_draws_differently_passes_the_statistical_tests() -> None:
+    """Another correct sampler (inverse-CDF component choice, Box-Muller noise) gives other samples for the
+    same generator; over 20 seeds it must pass every time (the tests' false-rejection rate is 1e-4)."""
+
+    def other_sampler(offset: int):
+        def gmm_sample(logits, means, log_stds, generator=None):
+            B, K, D = means.shape
+            g = torch.Generator().manual_seed(int(torch.randint(0, 2**31, (1,), generator=generator)) + offset)
+            cdf = torch.softmax(logits.double(), -1).cumsum(-1)
+            u = torch.rand(B, 1, generator=g, dtype=torch.float64)
+            k = torch.searchsorted(cdf, u * cdf[:, -1:]).clamp(max=K - 1)  # (B, 1)
+            idx = k.unsqueeze(-1).expand(B, 1, D)
+            u1 = torch.rand(B, D, generator=g).clamp_min(1e-12)
+            u2 = torch.rand(B, D, generator=g)
+            noise = torch.sqrt(-2 * torch.log(u1)) * torch.cos(2 * np.pi * u2)
+            return means.gather(1, idx).squeeze(1) + log_stds.gather(1, idx).squeeze(1).exp() * noise
+        return gmm_sample
+
+    for offset in range(20):
+        for case in ("visible", "hidden"):
+            _judge("gmm_sample", other_sampler(offset), case)
+
+
+def test_in_process_checks_print_and_leave_the_random_state_alone(reference, capfd) -> None:
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    checks_02.check_gmm_log_prob(reference.gmm_log_prob)
+    checks_02.check_gmm_sample(reference.gmm_sample, hidden=True)
+    assert torch.equal(torch.rand(3), expected)
+    out = capfd.readouterr()
+    assert "check_gmm_log_prob: all visible checks passed" in out.out
+    assert "check_gmm_sample: all hidden checks passed" in out.out
+    assert out.err == ""
+
+
+def test_check_rejects_a_non_function() -> None:
+    with pytest.raises(TypeError, match="pass the function itself"):
+        checks_02.check_gmm_sample("gmm_sample")
+
+
+@pytest.mark.slow
+def test_integration_passes_with_the_reference(reference) -> None:
+    check = checks_02.CHECKS["gmm_integration"]
+    data = check.probe(reference.gmm_log_prob, reference.gmm_sample)
+    check.judge(data, None, False)
+    assert data["seconds_total"] < 60
+
+
+@pytest.mark.slow
+def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
+    # one wrong answer per exercise through the real runner: score 0 on that exercise only
+    lp = next(w for w in CORPUS if w.name == "log_prob_max_instead_of_logsumexp")
+    s = next(w for w in CORPUS if w.name == "sample_component_per_dimension")
+    for wrong, bad_id, good_id in ((lp, "02.gmm_log_prob", "02.gmm_sample"), (s, "02.gmm_sample", "02.gmm_log_prob")):
+        nb = replace_cells(SOLUTION_02, tmp_path / wrong.name / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
+        result = grade_notebook(nb, exercise_ids=["02.gmm_log_prob", "02.gmm_sample"])
+        by_id = {r.exercise.id: r for r in result.results}
+        assert by_id[bad_id].score == 0 and by_id[bad_id].status == "failed"
+        assert wrong.says.lower() in by_id[bad_id].message.lower()
+        assert by_id[good_id].status == "passed" and by_id[good_id].score == by_id[good_id].max_score
