@@ -63,14 +63,29 @@ class DaggerRecipe(Recipe):
     """learner episodes rolled out (and labelled) per round"""
     round_steps: int = 300
     """gradient steps of the retraining after each round (the policy keeps its weights: a warm start)"""
-    POSITIVE_INTS = ("mistake_steps", "n_rounds", "episodes_per_round", "round_steps")
+    hw_demos: int = 5
+    """Highway: demonstrations DAgger and HG-DAgger start from"""
+    hw_bc_demos: tuple[int, ...] = (5, 10, 20, 40)
+    """Highway: the numbers of demonstrations behavior cloning is trained on (the "massive data" curve)"""
+    hw_steps: int = 800
+    """Highway: gradient steps of behavior cloning"""
+    hw_round_steps: int = 300
+    """Highway: gradient steps of each (warm-started) retraining of DAgger and HG-DAgger"""
+    hw_episodes: int = 5
+    """Highway: episodes per DAgger / HG-DAgger round"""
+    hw_eval: int = 40
+    """Highway: evaluation episodes per measured policy"""
+    POSITIVE_INTS = ("mistake_steps", "n_rounds", "episodes_per_round", "round_steps", "hw_demos", "hw_steps",
+                     "hw_round_steps", "hw_episodes", "hw_eval")
 
     def _validate(self) -> None:
         super()._validate()
         if isinstance(self.epsilon, bool) or not isinstance(self.epsilon, (int, float)) or not 0 <= self.epsilon <= 1:
             self._bad("epsilon", self.epsilon, "a probability in [0, 1]")
-        if not self.horizons or any(isinstance(t, bool) or not isinstance(t, int) or t < 1 for t in self.horizons):
-            self._bad("horizons", self.horizons, "a non-empty tuple of integers >= 1")
+        for name in ("horizons", "hw_bc_demos"):
+            values = getattr(self, name)
+            if not values or any(isinstance(t, bool) or not isinstance(t, int) or t < 1 for t in values):
+                self._bad(name, values, "a non-empty tuple of integers >= 1")
 
     def n_mistake_episodes(self, horizon: int) -> int:
         return max(100, self.mistake_steps // int(horizon))
@@ -81,7 +96,8 @@ DAGGER_FULL = DaggerRecipe.from_recipe(FULL, n_demos=5, n_steps=400, batch_size=
 
 DAGGER_FAST = DaggerRecipe.from_recipe(FAST, n_demos=5, n_steps=300, batch_size=128, lr=3e-3, n_eval=100,
                                        horizons=(4, 8, 16, 32, 64), mistake_steps=6000, n_rounds=3,
-                                       round_steps=200)
+                                       round_steps=200, hw_demos=2, hw_bc_demos=(2, 8), hw_steps=600,
+                                       hw_round_steps=200, hw_episodes=4, hw_eval=15)
 """The fast profile (COURSE_IL_FAST=1)."""
 
 
