@@ -36,6 +36,7 @@ from course_il.experts import make_expert, mixes  # noqa: E402
 SECTIONS = [
     "evaluation",  # batched vs sequential evaluation
     "pusht",  # PushT against gym-pusht (pymunk 6, in a second Python): steps/s and trajectory parity
+    "dagger",  # DAgger / HG-DAgger (notebook 06): seconds per run, labels, unsafe events, final success
 ]
 
 TARGETS = {  # env steps/s
