@@ -5,7 +5,9 @@ reference notebooks) is skipped, with a reason that says so, in a student copy
 of the repository that has no ``solutions/`` folder (the README tells
 instructors to hand out such a copy, or a wheel)::
 
-    import pytest
+    import importlib.util
+
+import pytest
 
     pytestmark = pytest.mark.requires_solutions                  # every test of the module
     @pytest.mark.requires_solutions                              # one test: solutions/ (any notebook)
@@ -14,6 +16,10 @@ instructors to hand out such a copy, or a wheel)::
 Module-level code must not read ``solutions/`` (it runs before any skip): read
 it inside the tests or fixtures. ``have_solutions()`` answers the same
 question in code.
+
+``requires_nbgrader``: a test that runs nbgrader (``course-il assign``, the
+autograde round trip) is skipped where nbgrader, the instructor extra
+(``pip install 'course_il[instructor]'``), is not installed.
 """
 
 from __future__ import annotations
@@ -41,6 +47,8 @@ def skip_reason(notebook: str | None = None) -> str:
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
+        "markers", "requires_nbgrader: runs nbgrader (the instructor extra); skipped where it is not installed")
+    config.addinivalue_line(
         "markers",
         "requires_solutions(notebook=None): needs solutions/ (or solutions/<notebook>.ipynb); skipped with that "
         "reason in a copy without it",
@@ -48,7 +56,11 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    nbgrader = importlib.util.find_spec("nbgrader") is not None
     for item in items:
+        if not nbgrader and item.get_closest_marker("requires_nbgrader"):
+            item.add_marker(pytest.mark.skip(reason="needs nbgrader, the instructor extra: "
+                                                    "pip install 'course_il[instructor]'"))
         for mark in item.iter_markers("requires_solutions"):
             notebook = mark.args[0] if mark.args else mark.kwargs.get("notebook")
             if not have_solutions(notebook):

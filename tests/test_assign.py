@@ -111,6 +111,7 @@ def test_compare_trees_tolerates_float_noise_only(tmp_path: Path) -> None:
     assert "not generated" in release.compare_trees({}, {"e.json": a})[0]
 
 
+@pytest.mark.requires_nbgrader
 def test_missing_solutions_folder_is_a_clear_error(tmp_path: Path, capsys) -> None:
     assert run_assign(["--solutions", str(tmp_path / "none"), "--out", str(tmp_path / "out"),
                        "--expected", str(tmp_path / "exp")]) == 2
@@ -124,6 +125,7 @@ def test_expected_defaults_to_the_repository_folder_when_there_is_one(tmp_path: 
     assert assign_cmd.default_expected_dir() == tmp_path / "autograder" / "expected"
 
 
+@pytest.mark.requires_nbgrader
 @pytest.mark.slow
 @pytest.mark.requires_solutions
 def test_assign_check_passes_on_the_committed_tree(capsys, monkeypatch) -> None:
@@ -134,6 +136,7 @@ def test_assign_check_passes_on_the_committed_tree(capsys, monkeypatch) -> None:
     assert f"compared {ROOT / 'notebooks'}/ and {ROOT / 'autograder' / 'expected'}/" in out  # says which folders
 
 
+@pytest.mark.requires_nbgrader
 @pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_assign_is_deterministic_and_check_catches_drift(tmp_path: Path, capsys) -> None:

@@ -25,7 +25,7 @@ from autograder import contract
 from autograder.grading import grade_notebook, release
 from wrong.build import RELEASE_01, SOLUTION_01, solution_sources, solved_release
 
-pytestmark = pytest.mark.requires_solutions  # the reference notebook is the corpus's base
+pytestmark = [pytest.mark.requires_solutions, pytest.mark.requires_nbgrader]  # the reference notebook is the corpus's base
 
 ASSIGNMENT = "01_behavior_cloning"
 

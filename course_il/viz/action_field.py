@@ -24,7 +24,7 @@ def _free_positions(env: gym.Env, pos: np.ndarray) -> np.ndarray:
     return pos[keep]
 
 
-def plot_action_field(env_or_id: gym.Env | str, policy, demos=None, ax=None, nx: int = 60, ny: int = 15):
+def plot_action_field(env_or_id: gym.Env | str, policy, demos=None, ax=None, nx: int = 50, ny: int = 13):
     """Arrows of ``policy``'s action at a grid of positions, over the demonstrations.
 
     ``policy`` maps obs (B, O) -> act (B, 2) (a torch module, or any callable on
