@@ -5,9 +5,7 @@ reference notebooks) is skipped, with a reason that says so, in a student copy
 of the repository that has no ``solutions/`` folder (the README tells
 instructors to hand out such a copy, or a wheel)::
 
-    import importlib.util
-
-import pytest
+    import pytest
 
     pytestmark = pytest.mark.requires_solutions                  # every test of the module
     @pytest.mark.requires_solutions                              # one test: solutions/ (any notebook)
@@ -24,6 +22,7 @@ autograde round trip) is skipped where nbgrader, the instructor extra
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import pytest
