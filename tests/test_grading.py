@@ -513,3 +513,33 @@ def test_pytest_autograder_front_end(tmp_path: Path) -> None:
 def test_pytest_front_end_without_a_submission_says_how(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "autograder"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 2 and "--submission" in proc.stderr
+
+
+# ------------------------------------------------------------------ one copy of each thing, arrows one way
+
+
+def test_the_library_does_not_import_the_grader() -> None:
+    """The checks and the grading machinery use the library; the library (all of course_il but its CLI
+    commands, which call the grader) never imports ``autograder``."""
+    import ast
+
+    offenders = []
+    for path in sorted((ROOT / "course_il").rglob("*.py")):
+        if "commands" in path.relative_to(ROOT / "course_il").parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            offenders += [f"{path.relative_to(ROOT)}:{node.lineno}" for n in names if n.split(".")[0] == "autograder"]
+    assert offenders == []
+    assert not (ROOT / "course_il" / "grading").exists()
+
+
+def test_one_table_formatter() -> None:
+    import inspect
+
+    from autograder.grading import report
+
+    assert not hasattr(contract, "format_table")
+    assert "format_table" in inspect.getsource(report.format_result)
+    assert "format_table" in inspect.getsource(grade_cmd.contract_table)

@@ -26,6 +26,12 @@ def test_solution_notebook_executes(path, tmp_path, monkeypatch):
     stderr = [o.get("text", "") for c in nb.cells if c.cell_type == "code"
               for o in c.get("outputs", []) if o.get("output_type") == "stream" and o.get("name") == "stderr"]
     assert not any(s.strip() for s in stderr), f"{path.name} wrote to stderr (nbgrader zeroes such test cells): {stderr[:2]}"
+    # tables printed by the notebooks keep their columns (a long agent name does not push its row out)
+    for cell in nb.cells:
+        text = "".join(o.get("text", "") for o in cell.get("outputs", []) if o.get("output_type") == "stream")
+        rows = [line for line in text.splitlines() if line.rstrip().endswith("}") and "{'" in line]
+        if "seeded episodes ended" in text and rows:
+            assert len({line.index("{'") for line in rows}) == 1, text
 
 
 @pytest.mark.requires_solutions
