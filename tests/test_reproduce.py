@@ -72,6 +72,7 @@ def test_unknown_experiment_is_a_clear_error(tmp_path, capsys):
 
 
 @pytest.mark.slow
+@pytest.mark.requires_solutions("01_behavior_cloning")
 def test_reference_solutions_reproduce_c1_and_c1b(tmp_path):
     out = tmp_path / "results"
     code = main(["reproduce", "--fast", "--no-tour", "--impl", str(ROOT / "solutions"), "--out", str(out),

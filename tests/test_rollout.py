@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 
 import gymnasium as gym
 import numpy as np
@@ -215,15 +214,7 @@ def test_resolve_env_id_accepts_short_names() -> None:
         resolve_env_id("Gridwrld")
 
 
-def _available(env_id: str) -> bool:
-    module = {"GridWorld": "gridworld", "ObstacleAvoid": "obstacle", "Highway": "highway"}[env_id.split("/")[1][:-3]]
-    return all(importlib.util.find_spec(f"course_il.{p}.{module}") is not None for p in ("envs", "experts"))
-
-
-REAL = [pytest.param(e, marks=pytest.mark.skipif(not _available(e), reason=f"{e} not written yet")) for e in course_il.ENV_IDS]
-
-
-@pytest.mark.parametrize("env_id", REAL)
+@pytest.mark.parametrize("env_id", course_il.ENV_IDS)
 def test_expert_rollout_on_each_real_env(env_id: str) -> None:
     from course_il.experts import make_expert, mixes
 
