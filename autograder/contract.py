@@ -61,6 +61,18 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("01.bc_integration", "01_behavior_cloning", ("mse_bc_loss", "fit"), 3, "test_bc_integration",
                  "autograder.checks_01", "bc_integration"),
     ),
+    "04_diffusion": tuple(
+        Exercise(f"04.{check}", "04_diffusion", functions, points, f"test_{check}", "autograder.checks_04", check)
+        for check, functions, points in (
+            ("cosine_beta_schedule", ("cosine_beta_schedule",), 2),
+            ("q_sample", ("q_sample",), 2),
+            ("diffusion_loss", ("diffusion_loss",), 3),
+            ("ddpm_step", ("ddpm_step",), 3),
+            ("ddpm_sample", ("ddpm_sample",), 3),
+            ("ddim_sample", ("ddim_sample",), 3),
+            ("diffusion_integration", ("cosine_beta_schedule", "diffusion_loss", "ddpm_sample"), 4),
+        )
+    ),
     "05_covariate_shift": (
         Exercise("05.state_visitation", "05_covariate_shift", ("state_visitation",), 3, "test_state_visitation",
                  "autograder.checks_05", "state_visitation"),

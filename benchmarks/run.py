@@ -36,6 +36,7 @@ from course_il.experts import make_expert, mixes  # noqa: E402
 SECTIONS = [
     "evaluation",  # batched vs sequential evaluation
     "pusht",  # PushT against gym-pusht (pymunk 6, in a second Python): steps/s and trajectory parity
+    "diffusion",  # diffusion (notebook 04): training seconds to the threshold, DDIM-10 vs DDPM-100 sampling speed
     "dagger",  # DAgger / HG-DAgger (notebook 06): seconds per run, labels, unsafe events, final success
 ]
 

@@ -1,0 +1,288 @@
+"""Notebook 04's experiments: diffusion policies, DDPM against DDIM, and diffusion against the mixture.
+
+The diffusion policy (``course_il.policies.diffusion``) is built from the
+exercise functions of notebook 04 (``cosine_beta_schedule``, ``diffusion_loss``,
+``ddpm_sample``, ``ddim_sample``, from ``--impl``) and trained with the kit's
+``train_loop``; each action of an episode is sampled afresh, evaluation runs in
+lockstep (one batched sampler call per step for all live episodes).
+
+Claims:
+
+* **C2-diffusion** (ObstacleAvoid, many demonstrators): the diffusion policy
+  (DDPM, all T = 100 steps) succeeds >= 90 % and uses both ways round (each
+  side 30-70 % of the forks passed); DDIM with 10 steps is within 5 points of
+  DDPM. Also the heads-table rows DDPM and DDIM-10 on ObstacleAvoid and
+  Highway, and the success / time against the number of DDIM steps.
+* **C3** (Highway, three styles): diffusion against Gaussian mixtures, the
+  mixture forced to K = 2 components against three styles and the best of
+  K in ``C3_COMPONENTS``, all with 95 % intervals. The claim holds when
+  diffusion beats the K = 2 mixture (its pooled interval lies above the
+  mixture's pooled rate); the summary says how it compares with the best K.
+  Needs notebook 02 (``gmm_log_prob``, ``gmm_sample``) and
+  ``course_il.policies.gmm``; without them it is "not run".
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from course_il.reproduce import (Claim, Context, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled)
+
+OBSTACLE = "course_il/ObstacleAvoid-v0"
+HIGHWAY = "course_il/Highway-v0"
+NOTEBOOK = "04_diffusion"
+GMM_NOTEBOOK = "02_gaussian_mixtures"
+DDIM_SWEEP = (2, 5, 10, 20, 50, 100)
+C3_COMPONENTS = (2, 3, 5)
+SIDE_SHARE = (0.30, 0.70)
+DDIM_GAP = 0.05
+
+GOALS = {
+    "C2-diffusion": "on many-demonstrator ObstacleAvoid the diffusion policy (DDPM, 100 steps) succeeds >= 90 % and "
+                    "uses both ways round (each side 30-70 % of the forks); DDIM with 10 steps is within 5 points of "
+                    "DDPM",
+    "C3": "on many-demonstrator Highway (three styles) diffusion beats a Gaussian mixture forced to K = 2; "
+          "measured against the best K too, with 95 % intervals",
+}
+
+
+_HIGHWAY_DDPM: dict = {}
+"""(impl, seed, recipe) -> the Highway DDPM run of ``diffusion_heads``, reused by ``diffusion_vs_gmm``"""
+
+
+def recipe(ctx: Context):
+    from course_il.policies.diffusion import DIFFUSION_FAST, DIFFUSION_FULL
+
+    return (DIFFUSION_FAST if ctx.fast else DIFFUSION_FULL).with_seeds(ctx.seeds)
+
+
+def _sides(result) -> str:
+    return "".join(str((t.final_info or {}).get("fork_sides", "")) for t in result.trajectories or [])
+
+
+def train_diffusion(ex: Any, env_id: str, seed: int, r) -> tuple[Any, Any, float]:
+    """(policy, demos, training seconds) of one seeded diffusion run on the many-demonstrator mix."""
+    from course_il.data import collect_demos
+    from course_il.experts import mixes
+    from course_il.policies.diffusion import diffusion_bc_loss, make_diffusion_policy
+    from course_il.train import train_loop
+
+    demos = collect_demos(env_id, mixes(env_id)["many"], r.n_demos, seed=seed, progress=False)
+    policy = make_diffusion_policy(ex, demos.obs.shape[1], demos.act.shape[1], r, seed=seed)
+    policy.normalize_to(demos.tensors()[1])
+    t0 = time.perf_counter()
+    train_loop(policy, diffusion_bc_loss, demos, r.n_steps, r.batch_size, r.lr, torch.Generator().manual_seed(seed))
+    return policy, demos, time.perf_counter() - t0
+
+
+def _evaluate(env_id: str, policy: Any, seed: int, n_eval: int, **act_kwargs: Any) -> tuple[Any, float]:
+    from course_il.evaluate import evaluate
+    from course_il.policies import TorchAgent
+
+    t0 = time.perf_counter()
+    res = evaluate(env_id, TorchAgent(policy, seed=seed, **act_kwargs), n_episodes=n_eval, seed=eval_seed(seed),
+                   keep_trajectories=True)
+    steps = sum(len(t) for t in res.trajectories)
+    return res, 1000 * (time.perf_counter() - t0) / max(1, steps)
+
+
+def _run(seed: int, res: Any, train_s: float, ms: float) -> dict:
+    sides = _sides(res)
+    return {"seed": seed, "successes": res.n_success, "episodes": res.n_episodes, "modes": dict(res.mode_counts),
+            "end_reasons": dict(res.end_reasons), "left": sides.count("L"), "forks": len(sides),
+            "train_s": train_s, "ms_per_action": ms}
+
+
+def _left_share(runs: list[dict]) -> float | None:
+    forks = sum(r["forks"] for r in runs)
+    return sum(r["left"] for r in runs) / forks if forks else None
+
+
+def _modes(runs: list[dict]) -> str:
+    total: dict[str, int] = {}
+    for r in runs:
+        for k, v in r["modes"].items():
+            total[k] = total.get(k, 0) + v
+    return ", ".join(f"{k} {v}" for k, v in total.items() if v)
+
+
+def _mean(runs: list[dict], key: str) -> float:
+    return float(np.mean([r[key] for r in runs]))
+
+
+# ------------------------------------------------------------------ C2-diffusion
+
+
+def diffusion_heads(ctx: Context) -> list[Claim]:
+    ex = ctx.exercises(NOTEBOOK)
+    r = recipe(ctx)
+    samplers = {"DDPM": {"sampler": "ddpm"}, f"DDIM-{r.ddim_steps}": {"sampler": "ddim", "n_steps": r.ddim_steps}}
+    results: dict[str, dict[str, list[dict]]] = {}
+    sweep: dict[int, list[dict]] = {n: [] for n in DDIM_SWEEP if n <= r.T}
+    keep: dict[str, Any] = {}
+    for env_id in (OBSTACLE, HIGHWAY):
+        results[env_id] = {name: [] for name in samplers}
+        for seed in r.train_seeds:
+            policy, demos, train_s = train_diffusion(ex, env_id, seed, r)
+            for name, kw in samplers.items():
+                res, ms = _evaluate(env_id, policy, seed, r.n_eval, **kw)
+                results[env_id][name].append(_run(seed, res, train_s, ms))
+                if seed == r.train_seeds[0]:
+                    keep[(env_id, name)] = res
+            if env_id == HIGHWAY:
+                _HIGHWAY_DDPM[(str(ctx.impl), seed, r)] = results[env_id]["DDPM"][-1]
+            if env_id == OBSTACLE and seed == r.train_seeds[0]:
+                for n in sweep:  # the same network, the same episodes, n DDIM steps (first training seed)
+                    res, ms = _evaluate(env_id, policy, seed, r.n_eval, sampler="ddim", n_steps=n)
+                    sweep[n].append(_run(seed, res, train_s, ms))
+            print(f"  {env_id.split('/')[-1]} seed {seed}: " + ", ".join(
+                f"{name} {100 * results[env_id][name][-1]['successes'] / r.n_eval:.0f}%" for name in samplers)
+                + f" (trained {train_s:.0f} s)", flush=True)
+        for name in samplers:
+            runs = results[env_id][name]
+            ctx.heads.append(head_row(f"diffusion {name}", env_id, "many", pooled(runs), modes=_modes(runs),
+                                      train_s=_mean(runs, "train_s"), ms_per_action=_mean(runs, "ms_per_action")))
+
+    ddpm_runs, ddim_runs = results[OBSTACLE]["DDPM"], results[OBSTACLE][f"DDIM-{r.ddim_steps}"]
+    ddpm, ddim = pooled(ddpm_runs), pooled(ddim_runs)
+    share = _left_share(ddpm_runs)
+    sweep_rates = {n: pooled(runs) for n, runs in sweep.items()}
+    figures = _figures(ctx, keep, sweep_rates, {n: _mean(runs, "ms_per_action") for n, runs in sweep.items()}, ddpm, r)
+    holds = (ddpm["rate"] >= 0.90 and share is not None and SIDE_SHARE[0] <= share <= SIDE_SHARE[1]
+             and abs(ddim["rate"] - ddpm["rate"]) <= DDIM_GAP)
+    rows = []
+    for env_id in (OBSTACLE, HIGHWAY):
+        for name, runs in results[env_id].items():
+            p = pooled(runs)
+            rows.append({"env": env_id.split("/")[-1], "sampler": name, "success [95% CI]": fmt_rate(p),
+                         "per seed": fmt_per_seed(p), "worst seed": fmt_worst(p),
+                         "left share of forks" if env_id == OBSTACLE else "modes":
+                             (f"{100 * _left_share(runs):.0f}%" if _left_share(runs) is not None else "-")
+                             if env_id == OBSTACLE else _modes(runs),
+                         "ms/action": round(_mean(runs, "ms_per_action"), 2)})
+    sweep_rows = [{"DDIM steps": n, "success [95% CI]": fmt_rate(p), "per seed": fmt_per_seed(p),
+                   "ms/action": round(_mean(sweep[n], "ms_per_action"), 2)} for n, p in sweep_rates.items()]
+    from course_il.evaluate import format_table
+
+    ctx.sections.append(
+        "## C2-diffusion: a diffusion policy on many demonstrators, DDPM against DDIM\n\n"
+        f"Recipe: {r.describe()}; each action sampled afresh from noise, evaluation in lockstep.\n\n"
+        + format_table(rows, list(rows[0]), markdown=True)
+        + f"\n\nSuccess against the number of DDIM steps (ObstacleAvoid; the network of training seed "
+          f"{r.train_seeds[0]}, the same {r.n_eval} episodes for every step count):\n\n"
+        + format_table(sweep_rows, list(sweep_rows[0]), markdown=True) + "\n\n"
+        + "\n".join(f"![{f.stem}]({f.name})" for f in figures) + "\n")
+    measured = {"ddpm": ddpm, "ddim": ddim, "ddpm_left_share": share, "ddim_gap": ddim["rate"] - ddpm["rate"],
+                "ddim_sweep": sweep_rates, "highway_ddpm": pooled(results[HIGHWAY]["DDPM"]),
+                "highway_ddim": pooled(results[HIGHWAY][f"DDIM-{r.ddim_steps}"]), "recipe": r.describe()}
+    share_s = "-" if share is None else f"{100 * share:.0f}%"
+    return [Claim("C2-diffusion", GOALS["C2-diffusion"], measured, holds,
+                  f"DDPM {fmt_rate(ddpm)} (worst {fmt_worst(ddpm)}), left {share_s}; DDIM-{r.ddim_steps} "
+                  f"{fmt_rate(ddim)} (worst {fmt_worst(ddim)})")]
+
+
+def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, r) -> list:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from course_il.viz import figure_for, plot_trajectories
+
+    paths = []
+    fig, axes = figure_for(OBSTACLE, rows=2)
+    for ax, name in zip(axes, ("DDPM", f"DDIM-{r.ddim_steps}")):
+        res = keep[(OBSTACLE, name)]
+        plot_trajectories(OBSTACLE, res.trajectories[:30], ax=ax, color_by="mode", legend="below")
+        ax.set_title(f"diffusion policy, {name}: {100 * res.success_rate:.0f}% success (first training seed)")
+    path = ctx.figure("c2_diffusion_rollouts")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+
+    steps = sorted(sweep)
+    fig, ax = plt.subplots(figsize=(6.5, 3.4), layout="constrained")
+    rates = [sweep[n]["rate"] for n in steps]
+    err = [[sweep[n]["rate"] - sweep[n]["ci95"][0] for n in steps], [sweep[n]["ci95"][1] - sweep[n]["rate"] for n in steps]]
+    ax.errorbar(steps, rates, yerr=err, marker="o", capsize=3, label="DDIM, first training seed (95% CI)")
+    ax.axhline(ddpm["rate"], color="black", ls="--", label=f"DDPM, {r.T} steps")
+    ax.set(xscale="log", xticks=steps, xticklabels=[str(n) for n in steps], ylim=(-0.02, 1.02),
+           xlabel="denoising steps per action", ylabel="success rate",
+           title="ObstacleAvoid, many demonstrators: success and time against DDIM steps")
+    ax2 = ax.twinx()
+    ax2.plot(steps, [sweep_ms[n] for n in steps], color="tab:red", marker="s", alpha=0.6)
+    ax2.set_ylabel("ms per action (batched)", color="tab:red")
+    ax.legend(loc="lower right", fontsize=8)
+    path = ctx.figure("c2_ddim_steps")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+    return paths
+
+
+# ------------------------------------------------------------------ C3
+
+
+def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
+    from course_il.evaluate import format_table
+    from course_il.policies.gmm import gmm_profile, nll_loss
+    from course_il.train import train_bc
+
+    ex = ctx.exercises(NOTEBOOK)
+    gex = ctx.exercises(GMM_NOTEBOOK)
+    r = recipe(ctx)
+    g = gmm_profile(ctx.fast).with_seeds(ctx.seeds)
+    results: dict[str, list[dict]] = {}
+    from course_il.experts import mixes
+
+    for k in C3_COMPONENTS:
+        gk = g.replace(n_components=k)
+        runs = []
+        for seed in gk.train_seeds:
+            trained = train_bc(HIGHWAY, mixes(HIGHWAY)["many"], _train_loop(), nll_loss, gk, seed=seed,
+                               make_policy=lambda o, d, rec, gk=gk, seed=seed: gk.make_policy(
+                                   o, d, gex.gmm_log_prob, gex.gmm_sample, seed=seed))
+            res, ms = _evaluate(HIGHWAY, trained.policy, seed, r.n_eval, temperature=gk.temperature)
+            runs.append(_run(seed, res, trained.seconds, ms))
+        results[f"GMM K={k}"] = runs
+    runs = []
+    for seed in r.train_seeds:
+        cached = _HIGHWAY_DDPM.get((str(ctx.impl), seed, r))  # the same run as C2-diffusion's Highway row
+        if cached is None:
+            policy, _, train_s = train_diffusion(ex, HIGHWAY, seed, r)
+            res, ms = _evaluate(HIGHWAY, policy, seed, r.n_eval, sampler="ddpm")
+            cached = _run(seed, res, train_s, ms)
+        runs.append(cached)
+    results["diffusion DDPM"] = runs
+    rates = {name: pooled(v) for name, v in results.items()}
+    k2 = rates["GMM K=2"]
+    best_name = max((n for n in rates if n.startswith("GMM")), key=lambda n: rates[n]["rate"])
+    best, diff = rates[best_name], rates["diffusion DDPM"]
+    holds = diff["ci95"][0] > k2["rate"]
+    vs_best = ("beats" if diff["ci95"][0] > best["rate"] else
+               "is beaten by" if best["ci95"][0] > diff["rate"] else "is level with")
+    rows = [{"head": n, "success [95% CI]": fmt_rate(p), "per seed": fmt_per_seed(p), "worst seed": fmt_worst(p),
+             "modes": _modes(results[n])} for n, p in rates.items()]
+    ctx.sections.append(
+        "## C3: diffusion against the Gaussian mixture on three styles (Highway, many demonstrators)\n\n"
+        f"GMM: {g.describe()}, K in {C3_COMPONENTS}; diffusion: {r.describe()}.\n\n"
+        + format_table(rows, list(rows[0]), markdown=True)
+        + f"\n\nDiffusion {vs_best} the best mixture ({best_name}).\n")
+    return [Claim("C3", GOALS["C3"], {"rates": rates, "best_gmm": best_name}, holds,
+                  f"diffusion {fmt_rate(diff)} vs GMM K=2 {fmt_rate(k2)}; {vs_best} best {best_name} {fmt_rate(best)}")]
+
+
+def _train_loop():
+    from course_il.train import train_loop
+
+    return train_loop
+
+
+EXPERIMENTS = {
+    "diffusion_heads": (diffusion_heads, ("C2-diffusion",)),
+    "diffusion_vs_gmm": (diffusion_vs_gmm, ("C3",)),
+}

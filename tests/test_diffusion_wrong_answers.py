@@ -1,0 +1,116 @@
+"""Notebook 04's grader can fail: every typical wrong answer is rejected by the check meant for it.
+
+The corpus (``tests/wrong/corpus_04.py``) edits one mistake into one reference cell
+of ``solutions/04_diffusion.ipynb``. The check for that exercise must fail with a
+message that names the mistake (its ``says``), with expected/got/hint lines; the
+reference passes every check; the in-notebook front end prints what passed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from autograder import checks_04
+from autograder.core import expected_for
+from course_il.exercises import load
+from wrong.build import replace_cells
+from wrong.corpus_04 import CORPUS, SOLUTION_04, Wrong
+
+NOTEBOOK = "04_diffusion"
+UNIT_CHECKS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample", "ddim_sample")
+FUNCTIONS = list(UNIT_CHECKS)
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return load(SOLUTION_04, FUNCTIONS)
+
+
+def _judge(check_name: str, fn, case: str) -> None:
+    check = checks_04.CHECKS[check_name]
+    data = check.probe(fn, hidden=case == "hidden")
+    check.judge(data, expected_for(NOTEBOOK, check_name, case), case == "hidden")
+
+
+def test_corpus_has_at_least_three_wrong_answers_per_exercise() -> None:
+    for name in UNIT_CHECKS:
+        assert sum(w.check == name for w in CORPUS) >= 3, name
+    assert len({w.name for w in CORPUS}) == len(CORPUS)
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+def test_reference_passes_its_own_checks(case: str, reference) -> None:
+    for name in UNIT_CHECKS:
+        _judge(name, reference[name], case)
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
+def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
+    nb = replace_cells(SOLUTION_04, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
+    ex = load(nb, FUNCTIONS)
+    with pytest.raises(AssertionError) as exc:
+        _judge(wrong.check, ex[wrong.check], case)
+    message = str(exc.value)
+    assert wrong.says.lower() in message.lower(), message
+    assert "expected:" in message and "hint:" in message, message
+
+
+def test_a_wrong_step_also_fails_the_sampler_built_on_it(tmp_path: Path) -> None:
+    # ddpm_sample calls the notebook's own ddpm_step: the exact-predictor check sees its mistakes too
+    # (not the wrap-around at t = 0, which the sampler's zero noise at t = 0 hides: check_ddpm_step has it)
+    for name in ("step_variance_beta", "step_no_one_over_sqrt_alpha", "step_alphas_for_alphas_cumprod"):
+        wrong = next(w for w in CORPUS if w.name == name)
+        ex = load(replace_cells(SOLUTION_04, tmp_path / f"{name}.ipynb", {wrong.cell: wrong.source}), FUNCTIONS)
+        with pytest.raises(AssertionError, match="mixture"):
+            _judge("ddpm_sample", ex.ddpm_sample, "visible")
+
+
+def test_in_process_checks_are_the_notebook_front_end(reference, capfd) -> None:
+    checks_04.check_q_sample(reference.q_sample)
+    checks_04.check_ddim_sample(reference.ddim_sample, hidden=True)
+    out = capfd.readouterr()
+    assert "check_q_sample: all visible checks passed" in out.out
+    assert "check_ddim_sample: all hidden checks passed" in out.out
+    assert out.err == ""
+
+
+def test_checks_leave_the_callers_random_state_alone(reference) -> None:
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    checks_04.check_diffusion_loss(reference.diffusion_loss)
+    checks_04.check_ddpm_sample(reference.ddpm_sample)
+    assert torch.equal(torch.rand(3), expected)
+
+
+def test_exact_predictor_is_the_score_of_the_noised_mixture() -> None:
+    # finite differences of log p_t against the closed-form predictor: eps* = -sqrt(1 - ab) grad log p_t
+    ac = torch.tensor([0.9, 0.5, 0.1], dtype=torch.float64).numpy()
+    model = checks_04.MixtureEps([0.3, 0.7], [[0.5, -0.5], [-0.5, 0.5]], 0.2, ac)
+    obs = torch.tensor([[0.1, -0.2]])
+    x = torch.tensor([[0.3, 0.1]], dtype=torch.float64)
+    for t in range(3):
+        ab = float(ac[t])
+        var = ab * 0.2 ** 2 + 1 - ab
+
+        def log_p(y: torch.Tensor) -> torch.Tensor:
+            mu = torch.tensor([[0.5, -0.5], [-0.5, 0.5]], dtype=torch.float64) + obs.double()
+            comp = -0.5 * ((y - ab ** 0.5 * mu) ** 2).sum(-1) / var
+            return torch.logsumexp(torch.log(torch.tensor([0.3, 0.7], dtype=torch.float64)) + comp, 0)
+
+        y = x[0].clone().requires_grad_(True)
+        log_p(y).backward()
+        eps = model(obs, x.float(), torch.tensor([t]))[0].double()
+        assert torch.allclose(eps, -(1 - ab) ** 0.5 * y.grad, atol=1e-5)

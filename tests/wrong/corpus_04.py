@@ -1,0 +1,136 @@
+"""Typical wrong answers to notebook 04's exercises (diffusion), with what their check must say.
+
+Each entry is the reference cell of one exercise (``cell``: its grade_id, read from
+``solutions/04_diffusion.ipynb``) with one typical mistake edited in: ``edits`` are
+(old, new) replacements that must each match. ``check`` names the check that must
+reject it and ``says`` a phrase its message must contain (case-insensitive), so a
+wrong answer rejected for the wrong reason fails the test.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+from wrong.build import solution_sources
+
+ROOT = Path(__file__).resolve().parents[2]
+SOLUTION_04 = ROOT / "solutions" / "04_diffusion.ipynb"
+RELEASE_04 = ROOT / "notebooks" / "04_diffusion.ipynb"
+
+
+@dataclass(frozen=True)
+class Wrong:
+    name: str
+    cell: str
+    check: str
+    says: str
+    edits: tuple[tuple[str, str], ...]
+
+    @property
+    def source(self) -> str:
+        src = _reference(self.cell)
+        for old, new in self.edits:
+            if old not in src:
+                raise KeyError(f"wrong answer {self.name}: {old!r} is not in the reference cell {self.cell!r}")
+            src = src.replace(old, new)
+        return src
+
+
+@cache
+def _references() -> dict[str, str]:
+    return solution_sources(SOLUTION_04)
+
+
+def _reference(cell: str) -> str:
+    return _references()[cell]
+
+
+def _w(name: str, cell: str, says: str, *edits: tuple[str, str], check: str | None = None) -> Wrong:
+    return Wrong(name, cell, check or cell, says, tuple(edits))
+
+
+_S, _Q, _L, _P, _D, _I = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample",
+                          "ddim_sample")
+
+CORPUS: tuple[Wrong, ...] = (
+    # ---------------------------------------------------------------- cosine_beta_schedule
+    _w("schedule_not_clipped", _S, "not clipped", (".clamp(max=0.999)", "")),
+    _w("schedule_clipped_at_0.99", _S, "clipped to 0.999", ("clamp(max=0.999)", "clamp(max=0.99)")),
+    _w("schedule_returns_alpha_bar", _S, "that is alpha_bar",
+       ("return betas.clamp(max=0.999).float()", "return alpha_bar[1:].float()")),
+    _w("schedule_cos_not_squared", _S, "cos is not squared", ("math.pi / 2) ** 2", "math.pi / 2)")),
+    _w("schedule_ignores_s", _S, "s is ignored", ("(grid / T + s) / (1 + s)", "(grid / T + 0.008) / (1 + 0.008)")),
+    _w("schedule_without_offset", _S, "without the offset", ("(grid / T + s) / (1 + s)", "(grid / T)")),
+    _w("schedule_grid_of_T_points", _S, "T - 1 values", ("torch.arange(T + 1,", "torch.arange(T,")),
+    _w("schedule_linear", _S, "linear schedule",
+       ("return betas.clamp(max=0.999).float()", "return torch.linspace(1e-4, 0.02, T)")),
+    # ---------------------------------------------------------------- q_sample
+    _w("q_no_square_roots", _Q, "without square roots",
+       ("ab.sqrt() * x0 + (1 - ab).sqrt() * noise", "ab * x0 + (1 - ab) * noise")),
+    _w("q_swapped_coefficients", _Q, "swapped coefficients",
+       ("ab.sqrt() * x0 + (1 - ab).sqrt() * noise", "(1 - ab).sqrt() * x0 + ab.sqrt() * noise")),
+    _w("q_no_trailing_dim", _Q, "trailing dimension", ("alphas_cumprod[t].unsqueeze(-1)", "alphas_cumprod[t]")),
+    _w("q_off_by_one", _Q, "off by one", ("alphas_cumprod[t].unsqueeze(-1)", "alphas_cumprod[t - 1].unsqueeze(-1)")),
+    _w("q_one_minus_sqrt", _Q, "1 - sqrt(alpha_bar)", ("(1 - ab).sqrt() * noise", "(1 - ab.sqrt()) * noise")),
+    # ---------------------------------------------------------------- diffusion_loss
+    _w("loss_t_from_one", _L, "drawn from 1..", ("torch.randint(0, T,", "torch.randint(1, T,")),
+    _w("loss_global_rng", _L, "global random generator",
+       ("(act.shape[0],), generator=generator)", "(act.shape[0],))"),
+       ("torch.randn(act.shape, generator=generator)", "torch.randn(act.shape)")),
+    _w("loss_mean_over_all_elements", _L, "averaged over all B*D", (".sum(dim=-1).mean()", ".mean()")),
+    _w("loss_target_is_the_action", _L, "clean action", ("- noise) ** 2", "- act) ** 2")),
+    _w("loss_model_sees_clean_action", _L, "clean actions, not the noised", ("eps_model(obs, x_t, t)", "eps_model(obs, act, t)")),
+    _w("loss_one_t_per_batch", _L, "one timestep for the whole batch",
+       ("torch.randint(0, T, (act.shape[0],), generator=generator)",
+        "torch.randint(0, T, (1,), generator=generator).expand(act.shape[0])")),
+    _w("loss_uniform_noise", _L, "uniform", ("torch.randn(act.shape", "torch.rand(act.shape")),
+    _w("loss_detached", _L, "not connected", ("eps_model(obs, x_t, t) - noise", "eps_model(obs, x_t, t).detach() - noise")),
+    _w("loss_noise_drawn_first", _L, "draw in this order",
+       ("    t = torch.randint(0, T, (act.shape[0],), generator=generator)            # (B,)\n"
+        "    noise = torch.randn(act.shape, generator=generator)                      # (B, D)\n",
+        "    noise = torch.randn(act.shape, generator=generator)\n"
+        "    t = torch.randint(0, T, (act.shape[0],), generator=generator)\n")),
+    # ---------------------------------------------------------------- ddpm_step
+    _w("step_variance_beta", _P, "variance beta_t", ("var = (1 - ab_prev) / (1 - ab) * beta", "var = beta")),
+    _w("step_wraps_around_at_t0", _P, "LAST element",
+       ("    if t == 0:\n        return mean                                                           # the last step adds no noise\n", "")),
+    _w("step_alphas_for_alphas_cumprod", _P, "in place of alphas_cumprod",
+       ("beta, ab = betas[t], alphas_cumprod[t]", "beta, ab = betas[t], 1 - betas[t]"),
+       ("ab_prev = alphas_cumprod[t - 1]", "ab_prev = 1 - betas[t - 1]")),
+    _w("step_variance_as_std", _P, "by the variance", ("mean + var.sqrt() * noise", "mean + var * noise")),
+    _w("step_no_one_over_sqrt_alpha", _P, "1 / sqrt(alpha_t)", (") / (1 - beta).sqrt()", ")")),
+    _w("step_eps_coefficient_no_sqrt", _P, "wrong posterior mean", ("beta / (1 - ab).sqrt() * eps", "beta / (1 - ab) * eps")),
+    _w("step_ratio_upside_down", _P, "upside down", ("var = (1 - ab_prev) / (1 - ab) * beta", "var = (1 - ab) / (1 - ab_prev) * beta")),
+    # ---------------------------------------------------------------- ddpm_sample
+    _w("ddpm_forward_order", _D, "run forwards", ("reversed(range(betas.shape[0]))", "range(betas.shape[0])")),
+    _w("ddpm_alphas_for_alphas_cumprod", _D, "cumulative product",
+       ("alphas_cumprod = torch.cumprod(1 - betas, dim=0)", "alphas_cumprod = 1 - betas")),
+    _w("ddpm_skips_t0", _D, "denoising steps for T", ("reversed(range(betas.shape[0]))", "reversed(range(1, betas.shape[0]))")),
+    _w("ddpm_global_rng", _D, "global random generator",
+       ("noise = torch.randn((B, act_dim), generator=generator) if", "noise = torch.randn((B, act_dim)) if")),
+    _w("ddpm_same_noise_every_step", _D, "between the modes",
+       ("    for t in reversed(range(betas.shape[0])):                                 # T-1, ..., 0\n"
+        "        noise = torch.randn((B, act_dim), generator=generator) if t > 0 else torch.zeros_like(x)\n",
+        "    step_noise = torch.randn((B, act_dim), generator=generator)\n"
+        "    for t in reversed(range(betas.shape[0])):\n"
+        "        noise = step_noise if t > 0 else torch.zeros_like(x)\n")),
+    _w("ddpm_starts_from_zeros", _D, "draws of the reference",
+       ("x = torch.randn((B, act_dim), generator=generator)                        # x_{T-1}: pure noise",
+        "x = torch.zeros((B, act_dim))")),
+    # ---------------------------------------------------------------- ddim_sample
+    _w("ddim_forward_order", _I, "run forwards", ("torch.linspace(T - 1, 0, n_steps)", "torch.linspace(0, T - 1, n_steps)")),
+    _w("ddim_previous_is_t_minus_1", _I, "next timestep in the subset",
+       ("ab_next = alphas_cumprod[timesteps[i + 1]] if i + 1 < len(timesteps) else torch.ones(())",
+        "ab_next = alphas_cumprod[t - 1] if t > 0 else torch.ones(())")),
+    _w("ddim_leading_spacing", _I, "first step must be at t = T-1",
+       ("torch.linspace(T - 1, 0, n_steps).round().long().tolist()", "list(range(0, T, T // n_steps))[::-1]")),
+    _w("ddim_stops_before_t0", _I, "last step must be at t = 0",
+       ("torch.linspace(T - 1, 0, n_steps)", "torch.linspace(T - 1, T // n_steps, n_steps)")),
+    _w("ddim_adds_fresh_noise", _I, "deterministic given x_T",
+       ("x = ab_next.sqrt() * x0_hat + (1 - ab_next).sqrt() * eps              # no fresh noise: eta = 0",
+        "x = ab_next.sqrt() * x0_hat + (1 - ab_next).sqrt() * eps + 0.02 * torch.randn(x.shape, generator=generator)")),
+    _w("ddim_global_rng", _I, "global random generator",
+       ("x = torch.randn((B, act_dim), generator=generator)", "x = torch.randn((B, act_dim))")),
+)
