@@ -647,7 +647,6 @@ def judge_ddpm_step(data: dict[str, Any], expected: dict[str, Any] | None, hidde
                 fail(f"{what} adds noise at the last step (t = 0)", expected="x_{-1} = the mean, whatever the noise",
                      got=f"noise scaled by {s:.4g}", hint=hint)
         if not np.allclose(mean, ref_mean, rtol=1e-4, atol=1e-5):
-            alt = rec.get("mean_with_alphas") or {}
             hint = mean_formula
             ref_alt = (expected["steps"][key].get("mean_with_alphas") or {}).get("values")
             if ref_alt is not None and allclose(mean, np.asarray(ref_alt).reshape(B, D), rtol=1e-4, atol=1e-5):
@@ -655,7 +654,6 @@ def judge_ddpm_step(data: dict[str, Any], expected: dict[str, Any] | None, hidde
                         "use the cumulative products alphas_cumprod[t] for alpha_bar_t")
             elif np.allclose(mean, ref_mean * np.sqrt(1 - betas[t]), rtol=1e-4, atol=1e-5):
                 hint = "the mean lacks the factor 1 / sqrt(alpha_t) = 1 / sqrt(1 - betas[t])"
-            del alt
             k = np.unravel_index(int(np.argmax(np.abs(mean - ref_mean))), mean.shape)
             fail(f"{what}: wrong posterior mean (with zero noise the step must return the mean)",
                  expected=f"{ref_mean[k]:.6g} at row {k[0]}", got=f"{mean[k]:.6g}", hint=hint)

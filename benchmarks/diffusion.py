@@ -24,7 +24,7 @@ GOAL_SPEEDUP = 5.0
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def bench(seconds: float = 1.0, seed: int = 0, n_eval: int = 20, chunk: int = 2000, max_steps: int = 12000) -> list[dict]:
+def bench(seconds: float = 1.0, seed: int = 0, n_eval: int = 20, budgets: tuple[int, ...] = (3000, 6000, 9000)) -> list[dict]:
     """Rows: training seconds to the threshold (DDPM), and ms per action of DDPM-100 against DDIM-10."""
     from course_il.data import collect_demos
     from course_il.evaluate import evaluate
@@ -42,7 +42,7 @@ def bench(seconds: float = 1.0, seed: int = 0, n_eval: int = 20, chunk: int = 20
     rows = []
     train_s, reached, rate, steps = 0.0, None, 0.0, 0
     policy = None
-    for n_steps in range(chunk, max_steps + 1, chunk):
+    for n_steps in budgets:
         # a fresh run for each budget: the learning rate decays over the whole run
         policy = make_diffusion_policy(ex, demos.obs.shape[1], demos.act.shape[1], r.replace(n_steps=n_steps), seed=seed)
         policy.normalize_to(demos.tensors()[1])

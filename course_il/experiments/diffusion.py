@@ -133,6 +133,8 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
                 results[env_id][name].append(_run(seed, res, train_s, ms))
                 if seed == r.train_seeds[0]:
                     keep[(env_id, name)] = res
+            if env_id == OBSTACLE and seed == r.train_seeds[0]:
+                keep["policy"] = (policy, demos)
             if env_id == HIGHWAY:
                 _HIGHWAY_DDPM[(str(ctx.impl), seed, r)] = results[env_id]["DDPM"][-1]
             if env_id == OBSTACLE and seed == r.train_seeds[0]:
@@ -151,7 +153,7 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
     ddpm, ddim = pooled(ddpm_runs), pooled(ddim_runs)
     share = _left_share(ddpm_runs)
     sweep_rates = {n: pooled(runs) for n, runs in sweep.items()}
-    figures = _figures(ctx, keep, sweep_rates, {n: _mean(runs, "ms_per_action") for n, runs in sweep.items()}, ddpm, r)
+    figures = [_denoising_figure(ctx, ex, *keep["policy"])] + _figures(ctx, keep, sweep_rates, {n: _mean(runs, "ms_per_action") for n, runs in sweep.items()}, ddpm, r)
     holds = (ddpm["rate"] >= 0.90 and share is not None and SIDE_SHARE[0] <= share <= SIDE_SHARE[1]
              and abs(ddim["rate"] - ddpm["rate"]) <= DDIM_GAP)
     rows = []
@@ -183,6 +185,71 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
     return [Claim("C2-diffusion", GOALS["C2-diffusion"], measured, holds,
                   f"DDPM {fmt_rate(ddpm)} (worst {fmt_worst(ddpm)}), left {share_s}; DDIM-{r.ddim_steps} "
                   f"{fmt_rate(ddim)} (worst {fmt_worst(ddim)})")]
+
+
+def fork_state(demos) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(state, fork_obs, fork_act): the demonstrated state just past the first channel exit whose
+    neighbourhood is most evenly split between left and right, and the fork states and actions."""
+    import gymnasium as gym
+
+    env = gym.make(OBSTACLE)
+    course = env.unwrapped.course
+    pos = env.unwrapped.obs_to_pos(demos.obs)
+    env.close()
+    x_exit = course.fork_x[0] - course.exit_distance
+    at_fork = (pos[:, 0] > x_exit + 0.1) & (pos[:, 0] < x_exit + 0.7)
+    obs, act = torch.from_numpy(demos.obs[at_fork]), torch.from_numpy(demos.act[at_fork])
+    d = torch.cdist(obs, obs)
+    left = ((d < 0.03) & (act[:, 1] > 0)[None]).sum(1)
+    right = ((d < 0.03) & (act[:, 1] < 0)[None]).sum(1)
+    return obs[torch.argmax(torch.minimum(left, right))], obs, act
+
+
+def denoising_paths(ddpm_step, policy, state: torch.Tensor, n: int = 300, seed: int = 1) -> np.ndarray:
+    """(T + 1, n, D) the x_t of ``n`` DDPM chains at one state (standardised units), with ``ddpm_step``."""
+    g = torch.Generator().manual_seed(seed)
+    model, obs = policy.denoiser(), state.repeat(n, 1)
+    x = torch.randn((n, policy.act_low.numel()), generator=g)
+    path = [x]
+    with torch.no_grad():
+        for t in reversed(range(policy.T)):
+            z = torch.randn(x.shape, generator=g) if t > 0 else torch.zeros_like(x)
+            x = ddpm_step(model, obs, x, t, policy.betas, policy.alphas_cumprod, z)
+            path.append(x)
+    return torch.stack(path).numpy()
+
+
+def _denoising_figure(ctx: Context, ex: Any, policy: Any, demos: Any):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    state, fork_obs, fork_act = fork_state(demos)
+    path = denoising_paths(ex.ddpm_step, policy, state)
+    left = path[-1, :, 1] * float(policy.scale[1]) + float(policy.center[1]) > 0
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+    for i in range(path.shape[1]):
+        axes[0].plot(path[:, i, 0], path[:, i, 1], color="grey", alpha=0.06, lw=0.8)
+    axes[0].scatter(path[0, :, 0], path[0, :, 1], s=4, color="black", alpha=0.3, label="start: noise")
+    axes[0].scatter(path[-1, left, 0], path[-1, left, 1], s=8, color="tab:blue", label="end: left")
+    axes[0].scatter(path[-1, ~left, 0], path[-1, ~left, 1], s=8, color="tab:orange", label="end: right")
+    near = torch.linalg.norm(fork_obs - state, dim=1) < 0.03
+    demo = ((fork_act[near] - policy.center) / policy.scale).numpy()
+    axes[0].scatter(demo[:, 0], demo[:, 1], marker="x", color="black", s=30, label="demonstrated near here")
+    axes[0].set(xlim=(-3, 3), ylim=(-3, 3), xlabel="$v_x$ (standardised)", ylabel="$v_y$ (standardised)",
+                title="300 DDPM denoising paths at one fork state")
+    axes[0].legend(fontsize=8, loc="lower left")
+    ts = np.arange(policy.T, -1, -1)
+    axes[1].plot(ts, path[:, left, 1], color="tab:blue", alpha=0.08, lw=0.8)
+    axes[1].plot(ts, path[:, ~left, 1], color="tab:orange", alpha=0.08, lw=0.8)
+    axes[1].invert_xaxis()
+    axes[1].set(xlabel="timestep t (from T - 1 to 0)", ylabel="$v_y$ (standardised)",
+                title=f"lateral velocity while denoising: {left.mean():.0%} end left")
+    path_png = ctx.figure("c2_denoising")
+    fig.savefig(path_png, dpi=110)
+    plt.close(fig)
+    return path_png
 
 
 def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, r) -> list:
