@@ -1,8 +1,10 @@
-"""Highway: the environment's API and rules, and its scripted drivers.
+"""Highway: the environment's API and rules, its scripted drivers, and the moment of choice.
 
 The 200-episode statistics run every style in lockstep (one batched ``label``
 call per style and step) and are shared between tests through a module-scoped
-cache, so the whole file takes a few seconds.
+cache, so the whole file takes well under 30 s. The behavior-cloning calibration
+itself (claim C1-Highway, several training seeds) is ``course-il reproduce``'s
+job; the slow test at the end trains one seed of each.
 """
 
 from __future__ import annotations
@@ -30,34 +32,37 @@ from course_il.envs.highway import (  # noqa: E402
     FAILURE_REWARD,
     HORIZON,
     LANE_CENTERS,
+    LANE_WIDTH,
+    LEAD_START_RANGE,
     MAX_ACCEL,
+    MAX_BRAKE,
     MAX_STEER,
     MODES,
+    OBS_DIM,
+    OPENING_GAP_RANGE,
     ROAD_HALF_WIDTH,
+    ROADWORKS_END,
     V_MAX,
+    V_MIN,
     WHEELBASE,
     HighwayEnv,
 )
 from course_il.experts import make_expert, mixes  # noqa: E402
 from course_il.experts.base import Demonstrators  # noqa: E402
-from course_il.experts.highway import MIXES, STYLES, HighwayExpert  # noqa: E402
+from course_il.experts.highway import MIXES, STYLES, HighwayExpert, at_decision, steer_to  # noqa: E402
 import lockstep  # noqa: E402  (tests/lockstep.py)
 
 ENV_ID = "course_il/Highway-v0"
-N_EPISODES = 200
-OWN_MODE = {"patient": "stay", "overtake_left": "overtake_left", "overtake_right": "overtake_right"}
+N_EPISODES = 100
 INFO_KEYS = {"success", "end_reason", "agent_pos", "lead_pos", "lane", "lane_offset", "ttc", "mode"}
+OWN_MODE = {"patient": "patient", "overtake_left": "overtake_left", "overtake_right": "overtake_right"}
 
 
 # --- many episodes in lockstep (tests/lockstep.py) ------------------------------------
 
 
 def run_lockstep(policies: list[Callable[[np.ndarray], np.ndarray]], seeds: list[int], **env_kwargs) -> list[dict]:
-    """One episode per (policy, seed), all envs stepped together; returns each final info.
-
-    A policy maps obs (B, 5) -> actions (B, 2); episodes that share a policy
-    (equal callables, e.g. the same expert's ``label``) are labelled in one call per step.
-    """
+    """One episode per (policy, seed), all envs stepped together; returns each final info."""
     return lockstep.run_lockstep(lambda: HighwayEnv(**env_kwargs), policies, seeds)
 
 
@@ -76,15 +81,30 @@ def style_results(experts) -> dict[str, list[dict]]:
     return {s: infos[k * N_EPISODES:(k + 1) * N_EPISODES] for k, s in enumerate(STYLES)}
 
 
+def drive(env: HighwayEnv, policy: Callable[[np.ndarray], np.ndarray], seed: int,
+          max_steps: int | None = None) -> tuple[list[np.ndarray], list[dict]]:
+    """One episode (or its first ``max_steps``): the observations before each step (and the last), the infos after."""
+    obs, info = env.reset(seed=seed)
+    observations, infos = [obs], []
+    while max_steps is None or len(infos) < max_steps:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        observations.append(obs)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    return observations, infos
+
+
 # --- gymnasium API ----------------------------------------------------------------------
 
 
 def test_registered_with_the_envs_own_horizon():
     env = gym.make(ENV_ID)
-    assert env.spec.max_episode_steps == HORIZON == 400
+    assert env.spec.max_episode_steps == HORIZON == env.unwrapped.max_steps == 400
     assert isinstance(env.unwrapped, HighwayEnv) and HighwayEnv.MODES == MODES
-    assert env.observation_space.shape == (5,) and env.observation_space.dtype == np.float32
+    assert env.observation_space.shape == (OBS_DIM,) == (6,) and env.observation_space.dtype == np.float32
     assert env.action_space.shape == (2,) and env.action_space.dtype == np.float32
+    assert "completed" in HighwayEnv.END_REASONS and HighwayEnv.RESET_OPTIONS == ()
 
 
 @pytest.mark.parametrize("render_mode", [None, "rgb_array"])
@@ -103,8 +123,7 @@ def test_same_seed_same_episodes_for_200_steps():
     n_resets = 0
     for _ in range(200):
         np.testing.assert_array_equal(obs_a, obs_b)
-        # mostly sensible driving so that episodes are long, with random jolts
-        action = (0.3 * rng.uniform(-1, 1, 2)).astype(np.float32)
+        action = rng.uniform(-1, 1, 2).astype(np.float32)
         step_a, step_b = env_a.step(action), env_b.step(action)
         obs_a, obs_b = step_a[0], step_b[0]
         assert step_a[1:4] == step_b[1:4]
@@ -140,10 +159,14 @@ def test_out_of_range_actions_are_clipped():
     env_a, env_b = HighwayEnv(), HighwayEnv()
     env_a.reset(seed=3)
     env_b.reset(seed=3)
-    for _ in range(5):
-        obs_a = env_a.step(np.array([7.0, -30.0]))[0]
-        obs_b = env_b.step(np.array([1.0, -1.0], dtype=np.float32))[0]
-        np.testing.assert_array_equal(obs_a, obs_b)
+    for t in range(100):  # through the roadworks and past them, until the episode ends
+        step_a = env_a.step(np.array([7.0, -30.0 if t % 2 else 3.0]))
+        step_b = env_b.step(np.array([1.0, -1.0 if t % 2 else 1.0]))
+        np.testing.assert_array_equal(step_a[0], step_b[0])
+        assert step_a[1:4] == step_b[1:4]
+        if step_a[2]:
+            break
+    assert step_a[2] and t > 60  # it ended past the roadworks
 
 
 def test_step_needs_reset_before_and_after_an_episode():
@@ -152,7 +175,7 @@ def test_step_needs_reset_before_and_after_an_episode():
         env.step(np.zeros(2))
     env.reset(seed=0)
     while True:
-        _, _, terminated, truncated, _ = env.step(np.array([1.0, 1.0]))
+        _, _, terminated, truncated, _ = env.step(np.array([0.0, 1.0]))
         if terminated or truncated:
             break
     with pytest.raises(RuntimeError, match="reset"):
@@ -164,21 +187,30 @@ def test_bad_constructor_and_reset_arguments():
         HighwayEnv(wind_std=-1.0)
     with pytest.raises(ValueError, match="render_mode"):
         HighwayEnv(render_mode="human")
-    with pytest.raises(ValueError, match="unknown option.*'lead_gap'.*accepted keys: none"):
-        HighwayEnv().reset(seed=0, options={"lead_gap": 10})
     with pytest.raises(ValueError, match="max_steps"):
         HighwayEnv(max_steps=0)
-    HighwayEnv().reset(seed=0, options={})
+    with pytest.raises(ValueError, match="unknown option.*'lead_gap'.*accepted keys: none"):
+        HighwayEnv().reset(seed=0, options={"lead_gap": 10})
+    with pytest.raises(ValueError, match="dict"):
+        HighwayEnv().reset(seed=0, options="lead_gap")
+    np.testing.assert_array_equal(HighwayEnv().reset(seed=0, options={})[0], HighwayEnv().reset(seed=0)[0])
+
+
+def test_the_horizon_is_a_constructor_argument(experts):
+    env = HighwayEnv(max_steps=50)
+    _, infos = drive(env, experts["patient"].label, seed=0)
+    assert len(infos) == 50 and infos[-1]["end_reason"] == "completed" and infos[-1]["success"]
 
 
 def test_info_on_reset_and_step():
     env = gym.make(ENV_ID)
-    _, info = env.reset(seed=0)
+    obs, info = env.reset(seed=0)
     assert set(info) == INFO_KEYS
-    assert info["success"] is False and info["end_reason"] is None and info["mode"] == "stay"
-    assert info["lane"] == 1 and abs(info["lane_offset"]) <= 0.3
-    assert info["agent_pos"].shape == (2,) and info["agent_pos"][0] == 0.0
-    assert 40.0 <= info["lead_pos"][0] <= 60.0 and info["lead_pos"][1] == LANE_CENTERS[1]
+    assert info["success"] is False and info["end_reason"] is None and info["mode"] == "patient"
+    assert info["lane"] == 1 and info["lane_offset"] == 0.0 and obs[0] == obs[1] == 0.0
+    assert info["agent_pos"].shape == (2,) and tuple(info["agent_pos"]) == (0.0, 0.0)
+    assert LEAD_START_RANGE[0] <= info["lead_pos"][0] <= LEAD_START_RANGE[1] and info["lead_pos"][1] == LANE_CENTERS[1]
+    assert obs[5] == pytest.approx(ROADWORKS_END / 200.0)
     obs, reward, _, _, info = env.step(np.zeros(2, dtype=np.float32))
     assert set(info) == INFO_KEYS and info["mode"] in MODES
     v = (obs[2] + 1.0) * 0.5 * V_MAX
@@ -187,12 +219,24 @@ def test_info_on_reset_and_step():
     assert info["ttc"] == pytest.approx(bumper_gap / (-obs[4] * 20.0), rel=1e-4)  # obs[4] = dv / 20
 
 
+def test_an_ego_holding_its_speed_meets_the_lead_at_the_planned_gap():
+    for seed in range(20):
+        env = HighwayEnv()
+        obs, info = env.reset(seed=seed)
+        while info["agent_pos"][0] < ROADWORKS_END:
+            obs, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+        # the first step past the end of the roadworks: at most one step (<= 2.7 m) of closing past the plan
+        gap = info["lead_pos"][0] - info["agent_pos"][0] - CAR_LENGTH
+        assert OPENING_GAP_RANGE[0] - 1.0 < gap <= OPENING_GAP_RANGE[1] + 1e-9
+        assert at_decision(obs)
+
+
 @pytest.mark.slow
 def test_100k_random_steps_stay_finite_and_in_the_space():
     env = HighwayEnv()
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.2, 1.2, (100_000, 2))
-    obs_log = np.empty((100_000, 5), dtype=np.float32)
+    obs_log = np.empty((100_000, OBS_DIM), dtype=np.float32)
     rewards = np.empty(100_000)
     reasons: Counter = Counter()
     env.reset(seed=0)
@@ -213,21 +257,44 @@ def test_100k_random_steps_stay_finite_and_in_the_space():
 def test_kinematic_bicycle_and_speed_limits():
     env = HighwayEnv(wind_std=0.0)
     env.reset(seed=1)
-    x0, v0, psi0 = env._x, env._v, env._psi
-    obs, *_ = env.step(np.array([0.0, 1.0]))
-    assert env._v == pytest.approx(v0 + MAX_ACCEL * DT)
-    assert env._x - x0 == pytest.approx(v0 * math.cos(psi0) * DT)
-    assert env._psi == pytest.approx(psi0)  # no steering, no turning
-    # full left steering: yaw rate v sin(beta) / l_r with tan(beta) = tan(delta) / 2
-    v1, psi1 = env._v, env._psi
+    x0, v0 = env._x, env._v
+    env.step(np.array([0.0, 1.0]))
+    assert env._v == pytest.approx(v0 + MAX_ACCEL * DT) and env._x - x0 == pytest.approx(v0 * DT)
+    v1 = env._v
+    env.step(np.array([0.0, -0.5]))
+    assert env._v == pytest.approx(v1 - 0.5 * MAX_BRAKE * DT)  # braking is stronger than throttle
+    # past the roadworks, full left steering: yaw rate v sin(beta) / l_r with tan(beta) = tan(delta) / 2
+    env._x, env._xl = ROADWORKS_END + 1.0, ROADWORKS_END + 500.0
+    v2, psi2 = env._v, env._psi
     env.step(np.array([1.0, 0.0]))
     beta = math.atan(0.5 * math.tan(MAX_STEER))
-    assert env._psi - psi1 == pytest.approx(v1 * math.sin(beta) / (0.5 * WHEELBASE) * DT)
-    # braking never reverses
+    assert env._psi - psi2 == pytest.approx(v2 * math.sin(beta) / (0.5 * WHEELBASE) * DT)
+    # braking never reverses; below V_MIN the episode ends ("stalled")
     env.reset(seed=1)
-    for _ in range(60):
-        env.step(np.array([0.0, -1.0]))
-    assert env._v == 0.0
+    speeds = []
+    while True:
+        _, reward, terminated, truncated, info = env.step(np.array([0.0, -1.0]))
+        speeds.append(env._v)
+        if terminated or truncated:
+            break
+    assert info["end_reason"] == "stalled" and reward == FAILURE_REWARD and min(speeds) >= 0.0
+    assert speeds[-1] < V_MIN <= speeds[-2]
+
+
+def test_the_roadworks_hold_the_car_on_the_lane_centre():
+    env = HighwayEnv()
+    env.reset(seed=0)
+    ys = []
+    while True:
+        obs, _, terminated, _, info = env.step(np.array([1.0, 0.0]))  # full left, into the barrier
+        assert not terminated
+        if env._x >= ROADWORKS_END:
+            break
+        ys.append((obs[0], obs[1]))
+    assert set(ys) == {(0.0, 0.0)}  # lateral position and heading held at 0
+    for _ in range(5):  # past the end: the steering acts
+        obs, *_ = env.step(np.array([1.0, 0.0]))
+    assert obs[0] > 0.0 and obs[1] > 0.0
 
 
 def test_collision_detected_by_pymunk_at_contact():
@@ -235,7 +302,7 @@ def test_collision_detected_by_pymunk_at_contact():
     env.reset(seed=2)
     gaps = []
     while True:
-        _, reward, terminated, truncated, info = env.step(np.array([0.0, 1.0]))
+        _, reward, terminated, truncated, info = env.step(np.array([0.0, 0.5]))
         gaps.append(info["lead_pos"][0] - info["agent_pos"][0] - CAR_LENGTH)  # bumper gap
         if terminated or truncated:
             break
@@ -256,18 +323,16 @@ def test_steering_off_the_road():
 
 
 def test_between_lanes_after_15_steps_on_a_lane_line(experts):
-    # the average of two drivers holds the line between the middle and the left lane
+    # a driver that holds the line between the middle and the left lane (braking as the patient driver does)
     env = HighwayEnv()
-    obs, _ = env.reset(seed=0)
-    offsets = []
-    while True:
-        action = 0.5 * (experts["patient"].label(obs) + experts["overtake_left"].label(obs))
-        obs, _, terminated, truncated, info = env.step(action)
-        offsets.append(abs(info["lane_offset"]))
-        if terminated or truncated:
-            break
-    assert info["end_reason"] == "between_lanes"
-    off = np.array(offsets) > BETWEEN_LANES_OFFSET
+    line = LANE_CENTERS[1] + 0.5 * LANE_WIDTH
+
+    def on_the_line(obs):
+        return np.array([steer_to(obs, line), experts["patient"].label(obs)[1]], dtype=np.float32)
+
+    _, infos = drive(env, on_the_line, seed=0)
+    assert infos[-1]["end_reason"] == "between_lanes"
+    off = np.array([abs(i["lane_offset"]) for i in infos]) > BETWEEN_LANES_OFFSET
     assert off[-BETWEEN_LANES_STEPS:].all()  # the last 15 steps were all off-lane ...
     runs = np.diff(np.flatnonzero(np.diff(np.r_[0, off.astype(int), 0])))[::2]
     assert runs.max() == BETWEEN_LANES_STEPS  # ... and no earlier run was that long
@@ -275,38 +340,24 @@ def test_between_lanes_after_15_steps_on_a_lane_line(experts):
 
 def test_modes_follow_the_motion(experts):
     env = HighwayEnv()
-    obs, info = env.reset(seed=4)
-    modes, rel_x = [info["mode"]], []
-    while True:
-        obs, _, terminated, truncated, info = env.step(experts["overtake_left"].act(obs))
-        modes.append(info["mode"])
-        rel_x.append(info["agent_pos"][0] - info["lead_pos"][0])
-        if terminated or truncated:
-            break
-    assert info["success"] and info["end_reason"] == "completed" and len(rel_x) == HORIZON
-    passed_at = int(np.argmax(np.array(rel_x) >= CAR_LENGTH)) + 1  # index into modes
-    assert set(modes[:passed_at]) == {"stay", "none"}  # left the lane before passing
+    _, infos = drive(env, experts["overtake_left"].act, seed=4)
+    modes = [i["mode"] for i in infos]
+    rel_x = np.array([i["agent_pos"][0] - i["lead_pos"][0] for i in infos])
+    assert infos[-1]["success"] and infos[-1]["end_reason"] == "completed" and len(infos) == HORIZON
+    passed_at = int(np.argmax(rel_x >= CAR_LENGTH))
+    assert set(modes[:passed_at]) == {"patient", "none"}  # left the lane before passing
     assert set(modes[passed_at:]) == {"overtake_left"}  # passing decides, and the mode stays
 
 
 def test_no_wind_no_drift_and_open_loop_drifts(experts):
-    # calm: the patient driver settles exactly on the lane centre
-    env = HighwayEnv(wind_std=0.0)
-    obs, _ = env.reset(seed=5)
-    for t in range(150):
-        obs, _, _, _, info = env.step(experts["patient"].act(obs))
-    assert abs(info["lane_offset"]) < 1e-3
+    # calm: the patient driver stays exactly on the lane centre
+    _, infos = drive(HighwayEnv(wind_std=0.0), experts["patient"].act, seed=5)
+    assert max(abs(i["lane_offset"]) for i in infos) < 1e-9
     # windy: without steering feedback the car leaves its lane within the horizon
     ends = []
     for seed in range(10):
-        env = HighwayEnv()
-        obs, _ = env.reset(seed=seed)
-        while True:
-            action = experts["patient"].act(obs) * np.array([0.0, 1.0], dtype=np.float32)
-            obs, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                break
-        ends.append(info["end_reason"])
+        _, infos = drive(HighwayEnv(), lambda o: experts["patient"].act(o) * np.array([0.0, 1.0], np.float32), seed)
+        ends.append(infos[-1]["end_reason"])
     assert ends.count("completed") <= 1
 
 
@@ -319,20 +370,25 @@ def test_render_is_a_uint8_frame_following_the_ego():
     frame = env.render()
     assert frame.shape == (128, 640, 3) and frame.dtype == np.uint8
     blue = (frame == np.array([40, 110, 220], dtype=np.uint8)).all(axis=2)
-    red = (frame == np.array([210, 50, 45], dtype=np.uint8)).all(axis=2)
-    assert 400 < blue.sum() < 600 and 400 < red.sum() < 600  # 4.5 m x 2 m cars at 8 px/m = 576 px
+    assert 400 < blue.sum() < 600  # a 4.5 m x 2 m car at 8 px/m = 576 px
     cols = np.flatnonzero(blue.any(axis=0))
     assert abs(cols.mean() - 20 * 8) < 3  # the ego sits 20 m from the left edge
+    barrier = (frame == np.array([190, 150, 60], dtype=np.uint8)).all(axis=2)
+    assert barrier.sum() > 0.3 * frame.shape[0] * frame.shape[1]  # the roadworks close the side lanes
     for _ in range(20):
         env.step(np.zeros(2, dtype=np.float32))
-    cols = np.flatnonzero((env.render() == np.array([40, 110, 220], dtype=np.uint8)).all(axis=2).any(axis=0))
+    later = env.render()
+    cols = np.flatnonzero((later == np.array([40, 110, 220], dtype=np.uint8)).all(axis=2).any(axis=0))
     assert abs(cols.mean() - 20 * 8) < 3
+    red = (later == np.array([210, 50, 45], dtype=np.uint8)).all(axis=2)
+    assert 400 < red.sum() < 600  # the lead car has come into view
+    # without a render mode: Gymnasium's warning, once, and None; before reset: ResetNeeded
     bare = HighwayEnv()
     with pytest.warns(UserWarning, match="render_mode"):
         assert bare.render() is None
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert bare.render() is None  # warned once only
+        assert bare.render() is None
     with pytest.raises(gym.error.ResetNeeded, match="reset"):
         HighwayEnv(render_mode="rgb_array").render()
 
@@ -341,11 +397,13 @@ def test_draw_uses_world_units():
     env = HighwayEnv()  # the layout needs no reset: it is the same for every episode
     fig, ax = plt.subplots()
     try:
-        assert env.draw(ax, x_range=(-10.0, 200.0)) is ax
-        assert ax.get_xlim() == (-10.0, 200.0)
+        assert env.draw(ax, x_range=(-10.0, 400.0)) is ax
+        assert ax.get_xlim() == (-10.0, 400.0)
         assert ax.get_ylim()[0] < -ROAD_HALF_WIDTH and ax.get_ylim()[1] > ROAD_HALF_WIDTH
         road = [p for p in ax.patches if p.get_height() == pytest.approx(2 * ROAD_HALF_WIDTH)]
-        assert len(road) == 1 and road[0].get_width() == pytest.approx(210.0)
+        assert len(road) == 1 and road[0].get_width() == pytest.approx(410.0)
+        works = [p for p in ax.patches if p.get_height() == pytest.approx(LANE_WIDTH)]
+        assert len(works) == 2 and all(p.get_x() + p.get_width() == pytest.approx(ROADWORKS_END) for p in works)
         # the lead car's start zone covers every start of 200 episodes
         zone = [p for p in ax.patches if p.get_height() == pytest.approx(2.0)]
         assert len(zone) == 1
@@ -366,12 +424,12 @@ def test_label_batched_equals_per_row_and_act(experts):
     env = HighwayEnv()
     obs, _ = env.reset(seed=0)
     visited = [obs]
-    for _ in range(100):  # states a wobbly driver reaches, next to random ones
+    for _ in range(150):  # states a wobbly driver reaches, next to random ones
         obs, _, terminated, truncated, _ = env.step(experts["overtake_right"].act(obs) + rng.normal(0, 0.2, 2))
         visited.append(obs)
         if terminated or truncated:
             obs, _ = env.reset()
-    batch = np.concatenate([np.stack(visited), rng.uniform(-1, 1, (2000, 5))]).astype(np.float32)
+    batch = np.concatenate([np.stack(visited), rng.uniform(-1, 1, (2000, OBS_DIM))]).astype(np.float32)
     for expert in experts.values():
         labels = expert.label(batch)
         assert labels.shape == (len(batch), 2) and labels.dtype == np.float32
@@ -381,27 +439,60 @@ def test_label_batched_equals_per_row_and_act(experts):
         np.testing.assert_array_equal(expert.act(batch[0]), expert.label(batch[0]))
 
 
-def test_styles_disagree_at_the_start(experts):
-    # the lecture's multimodal, correlated joint action: (0, brake), (left, gas), (right, gas)
+def test_every_style_reaches_the_choice_in_the_same_state_and_parts_there(experts):
+    """The moment of choice: identical trajectories up to the end of the roadworks, then three joint modes."""
     env = HighwayEnv()
-    starts = np.stack([env.reset(seed=s)[0] for s in range(50)])
-    act = {s: experts[s].label(starts) for s in STYLES}
-    # the patient driver only corrects its start offset, and brakes unless the gap is large
-    assert np.abs(act["patient"][:, 0]).max() < 0.2 and act["patient"][:, 1].mean() < -0.5
-    assert (act["patient"][:, 1] < 0.1).all()
-    assert (act["overtake_left"][:, 0] > 0.4).all() and (act["overtake_left"][:, 1] > 0.5).all()
-    assert (act["overtake_right"][:, 0] < -0.4).all() and (act["overtake_right"][:, 1] > 0.5).all()
+    first_choice = []
+    for seed in range(25):
+        runs = {s: drive(env, experts[s].label, seed, max_steps=80)[0] for s in STYLES}
+        k = int(np.argmax(at_decision(np.stack(runs["patient"]))))  # index of the first decision state
+        first_choice.append(k)
+        for s in STYLES:
+            assert not at_decision(np.stack(runs[s][:k])).any()
+            np.testing.assert_array_equal(np.stack(runs[s][:k + 1]), np.stack(runs["patient"][:k + 1]))
+        # from that state on they part: (0, brake), (left, throttle), (right, throttle) for several steps
+        acts = {s: experts[s].label(np.stack(runs[s][k:k + 6])) for s in STYLES}
+        assert (np.abs(acts["patient"][:, 0]) < 0.1).all() and (acts["patient"][:, 1] < -0.6).all()
+        for side, sign in (("overtake_left", 1.0), ("overtake_right", -1.0)):
+            assert (sign * acts[side][:2, 0] > 0.3).all() and (sign * acts[side][:3, 0] > 0.1).all()
+            assert (acts[side][:, 1] > 0.4).all()
+    assert 50 <= min(first_choice) and max(first_choice) <= 70  # ~6 s of roadworks at 23-27 m/s
+
+
+def test_hesitating_at_the_choice_fails_whichever_style_follows(experts):
+    """Averaging the three styles for 0.8-1 s past the roadworks is too late for any of them (0.6 s: for most)."""
+    def hesitant(style: str, steps: int):
+        started: dict[int, int] = {}
+
+        def policy(obs: np.ndarray) -> np.ndarray:
+            mean = sum(experts[s].label(obs) for s in STYLES) / len(STYLES)
+            own = experts[style].label(obs)
+            key = id(policy)
+            if at_decision(obs[None])[0]:
+                started[key] = started.get(key, 0) + 1
+            return mean if 0 < started.get(key, 0) <= steps else own
+
+        return policy
+
+    def crashed(style: str, steps: int, seed: int) -> bool:
+        infos = drive(HighwayEnv(), hesitant(style, steps), seed, max_steps=150)[1]  # the choice is over by then
+        return infos[-1]["end_reason"] is not None
+
+    for style in STYLES:
+        assert not any(crashed(style, 0, seed) for seed in range(3))
+        assert sum(crashed(style, 6, seed) for seed in range(10)) >= 5
+        assert all(crashed(style, 10, seed) for seed in range(10))
 
 
 def test_expert_input_errors():
     env = HighwayEnv()
     expert = HighwayExpert(env, "patient")
-    with pytest.raises(ValueError, match=r"shape \(5,\) or \(B, 5\)"):
-        expert.label(np.zeros(4))
+    with pytest.raises(ValueError, match=r"shape \(6,\) or \(B, 6\)"):
+        expert.label(np.zeros(5))
     with pytest.raises(ValueError, match=r"shape"):
-        expert.label(np.zeros((2, 3, 5)))
+        expert.label(np.zeros((2, 3, 6)))
     with pytest.raises(ValueError, match="NaN"):
-        expert.label(np.full(5, np.nan))
+        expert.label(np.full(6, np.nan))
     with pytest.raises(ValueError, match="styles: patient"):
         HighwayExpert(env, "reckless")
     with pytest.raises(TypeError, match="HighwayEnv"):
@@ -442,41 +533,35 @@ def test_every_style_takes_over_from_every_other(experts):
     rng = np.random.default_rng(1)
     for first in STYLES:
         for second in STYLES:
-            for seed in range(8):
+            for seed in range(6):
                 obs, _ = env.reset(seed=seed)
-                switch = int(rng.integers(0, 120))
+                switch = int(rng.integers(0, 150))
                 for t in range(HORIZON):
                     obs, _, terminated, truncated, info = env.step(experts[first if t < switch else second].act(obs))
                     if terminated or truncated:
                         break
+                if {first, second} == {"overtake_left", "overtake_right"} and 55 <= switch <= 75:
+                    continue  # handed over in the other side's lane change, ~1 s from the lead: no way out
                 assert info["success"], f"{first} -> {second} at step {switch}, seed {seed}: {info['end_reason']}"
                 assert info["lane"] == 1  # everybody ends in the middle lane
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("style", STYLES)
-def test_each_style_succeeds_in_its_own_mode(style, style_results):
+def test_each_style_succeeds_in_its_own_mode_every_time(style, style_results):
     infos = style_results[style]
-    success = np.mean([info["success"] for info in infos])
-    own = np.mean([info["mode"] == OWN_MODE[style] for info in infos])
-    assert success >= 0.99, f"{style}: success {success:.3f} < 0.99 over {N_EPISODES} episodes"
-    assert own >= 0.99, f"{style}: own mode {OWN_MODE[style]} in {own:.3f} of episodes"
+    assert all(info["success"] for info in infos), Counter(info["end_reason"] for info in infos)
+    assert all(info["mode"] == OWN_MODE[style] for info in infos), Counter(info["mode"] for info in infos)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("other", ["overtake_left", "overtake_right"])
-def test_averaging_patient_and_overtaking_crashes(other, experts):
-    patient, overtaker = experts["patient"], experts[other]
-
+def test_averaging_the_three_styles_crashes(experts):
     def averaged(obs):
-        return 0.5 * (patient.label(obs) + overtaker.label(obs))
+        return sum(experts[s].label(obs) for s in STYLES) / len(STYLES)
 
     infos = run_lockstep([averaged] * N_EPISODES, list(range(N_EPISODES)))
-    crashed = np.mean([info["end_reason"] in ("collision", "between_lanes") for info in infos])
-    assert crashed >= 0.90, f"patient + {other} averaged: crashed in {crashed:.3f} < 0.90 of episodes"
+    ends = Counter(info["end_reason"] for info in infos)
+    assert ends["collision"] >= 0.95 * N_EPISODES, ends
 
 
-@pytest.mark.slow
 def test_demonstrator_mixes_give_their_modes(style_results):
     # a mixture episode is (a style drawn from the mix, a seed): reuse the style rollouts
     for name, weights in MIXES.items():
@@ -485,10 +570,31 @@ def test_demonstrator_mixes_give_their_modes(style_results):
         modes = Counter(style_results[drawn(rng)][seed]["mode"] for seed in range(N_EPISODES))
         share = {m: modes[m] / N_EPISODES for m in MODES}
         if name == "one":
-            assert share["stay"] >= 0.99 and share["overtake_left"] == share["overtake_right"] == 0.0
+            assert share["patient"] == 1.0
         for style, w in weights.items():
             # binomial: 3.5 standard deviations of N_EPISODES draws (1/3 -> +-0.117, 1/2 -> +-0.124)
             tol = 3.5 * math.sqrt(w * (1 - w) / N_EPISODES) + 0.01
             assert abs(share[OWN_MODE[style]] - w) <= tol, f"mix {name}: {share} vs weights {weights}"
-        if name == "two":
-            assert 0.40 <= share["stay"] <= 0.60 and 0.40 <= share["overtake_left"] <= 0.60
+
+
+@pytest.mark.slow
+def test_mse_behavior_cloning_succeeds_on_one_demonstrator_and_fails_on_many():
+    """Claim C1-Highway on one training seed, the full recipe and the kit's loop (the env's docstring has five seeds)."""
+    import torch
+
+    from course_il.evaluate import evaluate
+    from course_il.policies import TorchAgent
+    from course_il.recipe import FULL
+    from course_il.train import train_bc, train_loop
+
+    torch.set_num_threads(1)
+
+    def mse(policy, obs, act):
+        return ((policy(obs) - act) ** 2).sum(-1).mean()
+
+    def success_after_training(mix: str, seed: int = 0) -> float:
+        trained = train_bc(ENV_ID, mixes(ENV_ID)[mix], train_loop, mse, FULL, seed=seed)
+        return evaluate(ENV_ID, TorchAgent(trained.policy), n_episodes=50, seed=50_000).success_rate
+
+    assert success_after_training("one") >= 0.9
+    assert success_after_training("many") <= 0.3

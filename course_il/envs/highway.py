@@ -1,9 +1,12 @@
 """Highway: a three-lane road with a slower car ahead (the lecture's own example).
 
 Some drivers stay behind the slow car, some overtake it on the left, some on the
-right. Averaging their actions (half "keep the lane and brake", half "steer left
-and accelerate") steers onto the lane line and into the slow car: the picture of
-why mean-squared-error behavior cloning fails on multimodal demonstrations.
+right. All of them drive alike until the gap to the slow car has closed to a
+decision distance; there, in the same state, they part: brake and stay, or
+steer out *and* accelerate. The average of their actions (no steering, some
+throttle) drives into the slow car, and a policy that hesitates is too late for
+every one of the three: the picture of why mean-squared-error behavior cloning
+fails on multimodal demonstrations.
 
 World units are metres and seconds. ``x`` runs along the road (driving
 direction), ``y`` across it, positive to the left. Lane 0 is the right lane,
@@ -35,7 +38,8 @@ CAR_LENGTH = 4.5  # m, both cars
 CAR_WIDTH = 2.0  # m, both cars
 WHEELBASE = 2.7  # m; the bicycle's axles sit WHEELBASE / 2 ahead of and behind the centre
 MAX_STEER = 0.1  # rad of front-wheel angle at steering action +-1
-MAX_ACCEL = 5.0  # m/s^2 at acceleration action +-1 (braking and throttle alike)
+MAX_ACCEL = 5.0  # m/s^2 of throttle at acceleration action +1
+MAX_BRAKE = 8.0  # m/s^2 of braking at acceleration action -1 (a car brakes harder than it speeds up)
 V_MAX = 40.0  # m/s; speed is kept in [0, V_MAX] (no reversing)
 
 # --- episode end ----------------------------------------------------------------
@@ -45,6 +49,7 @@ V_MAX = 40.0  # m/s; speed is kept in [0, V_MAX] (no reversing)
 # band in about 0.5 s; a policy that averages two lanes sits on the line.
 BETWEEN_LANES_OFFSET = 1.0  # m
 BETWEEN_LANES_STEPS = 15  # steps = 1.5 s
+V_MIN = 10.0  # m/s: slower than this is a failure ("stalled"): a highway has a minimum speed
 FAILURE_REWARD = -10.0  # reward of a step that ends in collision / off_road / between_lanes
 
 # --- disturbance: a slowly varying crosswind (Ornstein-Uhlenbeck lateral drift) --
@@ -54,22 +59,30 @@ WIND_STD = 0.25  # m/s, stationary standard deviation of the lateral drift
 WIND_TAU = 5.0  # s, correlation time
 WIND_MAX = 0.6  # m/s, the drift is clipped to +-WIND_MAX
 
-# --- starting state (uniform ranges) ----------------------------------------------
-EGO_SPEED_RANGE = (22.0, 26.0)  # m/s
-LEAD_SPEED_RANGE = (16.0, 20.0)  # m/s: always slower than the ego
-LEAD_GAP_RANGE = (40.0, 60.0)  # m, centre to centre, lead ahead of the ego
-START_OFFSET_MAX = 0.3  # m, ego lateral offset from the middle lane's centre
-START_HEADING_MAX = 0.02  # rad
+# --- roadworks: one lane until ROADWORKS_END, then three; the starting state -----------
+# Before x = ROADWORKS_END only the middle lane is open, between concrete barriers
+# exactly as wide as the car (a chute, like ObstacleAvoid's channels): they hold
+# the ego on the lane centre, aligned with the road (its lateral position and
+# heading are reset to 0 each step), whatever it steers. Where they end, the side
+# lanes open: the moment of choice, reached on the lane centre by every policy.
+ROADWORKS_END = 150.0  # m along the road
+ROADWORKS_SPEED = 25.0  # m/s: the middle of the ego's start speeds
+EGO_SPEED_RANGE = (23.0, 27.0)  # m/s at the start
+RW_SCALE = 200.0  # m: obs[5] = (ROADWORKS_END - x) / RW_SCALE
+CLOSING_SPEED_RANGE = (7.0, 9.0)  # m/s: the lead is this much slower than the ego's start speed
+# the lead's start is set so that an ego holding its start speed reaches the end of
+# the roadworks with this bumper gap to it (uniform range):
+OPENING_GAP_RANGE = (8.5, 10.5)  # m
 
 # --- observation scaling: obs = clip(quantity / scale, -1, 1) ---------------------
-OBS_DIM = 5
+OBS_DIM = 6
 PSI_SCALE = 0.5  # rad
 DX_SCALE = 100.0  # m
 DV_SCALE = 20.0  # m/s
 V_HALF = 0.5 * V_MAX  # speed obs = v / V_HALF - 1
 
-MODES = ("stay", "overtake_left", "overtake_right", "none")
-END_REASONS = ("collision", "off_road", "between_lanes", "completed")
+MODES = ("patient", "overtake_left", "overtake_right", "none")
+END_REASONS = ("collision", "off_road", "between_lanes", "stalled", "completed")
 
 # collision types of the pymunk shapes
 _EGO, _CAR = 1, 2
@@ -79,11 +92,28 @@ _GRASS_RGB = (74, 128, 66)
 _LINE_RGB = (235, 235, 235)
 _EGO_RGB = (40, 110, 220)
 _LEAD_RGB = (210, 50, 45)
+_BARRIER_RGB = (190, 150, 60)
 DRAW_X_RANGE = (-20.0, 1300.0)  # m: default extent of draw(); an overtaker covers ~1250 m
 
 
 def _clip1(value: float) -> float:
     return -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
+
+
+def lead_start(opening_gap: float, ego_speed: float, lead_speed: float) -> float:
+    """The lead's start ``x`` (m, centre) for which an ego holding ``ego_speed`` from x = 0 reaches
+    ``ROADWORKS_END`` with bumper gap ``opening_gap`` to a lead at ``lead_speed``."""
+    t_end = ROADWORKS_END / ego_speed
+    return ROADWORKS_END + CAR_LENGTH + opening_gap - lead_speed * t_end
+
+
+def _lead_start_range() -> tuple[float, float]:
+    lo_ratio = 1.0 - CLOSING_SPEED_RANGE[1] / EGO_SPEED_RANGE[0]  # slowest lead relative to the ego
+    hi_ratio = 1.0 - CLOSING_SPEED_RANGE[0] / EGO_SPEED_RANGE[1]
+    return (lead_start(OPENING_GAP_RANGE[0], 1.0, hi_ratio), lead_start(OPENING_GAP_RANGE[1], 1.0, lo_ratio))
+
+
+LEAD_START_RANGE = _lead_start_range()  # m: where the lead car's centre starts (about 52-74 m)
 
 
 def nearest_lane(y: float) -> int:
@@ -104,8 +134,13 @@ class HighwayEnv(gym.Env):
     lateral drift, std 0.25 m/s, correlation time 5 s) pushes it sideways, so
     keeping a lane needs feedback. Both cars are pymunk 7 boxes (4.5 m x 2 m);
     contact is detected by pymunk (``Space.on_collision``). Drivers differ in
-    what they do about the lead car: stay behind it ("stay"), or pass it on the
-    left or the right; ``info["mode"]`` tells which, for any policy.
+    what they do about the lead car: stay behind it ("patient"), or pass it on
+    the left or the right; ``info["mode"]`` tells which, for any policy. The
+    lead car is 7-9 m/s slower than the cruising speed, so the gap closes
+    within a few seconds; the scripted drivers (``course_il.experts.highway``)
+    all approach alike and choose only when the bumper gap is down to 12 m,
+    late enough that braking (up to 8 m/s^2) stops a few metres short and an
+    overtaker clears the lead's corner by under a metre.
 
     ## Action Space
 
@@ -114,7 +149,7 @@ class HighwayEnv(gym.Env):
     | index | action | -1 | +1 |
     |---|---|---|---|
     | 0 | steering: front-wheel angle ``steer * MAX_STEER`` (0.1 rad) | full right | full left |
-    | 1 | acceleration ``accel * MAX_ACCEL`` (5 m/s^2) | full brake | full throttle |
+    | 1 | acceleration: ``accel * MAX_ACCEL`` (5 m/s^2) of throttle for ``accel > 0``, ``accel * MAX_BRAKE`` (8 m/s^2) of braking for ``accel < 0`` | full brake | full throttle |
 
     Values outside [-1, 1] are clipped to it. NaN or infinite values, or an
     action that is not two numbers, raise ``ValueError``. Speed stays in
@@ -144,8 +179,8 @@ class HighwayEnv(gym.Env):
     ## Starting State
 
     Drawn from ``self.np_random``: ego at ``x = 0``, lateral offset
-    U(-0.3, 0.3) m, heading U(-0.02, 0.02) rad, speed U(22, 26) m/s; lead car
-    U(40, 60) m ahead (centre to centre) in the middle lane at U(16, 20) m/s;
+    U(-0.3, 0.3) m, heading U(-0.02, 0.02) rad, speed U(24, 26) m/s; lead car
+    U(45, 60) m ahead (centre to centre) in the middle lane at U(16, 18) m/s;
     crosswind from its stationary distribution.
 
     ## Episode End
@@ -174,7 +209,7 @@ class HighwayEnv(gym.Env):
       car (its centre got ``CAR_LENGTH`` ahead of the lead's, i.e. its rear
       cleared the lead's front) while its centre was left / right of the
       lead's. The first pass decides; the mode then stays.
-    - ``"stay"``: not passed, and the ego's centre is in the lead car's lane.
+    - ``"patient"``: not passed, and the ego's centre is in the lead car's lane.
     - ``"none"``: not passed and not in the lead's lane (changing lanes,
       driving beside it, or stranded on a lane line).
 
@@ -246,13 +281,14 @@ class HighwayEnv(gym.Env):
         super().reset(seed=seed)
         check_reset_options(self, options)
         rng = self.np_random
-        u = rng.random(6)
+        u = rng.random(3)
         self._x = 0.0
-        self._y = LANE_CENTERS[START_LANE] + START_OFFSET_MAX * (2.0 * u[0] - 1.0)
-        self._psi = START_HEADING_MAX * (2.0 * u[1] - 1.0)
-        self._v = EGO_SPEED_RANGE[0] + (EGO_SPEED_RANGE[1] - EGO_SPEED_RANGE[0]) * u[2]
-        self._xl = LEAD_GAP_RANGE[0] + (LEAD_GAP_RANGE[1] - LEAD_GAP_RANGE[0]) * u[3]
-        self._vl = LEAD_SPEED_RANGE[0] + (LEAD_SPEED_RANGE[1] - LEAD_SPEED_RANGE[0]) * u[4]
+        self._y = LEAD_Y  # in the roadworks' chute
+        self._psi = 0.0
+        self._v = EGO_SPEED_RANGE[0] + (EGO_SPEED_RANGE[1] - EGO_SPEED_RANGE[0]) * u[0]
+        self._vl = self._v - (CLOSING_SPEED_RANGE[0] + (CLOSING_SPEED_RANGE[1] - CLOSING_SPEED_RANGE[0]) * u[1])
+        opening_gap = OPENING_GAP_RANGE[0] + (OPENING_GAP_RANGE[1] - OPENING_GAP_RANGE[0]) * u[2]
+        self._xl = lead_start(opening_gap, self._v, self._vl)
         # one draw per episode: the wind's whole noise sequence (keeps step() lean)
         noise = rng.standard_normal(self.max_steps + 1)
         self._wind = min(max(self.wind_std * float(noise[0]), -WIND_MAX), WIND_MAX)
@@ -287,8 +323,10 @@ class HighwayEnv(gym.Env):
         psi += v * math.sin(beta) / (0.5 * WHEELBASE) * DT
         if psi > math.pi or psi < -math.pi:
             psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+        if self._x < ROADWORKS_END:  # the barriers hold the car on the lane centre
+            self._y, psi = LEAD_Y, 0.0
         self._psi = psi
-        v += accel * MAX_ACCEL * DT
+        v += accel * (MAX_ACCEL if accel > 0.0 else MAX_BRAKE) * DT
         self._v = 0.0 if v < 0.0 else (V_MAX if v > V_MAX else v)
         wind = self._wind * self._wind_decay + self._noise[self._t]
         self._wind = -WIND_MAX if wind < -WIND_MAX else (WIND_MAX if wind > WIND_MAX else wind)
@@ -315,6 +353,8 @@ class HighwayEnv(gym.Env):
             reason = "off_road"
         elif self._between >= BETWEEN_LANES_STEPS:
             reason = "between_lanes"
+        elif self._v < V_MIN:
+            reason = "stalled"
         if reason is not None:
             terminated = True
             reward = FAILURE_REWARD
@@ -353,6 +393,7 @@ class HighwayEnv(gym.Env):
                 _clip1(self._v / V_HALF - 1.0),
                 _clip1((self._xl - self._x) / DX_SCALE),
                 _clip1((self._vl - self._v) / DV_SCALE),
+                _clip1((ROADWORKS_END - self._x) / RW_SCALE),
             ),
             dtype=np.float32,
         )
@@ -363,7 +404,7 @@ class HighwayEnv(gym.Env):
         if self._passed_mode is not None:
             mode = self._passed_mode
         else:
-            mode = "stay" if abs(y - LEAD_Y) < 0.5 * LANE_WIDTH else "none"
+            mode = "patient" if abs(y - LEAD_Y) < 0.5 * LANE_WIDTH else "none"
         dx = self._xl - self._x
         closing = self._v - self._vl
         if dx > 0.0 and closing > 0.0 and abs(y - LEAD_Y) < CAR_WIDTH:
@@ -386,9 +427,11 @@ class HighwayEnv(gym.Env):
     def draw(self, ax: Any, x_range: tuple[float, float] | None = None) -> Any:
         """Draw the road on a matplotlib axis, in the world units of ``info["agent_pos"]``; returns ``ax``.
 
-        Road, lane lines, the zone where the lead car starts (its centre is
-        drawn from ``LEAD_GAP_RANGE``; the box covers the car's length too) and
-        its path along the middle lane. The same for every episode.
+        Road, lane lines, the roadworks (hatched: the side lanes are closed
+        until ``ROADWORKS_END``, a dashed line marks the end), the zone where
+        the lead car starts (``LEAD_START_RANGE`` of its centre; the box covers
+        the car's length too) and its path along the middle lane. The same for
+        every episode.
         ``x_range`` (m) defaults to ``DRAW_X_RANGE``, enough for a whole
         episode, and sets the axis limits; the road is long and narrow, so the
         aspect is left free ("auto").
@@ -409,8 +452,15 @@ class HighwayEnv(gym.Env):
         for k in range(1, N_LANES):
             y_line = -ROAD_HALF_WIDTH + k * LANE_WIDTH
             ax.plot([x0, x1], [y_line, y_line], color="0.35", lw=1.0, ls=(0, (6, 6)), zorder=1)
-        start_lo = LEAD_GAP_RANGE[0] - CAR_LENGTH / 2
-        start_hi = LEAD_GAP_RANGE[1] + CAR_LENGTH / 2
+        rw0, rw1 = max(x0, -CAR_LENGTH), min(x1, ROADWORKS_END)
+        if rw1 > rw0:
+            for y_lo in (-ROAD_HALF_WIDTH, LEAD_Y + 0.5 * LANE_WIDTH):
+                ax.add_patch(Rectangle((rw0, y_lo), rw1 - rw0, LANE_WIDTH, facecolor="0.75", edgecolor="0.45",
+                                       hatch="///", lw=0.0, zorder=1))
+        if x0 <= ROADWORKS_END <= x1:
+            ax.plot([ROADWORKS_END] * 2, [-ROAD_HALF_WIDTH, ROAD_HALF_WIDTH], color="0.2", lw=1.0, ls="--", zorder=2)
+        start_lo = LEAD_START_RANGE[0] - CAR_LENGTH / 2
+        start_hi = LEAD_START_RANGE[1] + CAR_LENGTH / 2
         ax.add_patch(Rectangle((start_lo, LEAD_Y - CAR_WIDTH / 2), start_hi - start_lo, CAR_WIDTH,
                                facecolor=lead, alpha=0.45, edgecolor=lead, lw=1.0, zorder=2))
         ax.plot([start_hi, max(x1, start_hi)], [LEAD_Y, LEAD_Y], color=lead, lw=1.0, ls=":", zorder=1)
@@ -454,6 +504,11 @@ class HighwayEnv(gym.Env):
             else:  # 3 m dashes every 12 m, fixed to the road so they scroll
                 dash = np.mod(xs, 12.0) < 3.0
                 img[np.ix_(rows, dash)] = _LINE_RGB
+        # the roadworks: the side lanes are closed (barrier grey) until ROADWORKS_END
+        closed = np.abs(ys - LEAD_Y) > 0.5 * LANE_WIDTH
+        works = xs < ROADWORKS_END
+        if works.any():
+            img[np.ix_(closed & on_road, works)] = _BARRIER_RGB
         self._paint_car(img, xs, ys, self._xl, LEAD_Y, 0.0, _LEAD_RGB)
         self._paint_car(img, xs, ys, self._x, self._y, self._psi, _EGO_RGB)
         return img
