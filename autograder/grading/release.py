@@ -27,7 +27,8 @@ from typing import Any
 COURSE_ID = "course_il"
 FORBIDDEN_MARKERS = ("BEGIN SOLUTION", "END SOLUTION", "HIDDEN TESTS")
 NBGRADER_STUB = "raise NotImplementedError()"
-TEXT_STUB = ("\u270f\ufe0f **Your answer** (double-click this cell to write it, Shift+Enter to show it):\n\n"
+TEXT_STUB = ("> \u270f\ufe0f **Your answer** (written, graded by hand): double-click this cell, replace the line "
+             "below with your answer, then Shift+Enter.\n\n"
              "YOUR ANSWER HERE")
 
 NBGRADER_CONFIG = '''\
@@ -174,7 +175,8 @@ def build_release(solutions: str | Path, out_dir: str | Path, work_dir: str | Pa
 
 
 def compute_expected(solutions: str | Path, out_dir: str | Path) -> list[Path]:
-    """Run the probes on the solutions' functions; write ``<out_dir>/<notebook>.json`` per graded notebook."""
+    """Run the probes on the solutions' functions; write ``<out_dir>/<notebook>.json`` per graded notebook
+    whose solutions notebook is in ``solutions`` (the others are skipped with a note on stderr)."""
     import torch
 
     from autograder import contract
@@ -185,10 +187,15 @@ def compute_expected(solutions: str | Path, out_dir: str | Path) -> list[Path]:
     solutions, out_dir = Path(solutions), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
+    present = [stem for stem in contract.NOTEBOOKS if (solutions / f"{stem}.ipynb").exists()]
+    if not present:
+        raise ReleaseError(f"{solutions} holds none of the graded notebooks ({', '.join(contract.NOTEBOOKS)})")
     for stem in contract.NOTEBOOKS:
         path = solutions / f"{stem}.ipynb"
-        if not path.exists():
-            raise ReleaseError(f"the contract grades {stem} but {path} does not exist")
+        if stem not in present:  # a folder with some of the notebooks: the others' data are left alone
+            print(f"note: the contract grades {stem} but {path} does not exist: its expected data are not "
+                  "regenerated", file=sys.stderr)
+            continue
         checks: dict[str, dict[str, Any]] = {}
         for ex in contract.exercises(stem):
             check = ex.get_check()
