@@ -170,6 +170,8 @@ def _probe_lp_once(gmm_log_prob: Callable[..., Any], inputs: tuple[torch.Tensor,
     B = act.shape[0]
     try:
         out = gmm_log_prob(logits, means, log_stds, act)
+    except NotImplementedError:
+        raise  # an unfinished exercise: the grader says so in one sentence
     except Exception as exc:  # noqa: BLE001 - the student's error is the verdict
         return {"error": _error(exc), "want_shape": [B]}
     rec = _tensor_record(out, (B,))
@@ -433,6 +435,8 @@ def _call_sampler(gmm_sample, logits, means, log_stds, generator) -> tuple[Any, 
     args = [x.clone() for x in (logits, means, log_stds)]
     try:
         out = gmm_sample(*args, generator=generator)
+    except NotImplementedError:
+        raise
     except Exception as exc:  # noqa: BLE001
         return None, _error(exc)
     return out, None
@@ -655,12 +659,18 @@ INTEGRATION: dict[str, Any] = {
     "n_steps": 2000,
     "batch_size": 256,
     "lr": 2e-3,
-    "temperature": 0.25,    # sampling temperature of the agent (see notebook 02)
+    "temperature": 1.0,     # sampling temperature of the agent (see notebook 02)
     "n_eval": 20,
     "seed": 0,
     "eval_seed": 900_000,
 }
 SUCCESS_MIN = 0.7
+"""Calibration with the reference solution: this budget with training seeds 0, 1, 2 reaches 95 %, 90 % and
+80 % success on the 20 evaluation episodes (the check trains with seed 0), in 17-31 s of training and
+23-37 s in all on a loaded 2-core machine (one thread). The check is there to catch functions that pass
+the unit checks yet do not train or act together; a mixture that lands on the unimodal answer scores
+near 0 % (3 % for training seed 3 of the full recipe), so a student's correct code could, rarely, too:
+its minibatches and initialisation are the check's, but its float rounding is its own."""
 
 
 def probe_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable[..., Any],
@@ -683,6 +693,7 @@ def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dic
     demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
     policy = gmm_policy_for_env(ENV_ID, cfg["n_components"], cfg["hidden"], cfg["depth"], log_prob_fn=gmm_log_prob,
                                 sample_fn=gmm_sample, seed=cfg["seed"])
+    policy.init_means_from(demos.tensors()[1])  # the means start at spread-out demonstrated actions
 
     def nll(policy, obs, act):
         return -policy.log_prob(obs, act).mean()

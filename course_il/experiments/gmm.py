@@ -62,25 +62,29 @@ def side_share(sides: dict[str, int]) -> float | None:
 
 
 def decision_obs(env_id: str = OBSTACLE, fork: int = 1, d: float | None = None, y: float = 0.0) -> np.ndarray:
-    """The observation (O,) at the channel exit in front of fork ``fork``: where the demonstrators split.
+    """The observation (O,) at the exit of the channel in front of fork ``fork``: where the demonstrators split.
 
-    ``d`` is the distance to the obstacle's centre along the course (default: just past the exit of the
-    channel, ``-exit_distance + 0.04``), ``y`` the lateral offset.
+    ``d`` is the distance to the obstacle's centre along the course (default: 0.06 past the exit of the
+    channel, ``-exit_distance + 0.06``, the first step of every demonstration after the channel),
+    ``y`` the lateral offset (0: the centre line, where every channel ends).
     """
     import gymnasium as gym
 
     env = gym.make(env_id).unwrapped
     c = env.course
-    d = -c.exit_distance + 0.04 if d is None else d
+    d = -c.exit_distance + 0.06 if d is None else d
     return np.asarray(env.pos_to_obs(np.array([[c.fork_x[fork] + d, y]])), dtype=np.float32)[0]
 
 
-def nearby_actions(demos, obs: np.ndarray, radius: float = 0.02) -> np.ndarray:
-    """The demonstrated actions (M, D) at states within ``radius`` (max-norm, observation units) of ``obs``,
-    in front of any fork (the phase coordinate makes the forks alike)."""
+def nearby_actions(demos, obs: np.ndarray, radius: float = 0.005) -> np.ndarray:
+    """The demonstrated actions (M, D) at states within ``radius`` (max-norm, observation units) of ``obs``.
+
+    On ObstacleAvoid only the lateral offset and the phase count (not the progress), so the states in
+    front of every fork are pooled: 0.005 is 0.01 world units sideways and 0.015 along the course.
+    """
     o = np.asarray(demos.obs)
-    near = np.abs(o[:, 1:] - obs[None, 1:]).max(axis=1) <= radius if o.shape[1] == 3 else \
-        np.abs(o - obs[None]).max(axis=1) <= radius
+    dims = slice(1, None) if demos.env_id == OBSTACLE else slice(None)
+    near = np.abs(o[:, dims] - np.asarray(obs)[None, dims]).max(axis=1) <= radius
     return np.asarray(demos.act)[near]
 
 
@@ -96,16 +100,15 @@ def mixture_density(policy, obs: np.ndarray, lim: tuple[tuple[float, float], tup
 
 
 def plot_mixture(ax, policy, obs: np.ndarray, demo_actions: np.ndarray | None = None,
-                 lim=((0.1, 0.8), (-0.6, 0.6)), labels=("forward speed (action 0)", "lateral speed (action 1)"),
+                 lim=((0.25, 0.65), (-0.5, 0.5)), labels=("forward speed (action 0)", "lateral speed (action 1)"),
                  style_actions: dict[str, np.ndarray] | None = None):
-    """The mixture's density at ``obs`` over the 2-D action space (log colour scale), its component means
+    """The mixture's density at ``obs`` over the 2-D action space (grey, density ** 0.4), its component means
     (crosses sized by weight), the demonstrated actions at nearby states (dots) and, optionally, each
     style's own action there (labelled stars)."""
     import matplotlib.colors as mcolors
 
     a0, a1, dens = mixture_density(policy, obs, lim)
-    top = float(dens.max())
-    ax.pcolormesh(a0, a1, dens, cmap="Greys", shading="auto", norm=mcolors.LogNorm(vmin=max(top * 1e-4, 1e-12), vmax=top))
+    ax.pcolormesh(a0, a1, dens, cmap="Greys", shading="auto", norm=mcolors.PowerNorm(0.4, vmin=0.0, vmax=float(dens.max())))
     with torch.no_grad():
         logits, means, _ = policy(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
     w = torch.softmax(logits, -1)[0].numpy()
@@ -129,16 +132,19 @@ def plot_mixture(ax, policy, obs: np.ndarray, demo_actions: np.ndarray | None = 
 
 def train_gmm(env_id: str, mix: str, ex, recipe, seed: int, **changes):
     """One GMM policy trained with the kit's ``train_loop`` on ``mix`` demos: a ``TrainedPolicy``."""
+    from course_il.data import collect_demos
     from course_il.experts import mixes
     from course_il.policies.gmm import nll_loss
     from course_il.train import train_bc, train_loop
 
     recipe = recipe.replace(**changes) if changes else recipe
+    demos = collect_demos(env_id, mixes(env_id)[mix], recipe.n_demos, seed=seed, progress=False)
 
     def make_policy(obs_dim: int, act_dim: int, r) -> torch.nn.Module:
-        return r.make_policy(obs_dim, act_dim, ex.gmm_log_prob, ex.gmm_sample)
+        return r.make_policy(obs_dim, act_dim, ex.gmm_log_prob, ex.gmm_sample, actions=demos.tensors()[1])
 
-    return train_bc(env_id, mixes(env_id)[mix], train_loop, nll_loss, recipe, seed=seed, make_policy=make_policy)
+    return train_bc(env_id, mixes(env_id)[mix], train_loop, nll_loss, recipe, seed=seed, make_policy=make_policy,
+                    demos=demos)
 
 
 def evaluate_head(env_id: str, policy, recipe, seed: int, **act_kwargs):
@@ -258,11 +264,14 @@ def _obstacle_figures(ctx: Context, results: dict, g_name: str) -> list:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     paths.append(path)
-    fig, axes = plt.subplots(2, 1, figsize=(12, 6.4), layout="constrained")
+    from course_il.viz import figure_for
+
+    fig, axes = figure_for(OBSTACLE, rows=2)
     for ax, name in zip(axes, (g_name, "Gaussian K=1")):
         _, res = results[name]["keep"][seed]
-        plot_trajectories(OBSTACLE, res.trajectories[:30], ax=ax, color_by="mode")
-        ax.set_title(f"{name} (seed {seed}): {100 * res.success_rate:.0f}% success, coloured by the way they went")
+        plot_trajectories(OBSTACLE, res.trajectories[:30], ax=ax, color_by="mode", legend="below")
+        ax.set_title(f"{name} (seed {seed}): {100 * res.success_rate:.0f}% success (30 episodes shown, coloured by the "
+                     "way they went)")
     path = ctx.figure("c2_gmm_rollouts")
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -13,20 +13,21 @@ from a student's notebook, so this module holds no answer::
     loss = -policy.log_prob(obs, act).mean()          # the NLL, one line
     act = policy.act(obs, generator=g)                 # (B, D), sampled
 
-Two details decide whether maximum likelihood finds both modes of a bimodal
-data set or collapses onto one wide component (see notebook 02):
+Three details decide whether maximum likelihood finds both modes of a bimodal
+data set or collapses onto one wide component (notebook 02, "mixture collapse"):
 
+* **where the means start** (:meth:`GMMPolicy.init_means_from`): at K
+  spread-out demonstrated actions (farthest-point selection), so each mode has
+  a component near its own data before any component can win every sample's
+  responsibility. On many-demonstrator ObstacleAvoid this took the training
+  seeds on which PyTorch's default initialisation collapsed (3 % success) to
+  100 %.
 * **a floor on the standard deviation** (``min_std``, default 0.05): the
-  demonstrators' forward speed is nearly deterministic (std ~0.01), so without
-  a floor the first component to sharpen along it wins every sample's
-  responsibility, and a component that started elsewhere never gets pulled
-  back. The floor is soft (``log_std = log(min_std) + softplus(raw - log(min_std))``),
+  demonstrators' forward speed is deterministic, so without a floor the first
+  component to sharpen along it explains every sample far better than the
+  others. The floor is soft (``log_std = log(min_std) + softplus(raw - log(min_std))``),
   so gradients never vanish at it.
-* **spread initial means** (``mean_init="spread"``): the bias of the mean
-  layer starts at ``K`` different points of the action box (a fixed,
-  seed-independent pattern), the output weights start small, so every
-  component begins near a different part of the action space and some are
-  near each mode.
+* **enough components, width and steps** (``GMM_FULL``: K=5, 128 units, 6000 steps).
 """
 
 from __future__ import annotations
@@ -48,21 +49,6 @@ SampleFn = Callable[..., torch.Tensor]
 ACT_MODES = ("sample", "mean_of_likeliest")
 
 
-def spread_means(n_components: int, act_dim: int, radius: float = 0.5) -> torch.Tensor:
-    """A fixed, deterministic pattern of ``K`` points in ``[-radius, radius]^D``: (K, D).
-
-    Component ``k`` sits at ``radius * cos(2 pi k / K + pi / 4 - d pi / 2)``
-    along dimension ``d``: for D = 2 a circle of ``K`` points turned by 45
-    degrees, so that even two components differ in every action dimension
-    (``(+r, +r) / sqrt 2`` and ``(-r, -r) / sqrt 2``). With K = 1 the mean starts at 0.
-    """
-    if n_components == 1:
-        return torch.zeros(1, act_dim)
-    k = torch.arange(n_components, dtype=torch.float32)[:, None]             # (K, 1)
-    phase = torch.arange(act_dim, dtype=torch.float32)[None, :] * (math.pi / 2)  # (1, D): cos, sin, ...
-    return radius * torch.cos(2 * math.pi * k / n_components + math.pi / 4 - phase)         # (K, D)
-
-
 class GMMPolicy(nn.Module):
     """Gaussian-mixture policy: obs (B, O) -> logits (B, K), means (B, K, D), log_stds (B, K, D).
 
@@ -76,8 +62,6 @@ class GMMPolicy(nn.Module):
         min_std: the soft floor on every component's standard deviation (> 0).
         max_log_std: an upper clamp on the log-std (a component wider than
             ``exp(2) = 7.4`` action units is useless in a box of width 2).
-        mean_init: ``"spread"`` (the means start at :func:`spread_means`) or
-            ``"default"`` (PyTorch's initialisation: all means start near 0).
         seed: if given, the weights are initialised from it (global RNG untouched).
     """
 
@@ -93,7 +77,6 @@ class GMMPolicy(nn.Module):
         sample_fn: SampleFn | None = None,
         min_std: float = 0.05,
         max_log_std: float = 2.0,
-        mean_init: str = "default",
         logit_scale: float = 1.0,
         seed: int | None = None,
     ):
@@ -102,11 +85,9 @@ class GMMPolicy(nn.Module):
             raise ValueError(f"n_components must be >= 1, got {n_components}")
         if not min_std > 0 or not math.log(min_std) < max_log_std:
             raise ValueError(f"need 0 < min_std < exp(max_log_std), got min_std={min_std}, max_log_std={max_log_std}")
-        if mean_init not in ("spread", "default"):
-            raise ValueError(f"mean_init must be 'spread' or 'default', got {mean_init!r}")
         self.obs_dim, self.act_dim, self.n_components = obs_dim, act_dim, n_components
         self.hidden, self.depth = hidden, depth
-        self.min_std, self.max_log_std, self.mean_init = float(min_std), float(max_log_std), mean_init
+        self.min_std, self.max_log_std = float(min_std), float(max_log_std)
         self.log_prob_fn, self.sample_fn = log_prob_fn, sample_fn
         if not logit_scale > 0:
             raise ValueError(f"logit_scale must be > 0, got {logit_scale}")
@@ -125,9 +106,29 @@ class GMMPolicy(nn.Module):
             self.logits_head.bias.zero_()
             self.log_stds_head.weight.mul_(0.1)
             self.log_stds_head.bias.fill_(math.log(0.3))  # components start wide enough to see both modes
-            if mean_init == "spread":
-                self.means_head.weight.mul_(0.1)
-                self.means_head.bias.copy_(spread_means(K, D).reshape(-1))
+
+    @torch.no_grad()
+    def init_means_from(self, act: torch.Tensor, max_candidates: int = 4096) -> torch.Tensor:
+        """Start the K means at K spread-out demonstrated actions: (K, D), the chosen actions.
+
+        Farthest-point selection (deterministic): the first is the demonstrated action nearest to their
+        average, each next one the action farthest from those chosen so far. The mean layer's bias is set
+        to them and its weights shrunk, so every component starts near a different demonstrated action.
+        On ObstacleAvoid that puts components at the lateral extremes (hard left, hard right) besides the
+        straight-ahead one, so the two ways round each start with components of their own.
+        """
+        act = torch.as_tensor(act, dtype=torch.float32).reshape(-1, self.act_dim)
+        if len(act) > max_candidates:  # an even subsample, deterministic
+            act = act[torch.linspace(0, len(act) - 1, max_candidates).long()]
+        chosen = [int(torch.argmin(((act - act.mean(0)) ** 2).sum(-1)))]
+        dist = ((act - act[chosen[0]]) ** 2).sum(-1)
+        for _ in range(1, self.n_components):
+            chosen.append(int(torch.argmax(dist)))
+            dist = torch.minimum(dist, ((act - act[chosen[-1]]) ** 2).sum(-1))
+        centres = act[chosen]                                              # (K, D)
+        self.means_head.weight.mul_(0.1)
+        self.means_head.bias.copy_(centres.reshape(-1))
+        return centres
 
     # ------------------------------------------------------------------ the distribution
 
@@ -203,6 +204,8 @@ class GMMRecipe(Recipe):
     """multiplier of the logits head's output (see GMMPolicy)"""
     temperature: float = 1.0
     """sampling temperature of the agent (1: the learned mixture)"""
+    mean_init: str = "data"
+    """"data": the means start at K spread-out demonstrated actions (GMMPolicy.init_means_from); "default": near 0"""
 
     POSITIVE_INTS = ("n_components",)
 
@@ -212,19 +215,24 @@ class GMMRecipe(Recipe):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 self._bad(name, v, "a finite number > 0")
+        if self.mean_init not in ("data", "default"):
+            self._bad("mean_init", self.mean_init, '"data" or "default"')
 
     def make_policy(self, obs_dim: int, act_dim: int, log_prob_fn: LogProbFn, sample_fn: SampleFn,
-                    seed: int | None = None) -> GMMPolicy:
-        """The :class:`GMMPolicy` this recipe describes, with the two plug-ins."""
-        return GMMPolicy(obs_dim, act_dim, self.n_components, self.hidden, self.depth, log_prob_fn=log_prob_fn,
-                         sample_fn=sample_fn, min_std=self.min_std, logit_scale=self.logit_scale, seed=seed)
+                    seed: int | None = None, actions: torch.Tensor | None = None) -> GMMPolicy:
+        """The :class:`GMMPolicy` this recipe describes, with the two plug-ins; with ``mean_init="data"``
+        and the demonstrated ``actions`` (N, D), its means start at K of them (``init_means_from``)."""
+        policy = GMMPolicy(obs_dim, act_dim, self.n_components, self.hidden, self.depth, log_prob_fn=log_prob_fn,
+                           sample_fn=sample_fn, min_std=self.min_std, logit_scale=self.logit_scale, seed=seed)
+        if self.mean_init == "data" and actions is not None:
+            policy.init_means_from(actions)
+        return policy
 
 
-GMM_FULL = GMMRecipe.from_recipe(FULL, name="gmm-full", n_components=5, hidden=128, n_steps=6000, lr=2e-3,
-                                temperature=0.5)
+GMM_FULL = GMMRecipe.from_recipe(FULL, name="gmm-full", n_components=5, hidden=128, n_steps=6000, lr=2e-3)
 """The GMM's budget in ``course-il reproduce`` and notebook 02 (calibrated: see docs/exercises.md)."""
-GMM_FAST = GMMRecipe.from_recipe(FAST, name="gmm-fast", n_components=5, hidden=128, n_steps=1500, lr=2e-3,
-                                temperature=0.5)
+GMM_FAST = GMMRecipe.from_recipe(FAST, name="gmm-fast", n_components=5, hidden=128, n_steps=800, lr=2e-3,
+                                n_demos=20, n_eval=20)
 """Fast mode (COURSE_IL_FAST=1): the notebook runs, the numbers are not the claims'."""
 
 
@@ -250,4 +258,4 @@ def gmm_policy_for_env(env_id: str, n_components: int = 5, hidden: int = 64, dep
 
 
 __all__ = ["ACT_MODES", "GMM_FAST", "GMM_FULL", "GMMPolicy", "GMMRecipe", "gmm_policy_for_env", "gmm_profile",
-           "nll_loss", "spread_means"]
+           "nll_loss"]
