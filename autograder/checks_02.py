@@ -659,7 +659,7 @@ INTEGRATION: dict[str, Any] = {
     "n_steps": 2000,
     "batch_size": 256,
     "lr": 2e-3,
-    "temperature": 1.0,     # sampling temperature of the agent (see notebook 02)
+    "temperature": 0.25,    # sampling temperature of the agent (see notebook 02)
     "n_eval": 20,
     "seed": 0,
     "eval_seed": 900_000,
@@ -693,7 +693,8 @@ def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dic
     demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
     policy = gmm_policy_for_env(ENV_ID, cfg["n_components"], cfg["hidden"], cfg["depth"], log_prob_fn=gmm_log_prob,
                                 sample_fn=gmm_sample, seed=cfg["seed"])
-    policy.init_means_from(demos.tensors()[1])  # the means start at spread-out demonstrated actions
+    # PyTorch's default initialisation and a low sampling temperature: at this small budget that measured
+    # better than means started on demonstrated actions at T=1 (50 %, 5 %, 50 % on training seeds 0-2)
 
     def nll(policy, obs, act):
         return -policy.log_prob(obs, act).mean()
