@@ -61,6 +61,14 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("01.bc_integration", "01_behavior_cloning", ("mse_bc_loss", "fit"), 3, "test_bc_integration",
                  "autograder.checks_01", "bc_integration"),
     ),
+    "02_gaussian_mixtures": (
+        Exercise("02.gmm_log_prob", "02_gaussian_mixtures", ("gmm_log_prob",), 4, "test_gmm_log_prob",
+                 "autograder.checks_02", "gmm_log_prob"),
+        Exercise("02.gmm_sample", "02_gaussian_mixtures", ("gmm_sample",), 3, "test_gmm_sample",
+                 "autograder.checks_02", "gmm_sample"),
+        Exercise("02.gmm_integration", "02_gaussian_mixtures", ("gmm_log_prob", "gmm_sample"), 3,
+                 "test_gmm_integration", "autograder.checks_02", "gmm_integration"),
+    ),
     "04_diffusion": tuple(
         Exercise(f"04.{check}", "04_diffusion", functions, points, f"test_{check}", "autograder.checks_04", check)
         for check, functions, points in (
