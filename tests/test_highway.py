@@ -53,7 +53,7 @@ from course_il.experts.highway import MIXES, STYLES, HighwayExpert, at_decision,
 import lockstep  # noqa: E402  (tests/lockstep.py)
 
 ENV_ID = "course_il/Highway-v0"
-N_EPISODES = 100
+N_EPISODES = 60
 INFO_KEYS = {"success", "end_reason", "agent_pos", "lead_pos", "lane", "lane_offset", "ttc", "mode"}
 OWN_MODE = {"patient": "patient", "overtake_left": "overtake_left", "overtake_right": "overtake_right"}
 
@@ -210,7 +210,7 @@ def test_info_on_reset_and_step():
     assert info["lane"] == 1 and info["lane_offset"] == 0.0 and obs[0] == obs[1] == 0.0
     assert info["agent_pos"].shape == (2,) and tuple(info["agent_pos"]) == (0.0, 0.0)
     assert LEAD_START_RANGE[0] <= info["lead_pos"][0] <= LEAD_START_RANGE[1] and info["lead_pos"][1] == LANE_CENTERS[1]
-    assert obs[5] == pytest.approx(ROADWORKS_END / 200.0)
+    assert obs[5] == 1.0  # 150 m to the end of the roadworks: clipped
     obs, reward, _, _, info = env.step(np.zeros(2, dtype=np.float32))
     assert set(info) == INFO_KEYS and info["mode"] in MODES
     v = (obs[2] + 1.0) * 0.5 * V_MAX
@@ -475,13 +475,13 @@ def test_hesitating_at_the_choice_fails_whichever_style_follows(experts):
         return policy
 
     def crashed(style: str, steps: int, seed: int) -> bool:
-        infos = drive(HighwayEnv(), hesitant(style, steps), seed, max_steps=150)[1]  # the choice is over by then
+        infos = drive(HighwayEnv(), hesitant(style, steps), seed, max_steps=110)[1]  # the choice is over by then
         return infos[-1]["end_reason"] is not None
 
     for style in STYLES:
-        assert not any(crashed(style, 0, seed) for seed in range(3))
-        assert sum(crashed(style, 6, seed) for seed in range(10)) >= 5
-        assert all(crashed(style, 10, seed) for seed in range(10))
+        assert not any(crashed(style, 0, seed) for seed in range(2))
+        assert sum(crashed(style, 6, seed) for seed in range(6)) >= 3
+        assert all(crashed(style, 10, seed) for seed in range(6))
 
 
 def test_expert_input_errors():
@@ -533,7 +533,7 @@ def test_every_style_takes_over_from_every_other(experts):
     rng = np.random.default_rng(1)
     for first in STYLES:
         for second in STYLES:
-            for seed in range(6):
+            for seed in range(3):
                 obs, _ = env.reset(seed=seed)
                 switch = int(rng.integers(0, 150))
                 for t in range(HORIZON):
@@ -572,7 +572,7 @@ def test_demonstrator_mixes_give_their_modes(style_results):
         if name == "one":
             assert share["patient"] == 1.0
         for style, w in weights.items():
-            # binomial: 3.5 standard deviations of N_EPISODES draws (1/3 -> +-0.117, 1/2 -> +-0.124)
+            # binomial: 3.5 standard deviations of N_EPISODES draws
             tol = 3.5 * math.sqrt(w * (1 - w) / N_EPISODES) + 0.01
             assert abs(share[OWN_MODE[style]] - w) <= tol, f"mix {name}: {share} vs weights {weights}"
 

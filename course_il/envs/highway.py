@@ -68,11 +68,11 @@ WIND_MAX = 0.6  # m/s, the drift is clipped to +-WIND_MAX
 ROADWORKS_END = 150.0  # m along the road
 ROADWORKS_SPEED = 25.0  # m/s: the middle of the ego's start speeds
 EGO_SPEED_RANGE = (23.0, 27.0)  # m/s at the start
-RW_SCALE = 200.0  # m: obs[5] = (ROADWORKS_END - x) / RW_SCALE
+RW_SCALE = 10.0  # m: obs[5] = (ROADWORKS_END - x) / RW_SCALE, clipped: +-1 from 10 m before to 10 m past
 CLOSING_SPEED_RANGE = (7.0, 9.0)  # m/s: the lead is this much slower than the ego's start speed
 # the lead's start is set so that an ego holding its start speed reaches the end of
 # the roadworks with this bumper gap to it (uniform range):
-OPENING_GAP_RANGE = (8.5, 10.5)  # m
+OPENING_GAP_RANGE = (7.5, 9.5)  # m
 
 # --- observation scaling: obs = clip(quantity / scale, -1, 1) ---------------------
 OBS_DIM = 6
@@ -113,7 +113,7 @@ def _lead_start_range() -> tuple[float, float]:
     return (lead_start(OPENING_GAP_RANGE[0], 1.0, hi_ratio), lead_start(OPENING_GAP_RANGE[1], 1.0, lo_ratio))
 
 
-LEAD_START_RANGE = _lead_start_range()  # m: where the lead car's centre starts (about 52-74 m)
+LEAD_START_RANGE = _lead_start_range()  # m: where the lead car's centre starts (about 51-73 m)
 
 
 def nearest_lane(y: float) -> int:
@@ -128,19 +128,30 @@ class HighwayEnv(gym.Env):
     ## Description
 
     The ego car starts in the middle lane of a straight three-lane road behind a
-    slower lead car that keeps the middle lane at constant speed. The ego is a
+    slower lead car that keeps the middle lane at constant speed. For the first
+    150 m (``ROADWORKS_END``) the road is under roadworks: only the middle lane
+    is open, between barriers exactly as wide as the car, which hold it on the
+    lane centre and aligned with the road whatever it steers (a chute, like
+    ObstacleAvoid's channels; no collision, they just hold). The ego is a
     kinematic bicycle model (referenced at its centre, axles 1.35 m ahead and
     behind) integrated with explicit Euler steps of ``DT = 0.1`` s; a slowly varying crosswind (an Ornstein-Uhlenbeck
     lateral drift, std 0.25 m/s, correlation time 5 s) pushes it sideways, so
     keeping a lane needs feedback. Both cars are pymunk 7 boxes (4.5 m x 2 m);
     contact is detected by pymunk (``Space.on_collision``). Drivers differ in
     what they do about the lead car: stay behind it ("patient"), or pass it on
-    the left or the right; ``info["mode"]`` tells which, for any policy. The
-    lead car is 7-9 m/s slower than the cruising speed, so the gap closes
-    within a few seconds; the scripted drivers (``course_il.experts.highway``)
-    all approach alike and choose only when the bumper gap is down to 12 m,
-    late enough that braking (up to 8 m/s^2) stops a few metres short and an
-    overtaker clears the lead's corner by under a metre.
+    the left or the right; ``info["mode"]`` tells which, for any policy.
+
+    **The moment of choice.** The lead car is 7-9 m/s slower than the ego's
+    start speed and placed so that an ego holding its speed leaves the
+    roadworks 7.5-9.5 m (bumper to bumper) behind it. Every scripted driver
+    (``course_il.experts.highway``) holds its lane and speed in the roadworks,
+    so all of them reach the end of the roadworks in the same state, on the
+    lane centre, and must part there, at once: the patient driver brakes (it
+    stops closing about a metre short), the overtakers steer out *and* accelerate (and
+    clear the lead's corner with little room). Hesitating costs the episode:
+    a driver that averages the three for 0.8-1 s past the roadworks crashes
+    whichever style it then follows. The average itself (no steering, some
+    throttle) drives into the lead car.
 
     ## Action Space
 
@@ -157,7 +168,7 @@ class HighwayEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(-1, 1, (5,), float32)``, each entry clipped to [-1, 1]:
+    ``Box(-1, 1, (6,), float32)``, each entry clipped to [-1, 1]:
 
     | index | observation | scaling |
     |---|---|---|
@@ -166,6 +177,7 @@ class HighwayEnv(gym.Env):
     | 2 | ego speed ``v`` | ``v / 20 m/s - 1`` (-1 = standing, +1 = 40 m/s) |
     | 3 | lead car's position ahead of the ego, centre to centre | ``dx / 100 m`` (negative once passed) |
     | 4 | lead car's speed minus the ego's | ``dv / 20 m/s`` |
+    | 5 | distance to the end of the roadworks | ``(150 m - x) / 10 m``: +1 until 10 m before it, 0 there, -1 from 10 m past it |
 
     The lead car is always in the middle lane, so ``-obs[0] * 5.25`` is also
     its lateral position relative to the ego. The crosswind is not observed.
@@ -173,15 +185,17 @@ class HighwayEnv(gym.Env):
     ## Rewards
 
     ``v / V_MAX`` per step (progress, in [0, 1]); a step that ends the episode
-    in a collision, off the road or between lanes gives ``FAILURE_REWARD = -10``
-    instead.
+    in a collision, off the road, between lanes or stalled gives
+    ``FAILURE_REWARD = -10`` instead.
 
     ## Starting State
 
-    Drawn from ``self.np_random``: ego at ``x = 0``, lateral offset
-    U(-0.3, 0.3) m, heading U(-0.02, 0.02) rad, speed U(24, 26) m/s; lead car
-    U(45, 60) m ahead (centre to centre) in the middle lane at U(16, 18) m/s;
-    crosswind from its stationary distribution.
+    Drawn from ``self.np_random``: ego at ``x = 0`` on the lane centre, heading
+    0, speed U(23, 27) m/s; lead car in the middle lane, U(7, 9) m/s slower,
+    placed (``lead_start``) so that an ego holding its speed reaches the end of
+    the roadworks with a bumper gap U(7.5, 9.5) m (the lead starts 51-73 m
+    ahead, centre to centre); crosswind from its stationary distribution (it
+    acts once the roadworks end).
 
     ## Episode End
 
@@ -191,7 +205,9 @@ class HighwayEnv(gym.Env):
     - ``"off_road"``: the ego's centre is beyond a road edge (``|y| > 5.25`` m);
     - ``"between_lanes"``: the ego's centre has been more than 1.0 m from every
       lane centre for 15 consecutive steps (1.5 s), i.e. it straddles a lane
-      line (or the road edge line) instead of driving in a lane.
+      line (or the road edge line) instead of driving in a lane;
+    - ``"stalled"``: the ego's speed dropped below ``V_MIN = 10`` m/s (a highway's
+      minimum speed; without it, stopping in the roadworks would be a way out).
 
     Truncated with ``end_reason="completed"`` and ``success=True`` after
     ``max_steps`` (default ``HORIZON = 400``) steps (40 s) without any of those. A failure on the last

@@ -17,7 +17,7 @@ roadworks in the same state (for a given seed, bit for bit): on the lane centre,
   accelerate to ``V_FAST``; once the lead car is ``RETURN_GAP`` behind the ego's
   rear, return to the middle lane and keep ``V_FAST``.
 
-The choice is late on purpose: braking at once stops a metre or two short of
+The choice is late on purpose: braking at once stops about a metre short of
 the lead car, and the overtakers clear its corner with little room. The average
 of the three (steering ~0, some throttle) drives into the lead car, and a
 policy that hesitates a few steps before it commits to one of them is too late
@@ -66,7 +66,6 @@ from course_il.envs.highway import (
     OBS_DIM,
     PSI_SCALE,
     ROAD_HALF_WIDTH,
-    ROADWORKS_END,
     ROADWORKS_SPEED,
     RW_SCALE,
     START_LANE,
