@@ -63,14 +63,15 @@ class DaggerRecipe(Recipe):
     """learner episodes rolled out (and labelled) per round"""
     round_steps: int = 300
     """gradient steps of the retraining after each round (the policy keeps its weights: a warm start)"""
-    hw_demos: int = 5
+    hw_demos: int = 2
     """Highway: demonstrations DAgger and HG-DAgger start from"""
-    hw_bc_demos: tuple[int, ...] = (5, 10, 20, 40)
+    hw_bc_demos: tuple[int, ...] = (2, 5, 20)
     """Highway: the numbers of demonstrations behavior cloning is trained on (the "massive data" curve)"""
-    hw_steps: int = 800
-    """Highway: gradient steps of behavior cloning"""
-    hw_round_steps: int = 300
-    """Highway: gradient steps of each (warm-started) retraining of DAgger and HG-DAgger"""
+    hw_steps: int = 3000
+    """Highway: gradient steps of behavior cloning (the BC recipe's: more than DAgger's rounds take in all)"""
+    hw_round_steps: int = 500
+    """Highway: gradient steps of each (warm-started) retraining of DAgger and HG-DAgger after a round (their
+    first fit, on the demonstrations, is behavior cloning with ``hw_steps``)"""
     hw_episodes: int = 5
     """Highway: episodes per DAgger / HG-DAgger round"""
     hw_eval: int = 40
@@ -96,8 +97,8 @@ DAGGER_FULL = DaggerRecipe.from_recipe(FULL, n_demos=5, n_steps=400, batch_size=
 
 DAGGER_FAST = DaggerRecipe.from_recipe(FAST, n_demos=5, n_steps=300, batch_size=128, lr=3e-3, n_eval=100,
                                        horizons=(4, 8, 16, 32, 64), mistake_steps=6000, n_rounds=3,
-                                       round_steps=200, hw_demos=2, hw_bc_demos=(2, 8), hw_steps=600,
-                                       hw_round_steps=200, hw_episodes=4, hw_eval=15)
+                                       round_steps=200, hw_demos=2, hw_bc_demos=(2, 6), hw_steps=600,
+                                       hw_round_steps=200, hw_episodes=4, hw_eval=12)
 """The fast profile (COURSE_IL_FAST=1)."""
 
 

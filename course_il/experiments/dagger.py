@@ -154,11 +154,14 @@ def _highway(ctx: Context, R: Any, ex06: Any) -> dict:
         demos = all_demos.subset(np.arange(R.hw_demos))
 
         def tapped():
+            # the first call is behavior cloning on the demonstrations, with BC's own budget (so DAgger starts
+            # where BC at hw_demos demonstrations is); every retraining after a round is a warm start
             points = []
-            fit = make_fit(regression_loss, n_steps=R.hw_round_steps, batch_size=256, lr=1e-3, seed=seed)
+            first = make_fit(regression_loss, n_steps=R.hw_steps, batch_size=256, lr=1e-3, seed=seed)
+            again = make_fit(regression_loss, n_steps=R.hw_round_steps, batch_size=256, lr=1e-3, seed=seed)
 
             def fit_fn(policy, dataset):
-                losses = fit(policy, dataset)
+                losses = (again if points else first)(policy, dataset)
                 points.append({"labels": len(dataset), **success(policy)})
                 return losses
 
@@ -285,7 +288,9 @@ def _figures(ctx: Context, c5: dict, hw: dict) -> list:
            title="C6/C7: Highway, one demonstrator (one line per seed)", ylim=(-3, 103))
     ax.grid(alpha=0.3, which="both"); ax.legend(fontsize=8)
     unsafe = {names[k]: sum(r["n_unsafe"] for r in hw[k]) for k in ("dagger", "hg")}
-    axes[1].bar(list(unsafe), list(unsafe.values()), color=[colours["dagger"], colours["hg"]])
+    bars = axes[1].bar(list(unsafe), list(unsafe.values()), color=[colours["dagger"], colours["hg"]])
+    axes[1].bar_label(bars, labels=[str(v) for v in unsafe.values()])
+    axes[1].set_ylim(0, max(1, *unsafe.values()) * 1.2)
     axes[1].set(ylabel="failed episodes during collection (all seeds)", title="unsafe events while collecting data")
     paths.append(ctx.figure("c6_c7_highway_labels")); fig.savefig(paths[-1], dpi=110); plt.close(fig)
     return paths
