@@ -886,6 +886,7 @@ INTEGRATION: dict[str, Any] = {
     "lr": 3e-3,
     "hidden": 128,
     "depth": 2,
+    "order": [1, 0],       # predict the sideways velocity (which way round) first, then the forward one
     "temperature": 0.5,    # acting temperature of the evaluation
     "n_eval": 20,
     "seed": 0,
@@ -914,7 +915,8 @@ def _probe_ar_integration(discretize, undiscretize, ar_log_prob, ar_sample, cfg:
     env_id = cfg["env_id"]
     demos = collect_demos(env_id, mixes(env_id)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
     policy = AutoregressivePolicy.for_env(env_id, n_bins=cfg["n_bins"], hidden=cfg["hidden"], depth=cfg["depth"],
-                                          seed=cfg["seed"], discretize_fn=discretize, undiscretize_fn=undiscretize,
+                                          seed=cfg["seed"], order=cfg["order"], discretize_fn=discretize,
+                                          undiscretize_fn=undiscretize,
                                           log_prob_fn=ar_log_prob, sample_fn=ar_sample)
     t_fit = time.perf_counter()
     losses = train_loop(policy, nll_loss, demos, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"], lr=cfg["lr"],

@@ -69,6 +69,16 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("02.gmm_integration", "02_gaussian_mixtures", ("gmm_log_prob", "gmm_sample"), 3,
                  "test_gmm_integration", "autograder.checks_02", "gmm_integration"),
     ),
+    "03_autoregressive": (
+        Exercise("03.discretize", "03_autoregressive", ("discretize", "undiscretize"), 3, "test_discretize",
+                 "autograder.checks_03", "discretize"),
+        Exercise("03.ar_log_prob", "03_autoregressive", ("ar_log_prob",), 4, "test_ar_log_prob",
+                 "autograder.checks_03", "ar_log_prob"),
+        Exercise("03.ar_sample", "03_autoregressive", ("ar_sample",), 4, "test_ar_sample",
+                 "autograder.checks_03", "ar_sample"),
+        Exercise("03.ar_integration", "03_autoregressive", ("discretize", "undiscretize", "ar_log_prob", "ar_sample"),
+                 3, "test_ar_integration", "autograder.checks_03", "ar_integration"),
+    ),
     "04_diffusion": tuple(
         Exercise(f"04.{check}", "04_diffusion", functions, points, f"test_{check}", "autograder.checks_04", check)
         for check, functions, points in (

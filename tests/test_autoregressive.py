@@ -130,3 +130,15 @@ def test_integration_check_passes_with_the_reference(ex) -> None:
     data = checks_03.probe_ar_integration(ex["discretize"], ex["undiscretize"], ex["ar_log_prob"], ex["ar_sample"])
     checks_03.judge_ar_integration(data)
     assert data["success_rate"] >= checks_03.SUCCESS_MIN
+
+
+def test_prediction_order_permutes_the_bins_not_the_actions(ex) -> None:
+    torch.manual_seed(0)
+    policy = AutoregressivePolicy(3, 2, 5, low=[-1.0, 0.0], high=[1.0, 4.0], hidden=8, order=(1, 0), **plugins(ex))
+    act = torch.tensor([[0.9, 0.1], [-0.9, 3.9]])
+    bins = policy.bins(act)
+    assert bins.tolist() == [[0, 4], [4, 0]]  # column 0 is action dimension 1 (its own bounds), then dimension 0
+    assert torch.allclose(policy.centres(bins), torch.tensor([[0.8, 0.4], [-0.8, 3.6]]))
+    assert policy.act(torch.randn(4, 3), generator=torch.Generator().manual_seed(0))[:, 1].min() >= 0.0
+    with pytest.raises(ValueError, match="permutation"):
+        AutoregressivePolicy(3, 2, 5, hidden=8, order=(0, 0))

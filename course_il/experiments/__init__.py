@@ -15,6 +15,7 @@ from types import ModuleType
 MODULES = (
     "bc",  # 01: MSE behavior cloning averages the modes (C1, C1b, C1-Highway)
     "gmm",  # 02: Gaussian-mixture heads by maximum likelihood (C2-GMM, C2-GMM-Highway)
+    "autoregressive",  # 03: binned heads, autoregressive vs factorized (C4, C4-Obstacle)
     "diffusion",  # 04: diffusion policies, DDPM vs DDIM, diffusion vs the mixture (C2-diffusion, C3)
     "dagger",  # 05/06: compounding errors, DAgger and expert intervention (C5, C6, C7)
 )

@@ -29,6 +29,26 @@ joint action *belongs to a style* if it is within ``STYLE_TOL`` of that
 style's action in every dimension (max-norm), and is *inconsistent* if it
 belongs to none of them. The rate is the fraction of inconsistent samples over
 ``N_SAMPLES`` samples at each decision state.
+
+Calibration (full binned recipe: 100 demos, 2000 steps, MLP 2 x 128, lr 3e-3,
+11 bins, acting temperature 0.5, 50 evaluation episodes per seed; Highway as in
+the working tree of 2026-12-15 04:16 UTC, before the roadworks commit 6779fbc):
+
+| seeds | head | Highway inconsistent | Highway success | ObstacleAvoid success |
+|---|---|---|---|---|
+| 0-4 (calibration) | autoregressive | 0.6 % (0.2-1.1 per seed) | 2 % | 100 % (every seed) |
+| 0-4 (calibration) | factorized | 41 % (29-52) | 1 % | 100 % (every seed) |
+| 10-14 (fresh) | autoregressive | 0.8 % [0.6, 1.0] (0.4-1.4) | 2 % [1, 4] | 98 % [95, 99], worst 88 % (seed 13) |
+| 10-14 (fresh) | factorized | 39.6 % [38.6, 40.6] (23-56) | 2 % [1, 4] | 100 % [98, 100] |
+
+So the inconsistent-action half of C4 and C4-Obstacle hold; the success half of
+C4 does not: neither binned head keeps its lane on that Highway. Its lane
+keeping uses steering corrections far below a bin (median |steer| 0.0034, 90 %
+below 0.021 on [-1, 1]: 97 % of the steering labels fall into the centre bin
+at 11 bins, 84 % at 81), so a binned policy steers exactly straight and drifts
+out of its lane (one demonstrator alone: 0 %, where MSE gets 100 %). With the
+(vx, vy) order the autoregressive head stalled on ObstacleAvoid seed 2 (32 %);
+hence ``ORDER``.
 """
 
 from __future__ import annotations
@@ -148,11 +168,18 @@ def demo_inconsistent_rate(ds: DecisionStates, demo_actions: np.ndarray) -> floa
 # ------------------------------------------------------------------ training
 
 
+ORDER = {HIGHWAY: (0, 1), OBSTACLE: (1, 0)}
+"""the order in which the autoregressive head predicts the dimensions: the one that decides the mode first
+(Highway: steering, then acceleration; ObstacleAvoid: sideways velocity vy, then forward vx). On
+ObstacleAvoid the order (vx, vy) trained as well on four of five seeds but stalled in the chambers' corners
+on the fifth (seed 2: 32 % success; (vy, vx): 100 %)."""
+
+
 def make_head(kind: str, env_id: str, recipe, seed: int, ex) -> Any:
     from course_il.policies.autoregressive import HEADS, plugins
 
     return HEADS[kind].for_env(env_id, n_bins=recipe.n_bins, hidden=recipe.hidden, depth=recipe.depth, seed=seed,
-                               **plugins(ex))
+                               order=ORDER.get(env_id), **plugins(ex))
 
 
 def train_head(kind: str, env_id: str, demos, recipe, seed: int, ex) -> tuple[Any, list[float], float]:

@@ -6,6 +6,7 @@ MLP policy, ``a = pi_theta(s)``.
 """
 
 from course_il.policies.mlp import MLP, MLPPolicy, TorchAgent, policy_for_env
+from course_il.policies.autoregressive import AutoregressivePolicy, FactorizedPolicy  # noqa: E402  (notebook 03)
 from course_il.policies.diffusion import DiffusionPolicy, EpsNet  # noqa: E402  (notebook 04)
 from course_il.policies.discrete import DiscreteMLPPolicy, TabularPolicy  # noqa: E402  (notebooks 05, 06)
 

@@ -82,7 +82,7 @@ class _BinnedPolicy(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, n_bins: int, low: Any, high: Any, *,
                  discretize_fn: Callable | None, undiscretize_fn: Callable | None,
-                 log_prob_fn: Callable | None, sample_fn: Callable | None):
+                 log_prob_fn: Callable | None, sample_fn: Callable | None, order: Any = None):
         super().__init__()
         if n_bins < 1 or act_dim < 1 or obs_dim < 1:
             raise ValueError(f"need obs_dim, act_dim, n_bins >= 1, got {obs_dim}, {act_dim}, {n_bins}")
@@ -93,6 +93,13 @@ class _BinnedPolicy(nn.Module):
         self.obs_dim, self.act_dim, self.n_bins = obs_dim, act_dim, n_bins
         self.register_buffer("low", low_t)
         self.register_buffer("high", high_t)
+        # the order in which the dimensions are predicted: bins live in that order, actions in the env's
+        order = tuple(range(act_dim)) if order is None else tuple(int(i) for i in order)
+        if sorted(order) != list(range(act_dim)):
+            raise ValueError(f"order must be a permutation of 0..{act_dim - 1}, got {order}")
+        self.order = order
+        self._order = torch.tensor(order)
+        self._inverse = torch.argsort(self._order)
         self.discretize_fn, self.undiscretize_fn = discretize_fn, undiscretize_fn
         self.log_prob_fn, self.sample_fn = log_prob_fn, sample_fn
 
@@ -140,12 +147,14 @@ class _BinnedPolicy(nn.Module):
     # ---------------------------------------------------------------- likelihood and acting
 
     def bins(self, act: torch.Tensor) -> torch.Tensor:
-        """act (B, D) -> long bins (B, D), by the plugged-in ``discretize``."""
-        return self._need("discretize_fn")(act, self.low, self.high, self.n_bins)
+        """act (B, D) -> long bins (B, D) in the prediction ``order``, by the plugged-in ``discretize``."""
+        o = self._order
+        return self._need("discretize_fn")(act[:, o], self.low[o], self.high[o], self.n_bins)
 
     def centres(self, bins: torch.Tensor) -> torch.Tensor:
-        """long bins (B, D) -> bin centres (B, D), by the plugged-in ``undiscretize``."""
-        return self._need("undiscretize_fn")(bins, self.low, self.high, self.n_bins)
+        """long bins (B, D) in the prediction ``order`` -> bin centres (B, D) in the env's order."""
+        o = self._order
+        return self._need("undiscretize_fn")(bins, self.low[o], self.high[o], self.n_bins)[:, self._inverse]
 
     def log_prob(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """log pi(bins(a) | s) by teacher forcing: obs (B, O), act (B, D) -> (B,)."""
@@ -178,11 +187,12 @@ class AutoregressivePolicy(_BinnedPolicy):
     def __init__(self, obs_dim: int, act_dim: int, n_bins: int = 21, low: Any = -1.0, high: Any = 1.0,
                  hidden: int = 256, depth: int = 2, *, discretize_fn: Callable | None = None,
                  undiscretize_fn: Callable | None = None, log_prob_fn: Callable | None = None,
-                 sample_fn: Callable | None = None):
+                 sample_fn: Callable | None = None, order: Any = None):
         low = np.broadcast_to(np.asarray(low, dtype=np.float32), (act_dim,))
         high = np.broadcast_to(np.asarray(high, dtype=np.float32), (act_dim,))
         super().__init__(obs_dim, act_dim, n_bins, low, high, discretize_fn=discretize_fn,
-                         undiscretize_fn=undiscretize_fn, log_prob_fn=log_prob_fn, sample_fn=sample_fn)
+                         undiscretize_fn=undiscretize_fn, log_prob_fn=log_prob_fn, sample_fn=sample_fn,
+                         order=order)
         self.in_dim = obs_dim + (act_dim - 1) * n_bins + act_dim
         self.net = MLP(self.in_dim, n_bins, hidden, depth)
         self.hidden, self.depth = hidden, depth
@@ -212,11 +222,12 @@ class FactorizedPolicy(_BinnedPolicy):
     def __init__(self, obs_dim: int, act_dim: int, n_bins: int = 21, low: Any = -1.0, high: Any = 1.0,
                  hidden: int = 256, depth: int = 2, *, discretize_fn: Callable | None = None,
                  undiscretize_fn: Callable | None = None, log_prob_fn: Callable | None = None,
-                 sample_fn: Callable | None = None):
+                 sample_fn: Callable | None = None, order: Any = None):
         low = np.broadcast_to(np.asarray(low, dtype=np.float32), (act_dim,))
         high = np.broadcast_to(np.asarray(high, dtype=np.float32), (act_dim,))
         super().__init__(obs_dim, act_dim, n_bins, low, high, discretize_fn=discretize_fn,
-                         undiscretize_fn=undiscretize_fn, log_prob_fn=log_prob_fn, sample_fn=sample_fn)
+                         undiscretize_fn=undiscretize_fn, log_prob_fn=log_prob_fn, sample_fn=sample_fn,
+                         order=order)
         self.net = MLP(obs_dim, act_dim * n_bins, hidden, depth)
         self.hidden, self.depth = hidden, depth
 
