@@ -30,7 +30,7 @@ $(STAMP): pyproject.toml
 	@$(BIN)/python -m pip install --quiet $(TORCH_PIP_ARGS) "$(TORCH_SPEC)" 2>&1 | grep -v "is ignored: it is neither" || true
 	@$(BIN)/python -m pip install --quiet numpy 2>&1 | grep -v "is ignored: it is neither" || true
 	@$(BIN)/python -c "import torch" || { echo "torch did not install: check TORCH_SPEC=$(TORCH_SPEC)"; exit 1; }
-	@$(BIN)/python -m pip install --quiet -e '.[dev]' 2>&1 | grep -v "is ignored: it is neither" || true
+	@$(BIN)/python -m pip install --quiet -e '.[dev,instructor]' 2>&1 | grep -v "is ignored: it is neither" || true
 	@$(BIN)/python -c "import course_il, autograder, gymnasium, pymunk, nbgrader" || { echo "installing the kit failed: see pip's output above"; exit 1; }
 	@rm -f $(VENV)/.installed-*
 	@touch $(STAMP)
