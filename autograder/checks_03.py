@@ -261,8 +261,7 @@ def _judge_disc_case(name: str, rec: dict[str, Any], exp: dict[str, Any], case: 
         for key, (problem, hint) in _DISC_DIAGNOSES.items():
             if key in cands and not _matches(right[rows], cands[key][rows], exact=True) \
                     and _matches(got[rows], cands[key][rows], exact=True):
-                fail(f"discretize: {problem} ({where})", expected=_first_diff(got, right, act, "bin"),
-                     got="see above", hint=hint)
+                _fail_diff(f"discretize: {problem} ({where})", got, right, act, "bin", hint=hint)
         if np.any(got < 0) or np.any(got > n - 1):
             fail(f"discretize returned bin numbers outside 0..{n - 1} ({where}): no clamping?",
                  expected=f"indices in 0..{n - 1}", got=f"min {got.min():g}, max {got.max():g}",
@@ -271,11 +270,11 @@ def _judge_disc_case(name: str, rec: dict[str, Any], exp: dict[str, Any], case: 
         special = [r - case["B"] for r in rows if r >= case["B"]]
         if special and len(special) == len(rows):
             labels = ["act == low", "act == high", "below low", "above high", "far below low", "far above high"]
-            fail(f"discretize is right inside the bounds but not at or beyond them ({where}): "
-                 f"{', '.join(labels[s] for s in special)}", expected=_first_diff(got, right, act, "bin"), got="see above",
-                 hint="the edge bins take everything at and beyond the bounds: clamp(0, n_bins - 1) after the floor")
-        fail(f"discretize gives the wrong bins ({where})", expected=_first_diff(got, right, act, "bin"), got="see above",
-             hint="w = (high - low) / n_bins per dimension; bin = floor((act - low) / w), clamped to 0..n_bins-1")
+            _fail_diff(f"discretize is right inside the bounds but not at or beyond them ({where}): "
+                       f"{', '.join(labels[s] for s in special)}", got, right, act, "bin",
+                       hint="the edge bins take everything at and beyond the bounds: clamp(0, n_bins - 1) after the floor")
+        _fail_diff(f"discretize gives the wrong bins ({where})", got, right, act, "bin",
+                   hint="w = (high - low) / n_bins per dimension; bin = floor((act - low) / w), clamped to 0..n_bins-1")
     if not _dtype_is_long(out):
         fail(f"discretize must return integer bin indices of dtype long (torch.int64) ({where})",
              expected="dtype int64", got=f"dtype {out['dtype']}",
@@ -291,11 +290,9 @@ def _judge_disc_case(name: str, rec: dict[str, Any], exp: dict[str, Any], case: 
     if not _matches(got_c, cands["right"], exact=False):
         for key, (problem, hint) in _CENTRE_DIAGNOSES.items():
             if key in cands and not _matches(cands["right"], cands[key], exact=False) and _matches(got_c, cands[key], exact=False):
-                fail(f"undiscretize: {problem} ({where})", expected=_first_diff(got_c, cands["right"], bins, "centre"),
-                     got="see above", hint=hint)
-        fail(f"undiscretize gives the wrong bin centres ({where})",
-             expected=_first_diff(got_c, cands["right"], bins, "centre"), got="see above",
-             hint="the centre of bin i is low + (i + 0.5) * (high - low) / n_bins, per dimension")
+                _fail_diff(f"undiscretize: {problem} ({where})", got_c, cands["right"], bins, "centre", hint=hint)
+        _fail_diff(f"undiscretize gives the wrong bin centres ({where})", got_c, cands["right"], bins, "centre",
+                   hint="the centre of bin i is low + (i + 0.5) * (high - low) / n_bins, per dimension")
     # ---- round trips
     if "round_trip_error" in rec:
         fail(f"undiscretize(discretize(act)) raised an error ({where})", expected="the two functions chain",
@@ -318,13 +315,19 @@ def _judge_disc_case(name: str, rec: dict[str, Any], exp: dict[str, Any], case: 
              got="modified", hint="avoid in-place operations such as act -= low or bins.add_(...)")
 
 
-def _first_diff(got: np.ndarray, right: np.ndarray, inputs: np.ndarray, what: str) -> str:
+def _fail_diff(problem: str, got: np.ndarray, right: np.ndarray, inputs: np.ndarray, what: str, hint: str) -> None:
+    expected_line, got_line = _first_diff(got, right, inputs, what)
+    fail(problem, expected=expected_line, got=got_line, hint=hint)
+
+
+def _first_diff(got: np.ndarray, right: np.ndarray, inputs: np.ndarray, what: str) -> tuple[str, str]:
+    """(expected, got) lines for the first element that differs."""
     diff = np.argwhere(~np.isclose(got, right, rtol=1e-5, atol=1e-5))
     if diff.size == 0:
-        return "(no difference)"
+        return "(no difference)", "(no difference)"
     r, c = (int(x) for x in diff[0])
-    return (f"{what} {right[r, c]:.6g} for input {inputs[r, c]:.6g} (row {r}, dim {c}), got {got[r, c]:.6g}; "
-            f"{len(np.unique(diff[:, 0]))} of {got.shape[0]} rows differ")
+    return (f"{what} {right[r, c]:.6g} for input {inputs[r, c]:.6g} (row {r}, dim {c})",
+            f"{what} {got[r, c]:.6g}; {len(np.unique(diff[:, 0]))} of {got.shape[0]} rows differ")
 
 
 def judge_discretize(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:

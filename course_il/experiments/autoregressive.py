@@ -41,8 +41,15 @@ the working tree of 2026-12-15 04:16 UTC, before the roadworks commit 6779fbc):
 | 10-14 (fresh) | autoregressive | 0.8 % [0.6, 1.0] (0.4-1.4) | 2 % [1, 4] | 98 % [95, 99], worst 88 % (seed 13) |
 | 10-14 (fresh) | factorized | 39.6 % [38.6, 40.6] (23-56) | 2 % [1, 4] | 100 % [98, 100] |
 
-So the inconsistent-action half of C4 and C4-Obstacle hold; the success half of
-C4 does not: neither binned head keeps its lane on that Highway. Its lane
+Re-measured on the Highway of commit 6779fbc (roadworks chute, decision 7.5-9.5 m
+behind the lead; working tree of 04:58 UTC), seeds 10-14, same recipe: factorized
+inconsistent 60 % [59, 61] (50-65 per seed), success 1 % [0, 3], mostly
+collisions (146 of 250: straight on at full throttle into the slow car);
+autoregressive inconsistent 5.2 % [4.8, 5.7] (3.7-7.5 per seed), success 2 %
+[1, 4], mostly between_lanes / off_road (213 of 250).
+
+So the inconsistent-action half of C4 and C4-Obstacle hold (the autoregressive
+rate at the 5 % line on the newest road); the success half of C4 does not: neither binned head keeps its lane on that Highway. Its lane
 keeping uses steering corrections far below a bin (median |steer| 0.0034, 90 %
 below 0.021 on [-1, 1]: 97 % of the steering labels fall into the centre bin
 at 11 bins, 84 % at 81), so a binned policy steers exactly straight and drifts
