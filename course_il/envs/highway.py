@@ -1,12 +1,42 @@
 """Highway: a three-lane road with a slower car ahead (the lecture's own example).
 
 Some drivers stay behind the slow car, some overtake it on the left, some on the
-right. All of them drive alike until the gap to the slow car has closed to a
-decision distance; there, in the same state, they part: brake and stay, or
-steer out *and* accelerate. The average of their actions (no steering, some
+right. All of them drive alike through a one-lane roadworks that ends a few
+metres behind the slow car; there, in the same state, they part: brake and
+stay, or steer out *and* accelerate. The average of their actions (no steering, some
 throttle) drives into the slow car, and a policy that hesitates is too late for
 every one of the three: the picture of why mean-squared-error behavior cloning
 fails on multimodal demonstrations.
+
+Calibration (the defaults; ``tests/test_highway.py`` checks the mechanics). MSE
+behavior cloning with notebook 01's reference ``fit`` and ``mse_bc_loss``
+through ``course_il.train.train_bc`` and the full recipe
+(``course_il.recipe.FULL``: 100 demonstration episodes, 3000 Adam steps, batch
+256, lr 1e-3, MLP 2 x 64), each policy evaluated on 100 episodes (evaluation
+seed ``100_000 + 1000 * training seed``), successes per 100:
+
+| training seeds | one demonstrator (patient) | many (all three styles) |
+|---|---|---|
+| 0-4 (calibration) | 100 99 99 100 100 (99.6 %) | 62 0 4 34 20 (24 %) |
+| 20-24 (fresh) | 99 100 99 100 100 (99.6 %) | 0 0 4 0 6 (2 %) |
+| 10-14 (used to choose between the last two designs) | 96 100 100 100 99 (99 %) | 35 2 12 0 14 (12.6 %) |
+
+Pooled over the 15 seeds: one 99.4 %, many 12.9 % (worst seed 62 %). Every
+expert style succeeds in every episode (100/100 on the evaluation seeds of
+training seeds 0 and 20, and in ``tests/test_highway.py``). The
+many-demonstrator policies fail by driving into the lead car, straddling a lane line or stalling; the ones that
+get through mostly brake late enough to follow (seed 0: 66 of 100 passed on
+the right). What made it sharp, in the order it was found: (1) a shared
+approach alone is not enough: with the choice at a gap of 12 m on an open road
+MSE escaped 16/11/16/99/62 % (it drifted with the crosswind and committed to
+a side 30-40 m early); (2) the chute puts every policy on the lane centre at
+the choice, like ObstacleAvoid's channels; (3) the approach holds the start
+speed (23-27 m/s) rather than converging to one speed, and stalling fails, or
+MSE braked to a standstill in the chute; (4) the end of the roadworks is a
+step in ``obs[5]``: as a 200 m ramp MSE got through 18-38 % (seeds 0-4, two
+layouts), as a 10 m ramp 4 % on seeds 0-4 but 40 % on seeds 10-14, braking
+early and following as "patient"; (5) the choice comes 7-9 m behind the lead,
+where braking at once stops under a metre short.
 
 World units are metres and seconds. ``x`` runs along the road (driving
 direction), ``y`` across it, positive to the left. Lane 0 is the right lane,
@@ -68,11 +98,11 @@ WIND_MAX = 0.6  # m/s, the drift is clipped to +-WIND_MAX
 ROADWORKS_END = 150.0  # m along the road
 ROADWORKS_SPEED = 25.0  # m/s: the middle of the ego's start speeds
 EGO_SPEED_RANGE = (23.0, 27.0)  # m/s at the start
-RW_SCALE = 10.0  # m: obs[5] = (ROADWORKS_END - x) / RW_SCALE, clipped: +-1 from 10 m before to 10 m past
+RW_SCALE = 0.5  # m: obs[5] = (ROADWORKS_END - x) / RW_SCALE, clipped: in effect +1 in the roadworks, -1 past them
 CLOSING_SPEED_RANGE = (7.0, 9.0)  # m/s: the lead is this much slower than the ego's start speed
 # the lead's start is set so that an ego holding its start speed reaches the end of
 # the roadworks with this bumper gap to it (uniform range):
-OPENING_GAP_RANGE = (7.5, 9.5)  # m
+OPENING_GAP_RANGE = (7.0, 9.0)  # m
 
 # --- observation scaling: obs = clip(quantity / scale, -1, 1) ---------------------
 OBS_DIM = 6
@@ -113,7 +143,7 @@ def _lead_start_range() -> tuple[float, float]:
     return (lead_start(OPENING_GAP_RANGE[0], 1.0, hi_ratio), lead_start(OPENING_GAP_RANGE[1], 1.0, lo_ratio))
 
 
-LEAD_START_RANGE = _lead_start_range()  # m: where the lead car's centre starts (about 51-73 m)
+LEAD_START_RANGE = _lead_start_range()  # m: where the lead car's centre starts (about 50-72 m)
 
 
 def nearest_lane(y: float) -> int:
@@ -143,11 +173,11 @@ class HighwayEnv(gym.Env):
 
     **The moment of choice.** The lead car is 7-9 m/s slower than the ego's
     start speed and placed so that an ego holding its speed leaves the
-    roadworks 7.5-9.5 m (bumper to bumper) behind it. Every scripted driver
+    roadworks 7-9 m (bumper to bumper) behind it. Every scripted driver
     (``course_il.experts.highway``) holds its lane and speed in the roadworks,
     so all of them reach the end of the roadworks in the same state, on the
     lane centre, and must part there, at once: the patient driver brakes (it
-    stops closing about a metre short), the overtakers steer out *and* accelerate (and
+    stops closing under a metre short), the overtakers steer out *and* accelerate (and
     clear the lead's corner with little room). Hesitating costs the episode:
     a driver that averages the three for 0.8-1 s past the roadworks crashes
     whichever style it then follows. The average itself (no steering, some
@@ -177,7 +207,7 @@ class HighwayEnv(gym.Env):
     | 2 | ego speed ``v`` | ``v / 20 m/s - 1`` (-1 = standing, +1 = 40 m/s) |
     | 3 | lead car's position ahead of the ego, centre to centre | ``dx / 100 m`` (negative once passed) |
     | 4 | lead car's speed minus the ego's | ``dv / 20 m/s`` |
-    | 5 | distance to the end of the roadworks | ``(150 m - x) / 10 m``: +1 until 10 m before it, 0 there, -1 from 10 m past it |
+    | 5 | the roadworks: +1 in them, -1 past their end | ``(150 m - x) / 0.5 m`` (a step at the end of the roadworks) |
 
     The lead car is always in the middle lane, so ``-obs[0] * 5.25`` is also
     its lateral position relative to the ego. The crosswind is not observed.
@@ -193,7 +223,7 @@ class HighwayEnv(gym.Env):
     Drawn from ``self.np_random``: ego at ``x = 0`` on the lane centre, heading
     0, speed U(23, 27) m/s; lead car in the middle lane, U(7, 9) m/s slower,
     placed (``lead_start``) so that an ego holding its speed reaches the end of
-    the roadworks with a bumper gap U(7.5, 9.5) m (the lead starts 51-73 m
+    the roadworks with a bumper gap U(7, 9) m (the lead starts 50-72 m
     ahead, centre to centre); crosswind from its stationary distribution (it
     acts once the roadworks end).
 

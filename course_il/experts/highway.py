@@ -9,7 +9,7 @@ the observation (no per-episode state; ``act == label``).
 speed (braking only in an emergency, time to collision under ``EMERGENCY_TTC``,
 which their own episodes never meet). So every style reaches the end of the
 roadworks in the same state (for a given seed, bit for bit): on the lane centre,
-7.5-9.5 m behind a car 7-9 m/s slower. There they part:
+7-9 m behind a car 7-9 m/s slower. There they part:
 
 * ``patient``: keep the lane and brake at once, then follow the lead car at a
   short time gap (``MIN_GAP + TIME_GAP * v``).
@@ -17,7 +17,7 @@ roadworks in the same state (for a given seed, bit for bit): on the lane centre,
   accelerate to ``V_FAST``; once the lead car is ``RETURN_GAP`` behind the ego's
   rear, return to the middle lane and keep ``V_FAST``.
 
-The choice is late on purpose: braking at once stops about a metre short of
+The choice is late on purpose: braking at once stops under a metre short of
 the lead car, and the overtakers clear its corner with little room. The average
 of the three (steering ~0, some throttle) drives into the lead car, and a
 policy that hesitates a few steps before it commits to one of them is too late
