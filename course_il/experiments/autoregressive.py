@@ -53,7 +53,14 @@ rate at the 5 % line on the newest road); the success half of C4 does not: neith
 keeping uses steering corrections far below a bin (median |steer| 0.0034, 90 %
 below 0.021 on [-1, 1]: 97 % of the steering labels fall into the centre bin
 at 11 bins, 84 % at 81), so a binned policy steers exactly straight and drifts
-out of its lane (one demonstrator alone: 0 %, where MSE gets 100 %). With the
+out of its lane (one demonstrator alone: 0 %, where MSE gets 100 %). Without the
+crosswind (``wind_std=0``, same road and recipe, seeds 10-14) one demonstrator
+gives 100 % (11 and 41 bins, greedy), and many demonstrators give the
+factorized head 27 % [22, 33] (154 of 250 episodes end in a collision) against
+the autoregressive head's 47 % [41, 53] (inconsistent 60 % against 7 %); the
+autoregressive failures are then lane changes that overshoot or do not settle
+(off_road 76, between_lanes 43): settling in a lane is again a sub-bin
+correction. With the
 (vx, vy) order the autoregressive head stalled on ObstacleAvoid seed 2 (32 %);
 hence ``ORDER``.
 """
