@@ -70,7 +70,7 @@ def bench(seconds: float = 1.0, seed: int = 0) -> list[dict]:
                                                                             unsafe_state)):
         policy = policy_for_env("course_il/Highway-v0", hidden=R.hidden, depth=R.depth, seed=seed)
         t0 = time.perf_counter()
-        res = fn(hw, driver, policy, make_fit(loss, n_steps=R.hw_round_steps, batch_size=256, lr=1e-3, seed=seed),
+        res = fn(hw, driver, policy, make_fit(loss, n_steps=R.hw_round_steps, batch_size=256, lr=R.hw_round_lr, seed=seed),
                  demos, R.n_rounds, R.hw_episodes, arg, seed)
         run_s = time.perf_counter() - t0
         ev = evaluate("course_il/Highway-v0", TorchAgent(policy), n_episodes=R.hw_eval, seed=900)

@@ -72,6 +72,8 @@ class DaggerRecipe(Recipe):
     hw_round_steps: int = 500
     """Highway: gradient steps of each (warm-started) retraining of DAgger and HG-DAgger after a round (their
     first fit, on the demonstrations, is behavior cloning with ``hw_steps``)"""
+    hw_round_lr: float = 3e-4
+    """Highway: learning rate of those retrainings (a fresh Adam at 1e-3 jolts a policy that is already good)"""
     hw_episodes: int = 5
     """Highway: episodes per DAgger / HG-DAgger round"""
     hw_eval: int = 40
@@ -83,6 +85,8 @@ class DaggerRecipe(Recipe):
         super()._validate()
         if isinstance(self.epsilon, bool) or not isinstance(self.epsilon, (int, float)) or not 0 <= self.epsilon <= 1:
             self._bad("epsilon", self.epsilon, "a probability in [0, 1]")
+        if isinstance(self.hw_round_lr, bool) or not isinstance(self.hw_round_lr, (int, float)) or not self.hw_round_lr > 0:
+            self._bad("hw_round_lr", self.hw_round_lr, "a number > 0")
         for name in ("horizons", "hw_bc_demos"):
             values = getattr(self, name)
             if not values or any(isinstance(t, bool) or not isinstance(t, int) or t < 1 for t in values):

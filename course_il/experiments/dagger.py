@@ -158,7 +158,7 @@ def _highway(ctx: Context, R: Any, ex06: Any) -> dict:
             # where BC at hw_demos demonstrations is); every retraining after a round is a warm start
             points = []
             first = make_fit(regression_loss, n_steps=R.hw_steps, batch_size=256, lr=1e-3, seed=seed)
-            again = make_fit(regression_loss, n_steps=R.hw_round_steps, batch_size=256, lr=1e-3, seed=seed)
+            again = make_fit(regression_loss, n_steps=R.hw_round_steps, batch_size=256, lr=R.hw_round_lr, seed=seed)
 
             def fit_fn(policy, dataset):
                 losses = (again if points else first)(policy, dataset)
