@@ -377,6 +377,23 @@ def test_the_styles_turn_the_t_their_own_way() -> None:
     assert np.all(np.sign(cw[~small]) == 1) and np.all(np.sign(ccw[~small]) == -1)
 
 
+def test_the_walk_round_the_t_is_continuous_but_opposite_the_contact() -> None:
+    # the disk carried round a still T at 130 px from its centre of gravity (0.5 degree steps): the
+    # chosen contact does not depend on where the disk walks, so the commanded target moves by about
+    # 1 px per step and jumps once, where the short way round flips (opposite the contact's entry)
+    expert = PushTExpert(PushTEnv(), "short")
+    rng = np.random.default_rng(0)
+    phi = np.radians(np.arange(0.0, 360.0, 0.5))
+    for _ in range(4):
+        x, y, a = rng.uniform(180, 330), rng.uniform(180, 330), rng.uniform(0, 2 * np.pi)
+        cog = np.array([x - math.sin(a) * 45.0, y + math.cos(a) * 45.0])
+        agent = cog + 130.0 * np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+        states = np.column_stack([agent, np.tile([x, y, a], (len(phi), 1))])
+        target = (expert.label(PushTEnv.state_to_obs(states)) + 1.0) * 256.0
+        step = np.linalg.norm(np.diff(np.vstack([target, target[:1]]), axis=0), axis=-1)
+        assert np.sum(step > 10.0) == 1 and np.median(step) < 2.0, np.sort(step)[-3:]  # the previous expert: 3-11 jumps
+
+
 def test_each_style_succeeds_on_a_few_seeds() -> None:
     policies, seeds = [], []
     for style in PushTExpert.STYLES:
@@ -395,7 +412,7 @@ def test_each_style_succeeds_on_a_few_seeds() -> None:
 def test_each_style_succeeds_in_at_least_90_percent_of_200_episodes(style: str) -> None:
     finals = style_finals(style)
     k = sum(f["success"] for f in finals)
-    assert k / N_EPISODES >= 0.9 and wilson_low(k, N_EPISODES) >= 0.8, k  # measured: 97.5-99.5 %
+    assert k / N_EPISODES >= 0.9 and wilson_low(k, N_EPISODES) >= 0.8, k  # measured: 97.6-99.8 % (500 episodes)
     assert np.mean([f["max_coverage"] for f in finals]) >= 0.93
 
 

@@ -10,17 +10,34 @@ where ``L = r x d`` is the lever of the contact about the centre of gravity
 and ``I`` the moment of inertia (mass 1).
 
 The expert scores a fixed set of candidate contacts on the T's outline by how
-fast a push there decreases the pose error ``|e_p|^2 + w^2 e_theta^2``
+much a push there decreases the pose error ``|e_p|^2 + w^2 e_theta^2``
 (``e_p`` the centre of gravity's offset from the goal's, ``e_theta`` the angle
 still to turn, ``w`` = 60 px per radian, which weighs both as coverage does:
 a 1 px shift and a 1/60 rad turn each cost about 2 % of coverage), and
 pushes at the best one by the travel that minimises the error along that
-push, scaled by 0.8 so that model errors do not overshoot. A contact is
-scored by the error decrease its push achieves per step spent walking there
-and pushing, which keeps the disk pushing where it is unless a contact
-elsewhere is much better. To reach a contact it walks around the T on a
-circle that clears it, then comes in along the face's normal and stops just
-off the face, so that every push starts from rest.
+push, scaled by 0.8 so that model errors do not overshoot.
+
+It is written to be imitated: its command is a function of the state with
+few, well-separated discontinuities, because a network fitted to it blurs
+every jump (the average of "push here" and "go there" holds the disk still).
+
+* The choice of contact depends on the block's pose alone, except that the
+  contacts next to the disk count ``BONUS`` = 2.5 times: the disk keeps
+  pushing where it is until a contact elsewhere is clearly better, and once
+  it has left, the choice no longer changes while it walks (an earlier
+  version weighed every contact by the disk's distance to it, so the choice
+  flipped back and forth as the disk walked past other faces).
+* The walk is in polar coordinates about the centre of gravity: round the T
+  the short way on a circle that clears it, moving in to the entry's radius
+  as its bearing comes near; the target moves continuously with the disk,
+  except opposite the entry, where the short way round flips.
+* The final approach comes in along the face's normal, and the push grows
+  continuously from 0 to its full travel over the last ``RAMP`` px; the walk
+  hands over to it over ``BLEND`` px across the normal.
+
+Carried round a still T at 130 px, the disk's target moves about 1 px per
+0.5 degree and jumps once (the earlier version: 3 to 11 jumps of up to 190 px,
+``tests/test_pusht.py``).
 
 Styles differ in the way they turn the T (on screen, where a growing angle is
 clockwise):
@@ -37,13 +54,22 @@ deterministic function of the observation (state or keypoints), batched.
 
 Measured (500 episodes per style from the standard reset distribution,
 seeds 10000-10499, horizon 300; success with its 95 % Wilson interval):
-``short`` 99.8 % [98.9, 100.0], mean length 135 steps; ``cw`` 97.4 %
-[95.6, 98.5], 159 steps; ``ccw`` 98.6 % [97.1, 99.3], 158 steps. The
+``short`` 99.8 % [98.9, 100.0], mean length 156 steps; ``cw`` 98.6 %
+[97.1, 99.3], 180 steps; ``ccw`` 97.6 % [95.9, 98.6], 183 steps. The
 average of the ``cw`` and ``ccw`` actions succeeds in 28 % of 60 episodes
 (those that start within 60 degrees of the goal angle, where both agree).
-The failures seen (rendered): the disk dithering between two contacts
-near the goal without touching the T (the scores of the two swap as it
-walks), and late pushes that overshoot and undo a near-success.
+
+How imitable (behaviour cloning of ``short`` with the MSE loss, keypoint
+observations, a 3 x 256 MLP trained by ``course_il.train.train_loop``,
+evaluated on 100 episodes from seed 50000, one training seed; mean maximum
+coverage over an episode with its 95 % interval, training on one CPU
+thread): 100 demonstrations and 3,000 steps 0.33 +- 0.05; 300 and 6,000
+steps 0.42 +- 0.07; 1,000 and 6,000 steps 0.52 +- 0.06 (0.51 +- 0.06 with
+DART-style noise of 0.03 on the executed actions, so the states are not
+what is missing); 1,000 and 15,000 steps (185 s) 0.71 +- 0.06, final
+coverage 0.69. The earlier version with 100 demonstrations and 3,000 steps:
+0.23 +- 0.10 (30 episodes). The cloned policies fail by stalling next to
+the T where two labels meet, not by leaving the demonstrated states.
 """
 
 from __future__ import annotations
@@ -66,7 +92,6 @@ _FACES = (
     ((-10.0, 120.0), (10.0, 120.0), (0.0, 1.0)),  # the stem's end
 )
 _SPACING = 6.0  # px between candidate contacts along a face
-_SAMPLES = np.linspace(0.0, 1.0, 12)[None, :, None]  # where a walk is checked for clearance
 
 
 def _candidates() -> tuple[np.ndarray, np.ndarray]:
@@ -100,14 +125,16 @@ class PushTExpert:
 
     W = 60.0  # px per radian in the pose error
     LONG_WAY_LIMIT = math.pi / 3  # cw / ccw turn the other way only when it is shorter than this
-    MAX_PUSH = 40.0  # px of contact travel commanded per step at most
-    WALK_SPEED = 40.0  # px per step the disk walks (to weigh a far contact's gain by the time to get there)
-    PUSH_SPEED = 20.0  # px per step of pushing
+    MAX_PUSH = 20.0  # px of contact travel commanded per step at most
     RELAX = 0.8  # push this fraction of the way to the error's minimum: model errors do not overshoot
     GAP = 4.0  # px between disk and face when coming in
     APPROACH = 45.0  # px out along the normal where the approach corridor starts
     CLEARANCE = 100.0  # radius of the circle (about the centre of gravity) to walk around the T on
-    ORBIT_STEP = 0.7  # radians along that circle per command
+    ORBIT_STEP = 0.3  # radians along that circle per command
+    RAMP = 10.0  # px over which the push grows as the disk comes in to the face
+    BLEND = 20.0  # px across the normal over which the walk hands over to the final approach
+    BONUS = 2.5  # the contacts next to the disk count this many times (keep pushing where it is)
+    NEAR = 12.0  # px: a contact is next to the disk when the disk's touching position is this close
 
     def __init__(self, env: PushTEnv, style: str) -> None:
         env = getattr(env, "unwrapped", env)
@@ -182,12 +209,14 @@ class PushTExpert:
         reachable = np.all((entry > 0.0) & (entry < 512.0), axis=-1) & np.all((hover > 2.0) & (hover < 510.0), axis=-1)
         gain = np.where(reachable, gain, -1.0)
 
-        # score: the error decrease a push there achieves (gain^2 / curvature) per step it takes to walk
-        # there and push; this prefers the contact at hand unless one elsewhere is much better
+        # score: the error decrease a push there achieves (gain^2 / curvature), a function of the block's
+        # pose alone, except that the contacts next to the disk count BONUS times: the disk keeps pushing
+        # where it is until a contact elsewhere is clearly better, and once it has left, the choice no
+        # longer depends on where the disk is (it does not change its mind while it walks)
         travel_all = np.clip(gain / np.maximum(curvature, 1e-9), 0.0, self.MAX_PUSH)
         value = np.maximum(gain, 0.0) * travel_all
-        dist = np.linalg.norm(hover - agent[:, None, :], axis=-1)  # (B, N), a lower bound on the walk
-        score = np.where(reachable & (gain > 0), value / (1.0 + dist / self.WALK_SPEED + travel_all / self.PUSH_SPEED), -1.0)
+        near = np.linalg.norm(contact - agent[:, None, :], axis=-1) < self.NEAR  # (B, N)
+        score = np.where(reachable & (gain > 0), value * np.where(near, self.BONUS, 1.0), -1.0)
         rows = np.arange(B)
         i = np.argmax(score, axis=1)  # (B,)
         gi, ci = gain[rows, i], curvature[rows, i]
@@ -195,41 +224,33 @@ class PushTExpert:
         di, ni = d[rows, i], n[rows, i]
         contact_i, hover_i, entry_i = contact[rows, i], hover[rows, i], entry[rows, i]
 
-        # at the contact (or coming in along its corridor): push by `travel` past the touching point
+        # the final approach, continuous in the disk's position: along the face's normal from the
+        # corridor's entry to the hover point, the push growing from 0 to `travel` past the touching point
+        # over the last RAMP px
         rel = agent - contact_i
         along = np.einsum("bi,bi->b", rel, ni)  # how far out along the normal
         across = np.abs(rel[:, 0] * ni[:, 1] - rel[:, 1] * ni[:, 0])
-        in_corridor = (along > -3.0) & (along < self.APPROACH + 10.0) & (across < 6.0)
-        touching = in_corridor & (along < self.GAP + 2.0)
-        push_target = contact_i + di * travel[:, None]
-        come_in = hover_i  # stop at the hover point: the push then starts from rest
+        ramp = np.clip((self.GAP + self.RAMP + 2.0 - along) / self.RAMP, 0.0, 1.0)[:, None]
+        corridor = hover_i + di * (self.GAP + travel)[:, None] * ramp
 
-        # elsewhere: straight to the corridor's entry if the way is clear, else around the T
-        clear = self._segment_clear(agent, entry_i, origin, angle)
-        orbit, aligned = self._orbit_target(agent, cog, entry_i)
-        clear |= aligned  # round the T as far as the entry's bearing: go in, even if it grazes the T
-        target = np.where(touching[:, None], push_target,
-                          np.where(in_corridor[:, None], come_in,
-                                   np.where(clear[:, None], entry_i, orbit)))
-        return target
-
-    def _segment_clear(self, a: np.ndarray, b: np.ndarray, origin: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        """(B,) True where a disk moving from ``a`` to ``b`` (B, 2) keeps clear of the T."""
-        pts = a[:, None, :] + _SAMPLES * (b - a)[:, None, :]  # (B, 12, 2)
-        local = np.einsum("bji,bkj->bki", _rot(angle), pts - origin[:, None, :])  # R^T (p - o)
-        gap = np.minimum(_box_distance(local, -60.0, 60.0, 0.0, 30.0), _box_distance(local, -15.0, 15.0, 30.0, 120.0))
-        return np.all(gap > AGENT_RADIUS + 2.0, axis=1)
-
-    def _orbit_target(self, agent: np.ndarray, cog: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The next point (B, 2) on the clearing circle about ``cog``, the short way round towards ``goal``,
-        and (B,) whether the agent is already at ``goal``'s bearing (within 0.15 rad)."""
-        rel_a, rel_g = agent - cog, goal - cog
+        # the walk, in polar coordinates about the centre of gravity: round the T the short way on the
+        # clearing circle, moving in to the entry's radius as its bearing comes near, and straight to the
+        # entry once it is within ORBIT_STEP (continuous in the disk's position, except opposite the entry)
+        rel_a, rel_g = agent - cog, entry_i - cog
         phi_a = np.arctan2(rel_a[:, 1], rel_a[:, 0])
         phi_g = np.arctan2(rel_g[:, 1], rel_g[:, 0])
+        r_g = np.linalg.norm(rel_g, axis=-1)
         dphi = np.mod(phi_g - phi_a + math.pi, 2 * math.pi) - math.pi
-        step = np.clip(dphi, -self.ORBIT_STEP, self.ORBIT_STEP)
-        phi = phi_a + step
-        return cog + self.CLEARANCE * np.stack([np.cos(phi), np.sin(phi)], axis=-1), np.abs(dphi) < 0.15
+        left = np.abs(dphi) - self.ORBIT_STEP
+        phi = phi_a + np.clip(dphi, -self.ORBIT_STEP, self.ORBIT_STEP)
+        rho = r_g + (np.maximum(self.CLEARANCE, r_g) - r_g) * np.clip(left / self.ORBIT_STEP, 0.0, 1.0)
+        walk = np.where((left <= 0)[:, None], entry_i,
+                        cog + rho[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=-1))
+
+        # from the walk to the corridor: blended over BLEND px across the normal
+        inside = (along > -3.0) & (along < self.APPROACH + 10.0)
+        blend = np.where(inside, np.clip((across - 8.0) / self.BLEND, 0.0, 1.0), 1.0)[:, None]
+        return (1.0 - blend) * corridor + blend * walk
 
 
 def _rot(angle: np.ndarray) -> np.ndarray:
@@ -238,13 +259,6 @@ def _rot(angle: np.ndarray) -> np.ndarray:
     out = np.empty(np.shape(angle) + (2, 2))
     out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
     return out
-
-
-def _box_distance(p: np.ndarray, x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
-    """Distance (...) from points (..., 2) to the axis-aligned box [x0, x1] x [y0, y1] (0 inside)."""
-    dx = np.maximum(np.maximum(x0 - p[..., 0], p[..., 0] - x1), 0.0)
-    dy = np.maximum(np.maximum(y0 - p[..., 1], p[..., 1] - y1), 0.0)
-    return np.hypot(dx, dy)
 
 
 def _poly_moment(mass: float, verts: np.ndarray) -> float:
