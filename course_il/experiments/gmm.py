@@ -366,7 +366,7 @@ def _highway_figures(ctx: Context, keep: dict) -> list:
     trained, _ = keep[seed]
     obs, style_act, demo_act = highway_decision(trained.demos)
     fig, ax = plt.subplots(figsize=(6, 4.6), layout="constrained")
-    plot_mixture(ax, trained.policy, obs, demo_act, lim=((-1.0, 1.0), (-1.0, 1.0)),
+    plot_mixture(ax, trained.policy, obs, demo_act, lim=((-1.1, 1.1), (-1.15, 1.1)),
                  labels=("steering (action 0)", "acceleration (action 1)"), style_actions=style_act)
     ax.set_title(f"GMM on Highway (seed {seed}): pi(a | s) at the first decision state")
     path = ctx.figure("c2_gmm_highway_mixture")
