@@ -1,0 +1,145 @@
+"""How imitable the PushT expert is: behaviour cloning of one style, one step or in action chunks. Not in CI.
+
+The measurement behind the calibration in ``course_il/experts/pusht.py``'s
+docstring and the groundwork of notebook 07 (issue 13): ``n_demos`` episodes
+of one style on keypoint observations (seeds 0..n_demos-1), a head trained by
+``course_il.train.train_loop`` (3 x 256 MLP, batch 256, cosine decay), evaluated
+on ``n_eval`` episodes from seed 50000 (batched). Reported: mean maximum
+coverage over an episode with its 95 % normal interval, mean final coverage,
+and the success rate (coverage >= 0.95 within 300 steps) with its Wilson interval.
+
+Heads:
+
+* ``mse``: one action from the current observation (``train_bc`` with ``TorchAgent``);
+* ``mse-chunks``: the MSE MLP on action chunks through ``ChunkedAgent``;
+* ``diffusion-chunks``: notebook 04's diffusion head (its reference solution's
+  functions, DDIM 10 steps) on action chunks through ``ChunkedAgent``.
+
+Chunks: ``--chunk To,Tp,Ta`` (observation horizon, prediction horizon, executed steps; default 2,16,8).
+
+Run (one thread, under nice; one run at a time on the shared machine):
+``nice -n 10 python benchmarks/pusht_imitation.py --head mse --demos 1000 --steps 15000``.
+Measured (one CPU thread): ``mse`` 1,000 demos, 15,000 steps: 0.71 +- 0.06 mean
+maximum coverage, 185 s of training (the earlier expert: 0.44 +- 0.07).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+import course_il  # noqa: E402,F401  (registers the environments)
+from course_il.data import Dataset  # noqa: E402
+from course_il.evaluate import evaluate  # noqa: E402
+from course_il.experts.pusht import PushTExpert  # noqa: E402
+from course_il.policies import TorchAgent  # noqa: E402
+from course_il.policies.chunked import ChunkedAgent, chunk_dataset  # noqa: E402
+from course_il.policies.mlp import MLP  # noqa: E402
+from course_il.recipe import FULL  # noqa: E402
+from course_il.rollout import rollout_batch  # noqa: E402
+from course_il.train import train_bc, train_loop  # noqa: E402
+
+ENV_ID = "course_il/PushT-v0"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_env() -> gym.Env:
+    return gym.make(ENV_ID, obs_type="keypoints")
+
+
+def demonstrations(style: str, n_demos: int) -> list:
+    expert = PushTExpert(make_env(), style)
+
+    class Agent:
+        def reset(self, seed: int | None = None) -> None:
+            pass
+
+        def act_batch(self, obs: np.ndarray) -> np.ndarray:
+            return expert.label(obs)
+
+    trajectories = rollout_batch(make_env, Agent(), list(range(n_demos)))
+    for t in trajectories:
+        t.style = style
+    return trajectories
+
+
+def mse(policy: torch.nn.Module, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+    return ((policy(obs) - act) ** 2).sum(-1).mean()
+
+
+def run(head: str, style: str = "short", n_demos: int = 1000, n_steps: int = 15000, n_eval: int = 100,
+        chunk: tuple[int, int, int] = (2, 16, 8), lr: float = 1e-3, seed: int = 0) -> dict:
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    trajectories = demonstrations(style, n_demos)
+    collect_s = time.perf_counter() - t0
+    generator = torch.Generator().manual_seed(seed)
+    t0 = time.perf_counter()
+    if head == "mse":
+        recipe = FULL.replace(n_demos=n_demos, n_steps=n_steps, hidden=256, depth=3, batch_size=256, lr=lr)
+        demos = Dataset.from_trajectories(trajectories, ENV_ID)
+        trained = train_bc(ENV_ID, None, train_loop, mse, recipe, seed=seed, demos=demos,
+                           make_policy=lambda o, a, r: MLP(o, a, r.hidden, r.depth))
+        agent = TorchAgent(trained.policy)
+    else:
+        to, tp, ta = chunk
+        data = chunk_dataset([(t.obs, t.act) for t in trajectories], to, tp)
+        x, y = data.tensors()
+        if head == "mse-chunks":
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(seed)
+                policy = MLP(x.shape[1], y.shape[1], 256, 3)
+            train_loop(policy, mse, data, n_steps, 256, lr, generator)
+            agent = ChunkedAgent(policy, to, tp, ta)
+        elif head == "diffusion-chunks":
+            import course_il.exercises as exercises
+            from course_il.policies.diffusion import DiffusionPolicy, diffusion_bc_loss
+
+            ex = exercises.load(ROOT / "solutions" / "04_diffusion.ipynb")
+            policy = DiffusionPolicy.from_exercises(ex, x.shape[1], y.shape[1], T=100, hidden=256, depth=3, seed=seed,
+                                                    ddim_steps=10).normalize_to(y)
+            train_loop(policy, diffusion_bc_loss, data, n_steps, 256, lr, generator)
+            agent = ChunkedAgent(policy, to, tp, ta, seed=seed + 1, sampler="ddim", n_steps=10)
+        else:
+            raise ValueError(f"unknown head {head!r}")
+    train_s = time.perf_counter() - t0
+    res = evaluate(make_env(), agent, n_episodes=n_eval, seed=50_000, keep_trajectories=True)
+    maxcov = np.array([t.final_info["max_coverage"] for t in res.trajectories])
+    final = np.array([t.final_info["coverage"] for t in res.trajectories])
+    return {
+        "head": head, "style": style, "n_demos": n_demos, "n_steps": n_steps, "n_eval": n_eval, "chunk": chunk,
+        "max_coverage": float(maxcov.mean()), "max_coverage_ci95": float(1.96 * maxcov.std(ddof=1) / np.sqrt(n_eval)),
+        "final_coverage": float(final.mean()), "success_rate": res.success_rate, "success_ci95": list(res.ci95),
+        "collect_s": collect_s, "train_s": train_s,
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--head", default="mse", choices=("mse", "mse-chunks", "diffusion-chunks"))
+    p.add_argument("--style", default="short", choices=PushTExpert.STYLES)
+    p.add_argument("--demos", type=int, default=1000)
+    p.add_argument("--steps", type=int, default=15000)
+    p.add_argument("--eval", type=int, default=100)
+    p.add_argument("--chunk", default="2,16,8")
+    p.add_argument("--lr", type=float, default=1e-3)
+    a = p.parse_args(argv)
+    r = run(a.head, a.style, a.demos, a.steps, a.eval, tuple(int(v) for v in a.chunk.split(",")), a.lr)
+    lo, hi = r["success_ci95"]
+    print(f"{r['head']} ({r['style']}, {r['n_demos']} demos, {r['n_steps']} steps, chunk {r['chunk']}): "
+          f"mean max coverage {r['max_coverage']:.3f} +- {r['max_coverage_ci95']:.3f}, final {r['final_coverage']:.3f}, "
+          f"success {100 * r['success_rate']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}] over {r['n_eval']}; "
+          f"collect {r['collect_s']:.0f} s, train {r['train_s']:.0f} s")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
