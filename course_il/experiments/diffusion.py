@@ -336,7 +336,8 @@ def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
              "modes": _modes(results[n])} for n, p in rates.items()]
     ctx.sections.append(
         "## C3: diffusion against the Gaussian mixture on three styles (Highway, many demonstrators)\n\n"
-        f"GMM: {g.describe()}, K in {C3_COMPONENTS}; diffusion: {r.describe()}.\n\n"
+        f"GMM: {g.describe()}, K in {C3_COMPONENTS}; diffusion: {r.describe()}; every policy evaluated on "
+        f"{r.n_eval} seeded episodes (DDPM for diffusion, the mixture at its recipe's temperature).\n\n"
         + format_table(rows, list(rows[0]), markdown=True)
         + f"\n\nDiffusion {vs_best} the best mixture ({best_name}).\n")
     return [Claim("C3", GOALS["C3"], {"rates": rates, "best_gmm": best_name}, holds,
