@@ -775,14 +775,12 @@ def _run_sampler(fn: Callable[..., Any], mix: dict[str, Any], gen_seed: int, glo
     b, a = _f32(betas), _f32(ac)
     before = [obs.clone(), b.clone(), a.clone()]
     gen = torch.Generator().manual_seed(gen_seed)
-    t0 = time.perf_counter()
     with _isolated_rng(global_seed):
         if kind == "ddpm":
             out = fn(model, obs, D, b, gen)
         else:
             out = fn(model, obs, D, a, n_steps, gen)
     rec = _sample_stats(out, obs, mix)
-    rec["seconds"] = time.perf_counter() - t0
     one_draw = torch.Generator().manual_seed(gen_seed)
     torch.randn((obs.shape[0], D), generator=one_draw)
     rec["one_draw_only"] = bool(torch.equal(gen.get_state(), one_draw.get_state()))
