@@ -34,10 +34,10 @@ from course_il.experts import make_expert, mixes  # noqa: E402
 
 # further sections, one module each in benchmarks/: TITLE and bench(seconds) -> rows (dicts; "met" column optional)
 SECTIONS = [
-    "gmm",  # Gaussian mixtures (notebook 02): training seconds to 95 % on ObstacleAvoid, ms/action
-    "autoregressive",  # binned heads (notebook 03): training seconds to 90 % on ObstacleAvoid, ms/action
     "evaluation",  # batched vs sequential evaluation
     "pusht",  # PushT against gym-pusht (pymunk 6, in a second Python): steps/s and trajectory parity
+    "gmm",  # Gaussian mixtures (notebook 02): training seconds to 95 % on ObstacleAvoid, ms/action
+    "autoregressive",  # binned heads (notebook 03): training seconds to 90 % on ObstacleAvoid, ms/action
     "diffusion",  # diffusion (notebook 04): training seconds to the threshold, DDIM-10 vs DDPM-100 sampling speed
     "dagger",  # DAgger / HG-DAgger (notebook 06): seconds per run, labels, unsafe events, final success
 ]
