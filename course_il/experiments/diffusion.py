@@ -296,23 +296,21 @@ def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, 
 
 def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
     from course_il.evaluate import format_table
-    from course_il.policies.gmm import gmm_profile, nll_loss
-    from course_il.train import train_bc
+    from course_il.policies.gmm import gmm_profile
+
+    from course_il.experiments.gmm import train_gmm
 
     ex = ctx.exercises(NOTEBOOK)
     gex = ctx.exercises(GMM_NOTEBOOK)
     r = recipe(ctx)
     g = gmm_profile(ctx.fast).with_seeds(ctx.seeds)
     results: dict[str, list[dict]] = {}
-    from course_il.experts import mixes
-
     for k in C3_COMPONENTS:
         gk = g.replace(n_components=k)
         runs = []
         for seed in gk.train_seeds:
-            trained = train_bc(HIGHWAY, mixes(HIGHWAY)["many"], _train_loop(), nll_loss, gk, seed=seed,
-                               make_policy=lambda o, d, rec, gk=gk, seed=seed: gk.make_policy(
-                                   o, d, gex.gmm_log_prob, gex.gmm_sample, seed=seed))
+            # notebook 02's recipe and training, means started at demonstrated actions (no collapse)
+            trained = train_gmm(HIGHWAY, "many", gex, gk, seed)
             res, ms = _evaluate(HIGHWAY, trained.policy, seed, r.n_eval, temperature=gk.temperature)
             runs.append(_run(seed, res, trained.seconds, ms))
         results[f"GMM K={k}"] = runs
