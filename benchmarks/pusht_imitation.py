@@ -19,8 +19,18 @@ Chunks: ``--chunk To,Tp,Ta`` (observation horizon, prediction horizon, executed 
 
 Run (one thread, under nice; one run at a time on the shared machine):
 ``nice -n 10 python benchmarks/pusht_imitation.py --head mse --demos 1000 --steps 15000``.
-Measured (one CPU thread): ``mse`` 1,000 demos, 15,000 steps: 0.71 +- 0.06 mean
-maximum coverage, 185 s of training (the earlier expert: 0.44 +- 0.07).
+Measured (one CPU thread, ``short``, 1,000 demos, 15,000 steps, 100 episodes, one training seed;
+mean maximum coverage, final coverage, success):
+
+* ``mse``: 0.71 +- 0.06, 0.69, 33 % [25, 43]; 62-185 s of training (a shared machine) (the earlier expert:
+  0.44 +- 0.07, 0.40, 11 % [6, 19]);
+* ``mse-chunks`` (2, 16, 8): 0.55 +- 0.07, 0.45, 12 % [7, 20]; 98 s;
+* ``diffusion-chunks`` (2, 16, 8), lr 1e-3: 0.31 +- 0.04, 0.07, 0 % [0, 4]; 176 s;
+  lr 3e-3: 0.48 +- 0.04, 0.21, 0 % [0, 4]; 91 s. Rendered: the sampled chunks
+  wander and push the T away again (denoising loss 3.3 summed over the 32
+  action numbers, still falling); the diffusion head needs a larger budget
+  than this, or a better network for chunks (Chi et al. use a 1-D temporal
+  U-Net with FiLM conditioning, trained for hours on a GPU).
 """
 
 from __future__ import annotations
