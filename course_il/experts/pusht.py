@@ -67,9 +67,9 @@ thread): 100 demonstrations and 3,000 steps 0.33 +- 0.05; 300 and 6,000
 steps 0.42 +- 0.07; 1,000 and 6,000 steps 0.52 +- 0.06 (0.51 +- 0.06 with
 DART-style noise of 0.03 on the executed actions, so the states are not
 what is missing); 1,000 and 15,000 steps (62-185 s) 0.71 +- 0.06, final
-coverage 0.69, success 33 % [25, 43] (``benchmarks/pusht_imitation.py``). The earlier version (contacts weighed by the disk's distance,
-a walk that switched between a straight line and a circle), cloned the same
-way from 1,000 demonstrations in 15,000 steps: 0.44 +- 0.07, final coverage
+coverage 0.69, success 33 % [25, 43] (``benchmarks/pusht_imitation.py``).
+The earlier version (contacts weighed by the disk's distance, a walk that
+switched between a straight line and a circle), cloned the same way from 1,000 demonstrations in 15,000 steps: 0.44 +- 0.07, final coverage
 0.40, success 11 % [6, 19], training loss 0.0051 against 0.0014. The cloned
 policies fail mostly by stalling next to the T (rendered), not by leaving the
 demonstrated states.
