@@ -31,6 +31,10 @@ mean maximum coverage, final coverage, success):
   action numbers, still falling); the diffusion head needs a larger budget
   than this, or a better network for chunks (Chi et al. use a 1-D temporal
   U-Net with FiLM conditioning, trained for hours on a GPU).
+* ``diffusion-chunks`` at lr 3e-3 with shorter chunks: (2, 8, 4) 0.61 +- 0.04, 0.37,
+  0 % [0, 4]; (1, 1, 1), i.e. one action from the current observation:
+  0.87 +- 0.03, 0.84, 36 % [27, 46]; 113 s. With this eps-MLP, chunks cost
+  coverage (as they do for MSE); one-step diffusion is the best head measured.
 """
 
 from __future__ import annotations
