@@ -65,3 +65,15 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             if not have_solutions(notebook):
                 item.add_marker(pytest.mark.skip(reason=skip_reason(notebook)))
                 break
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Every test runs torch on one thread (the kit's small networks are fastest so, and OpenMP's busy-waiting
+    threads would stall a notebook kernel or grader child running beside the test); the count is restored after."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -23,14 +23,6 @@ def ex():
     return load(SOLUTION, ["discretize", "undiscretize", "ar_log_prob", "ar_sample"])
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def _heads(ex, n_bins: int = 5, obs_dim: int = 3, act_dim: int = 2):
     torch.manual_seed(0)
     return {"autoregressive": AutoregressivePolicy(obs_dim, act_dim, n_bins, hidden=16, **plugins(ex)),

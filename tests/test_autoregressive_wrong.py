@@ -26,14 +26,6 @@ FUNCTIONS = ["discretize", "undiscretize", "ar_log_prob", "ar_sample"]
 UNIT_CHECKS = ("discretize", "ar_log_prob", "ar_sample")
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def _judge(check_name: str, ex, case: str) -> None:
     check = checks_03.CHECKS[check_name]
     data = check.probe(*(ex[f] for f in check.functions), hidden=case == "hidden")

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from autograder import checks_05
 from autograder.core import expected_for
@@ -18,14 +17,6 @@ from wrong.corpus_05 import CORPUS, Wrong
 NOTEBOOK = "05_covariate_shift"
 SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
 CHECKS = ("state_visitation", "expected_mistakes")
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def _judge(check_name: str, fn, case: str) -> None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-import torch
 
 from autograder import checks_06
 from course_il.exercises import load
@@ -16,14 +15,6 @@ from wrong.corpus_06 import CORPUS, Wrong
 NOTEBOOK = "06_dagger"
 SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
 CHECKS = ("dagger", "hg_dagger")
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def _judge(check_name: str, fn, case: str) -> None:

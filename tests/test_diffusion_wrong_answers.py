@@ -24,14 +24,6 @@ UNIT_CHECKS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step"
 FUNCTIONS = list(UNIT_CHECKS)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def reference():
     return load(SOLUTION_04, FUNCTIONS)

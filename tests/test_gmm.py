@@ -18,14 +18,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SOLUTION = ROOT / "solutions" / "02_gaussian_mixtures.ipynb"
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)  # tiny networks: one thread, and no stall on a loaded machine
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def ex():
     return load(SOLUTION, ["gmm_log_prob", "gmm_sample"])

@@ -20,14 +20,6 @@ from course_il.rollout import FnAgent
 ENV_ID = "course_il/GridWorld-v0"
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture
 def corridor():
     return gym.make(ENV_ID, map_name="lava_corridor")

@@ -30,14 +30,6 @@ NOTEBOOK = "01_behavior_cloning"
 UNIT_CHECKS = ("mse_bc_loss", "fit")
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def _judge(check_name: str, fn, case: str) -> None:
     check = checks_01.CHECKS[check_name]
     data = check.probe(fn, hidden=case == "hidden")

@@ -24,14 +24,6 @@ SOLUTION_02 = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
 UNIT_CHECKS = ("gmm_log_prob", "gmm_sample")
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def reference():
     return load(SOLUTION_02, list(UNIT_CHECKS))
