@@ -98,7 +98,7 @@ def _modes(runs: list[dict]) -> str:
     return ", ".join(f"{k} {v}" for k, v in _sum(runs, "modes").items() if v)
 
 
-def _per_seed_table(r: Runs, result: dict, obstacle: bool) -> str:
+def _per_seed_table(r: Runs, obstacle: bool) -> str:
     from course_il.evaluate import format_table
 
     rows = []
@@ -160,7 +160,7 @@ def bc_mode_averaging(ctx: Context) -> list[Claim]:
              "per seed": fmt_per_seed(rates[name])} for name in rates]
     section += [format_table(rows, list(rows[0]), markdown=True), ""]
     for name, r in results.items():
-        section += [f"### {name}: per seed", "", _per_seed_table(r, rates[name], True), "",
+        section += [f"### {name}: per seed", "", _per_seed_table(r, True), "",
                     f"Worst seed — {_worst_story(r, rates[name])}", ""]
     section += [f"![{f.stem}]({f.name})" for f in figures]
     ctx.sections.append("\n".join(section) + "\n")
@@ -197,7 +197,7 @@ def bc_highway(ctx: Context) -> list[Claim]:
                + ", ".join(f"{s} {e['successes']}/{e['episodes']}" for s, e in experts.items()) + ".", "",
                format_table(rows, list(rows[0]), markdown=True), ""]
     for name, r in results.items():
-        section += [f"### {name}: per seed", "", _per_seed_table(r, {}, False), ""]
+        section += [f"### {name}: per seed", "", _per_seed_table(r, False), ""]
     ctx.sections.append("\n".join(section) + "\n")
     return [Claim("C1-Highway", GOALS["C1-Highway"],
                   {"one_demonstrator": one, "many_demonstrators": many, "experts": experts},
