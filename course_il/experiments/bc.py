@@ -235,10 +235,11 @@ def _figures(ctx: Context, results: dict[str, Runs]) -> list:
 
     from course_il.viz import plot_trajectories
     from course_il.viz.action_field import plot_action_field
+    from course_il.viz.plots import figure_for
 
     first = ctx.recipe.train_seeds[0]
     paths = []
-    fig, axes = plt.subplots(2, 1, figsize=(12, 6.4), constrained_layout=True)
+    fig, axes = figure_for(OBSTACLE, rows=2, width=12)  # panels sized to the map: no empty bands
     for ax, name in zip(axes, ("one demonstrator", "many demonstrators")):
         policy, demos, _ = results[name].keep[first]
         plot_action_field(OBSTACLE, policy, demos, ax=ax)
@@ -248,7 +249,7 @@ def _figures(ctx: Context, results: dict[str, Runs]) -> list:
     plt.close(fig)
     paths.append(path)
 
-    fig, axes = plt.subplots(3, 1, figsize=(12, 9), constrained_layout=True)
+    fig, axes = figure_for(OBSTACLE, rows=3, width=12)
     for ax, name in zip(axes, ("one demonstrator", "many demonstrators", "many, 4x width")):
         res = results[name].keep[first][2]
         plot_trajectories(OBSTACLE, res.trajectories[:30], ax=ax, color_by="end_reason")
