@@ -148,6 +148,38 @@ def round_floats(value: Any, digits: int = 9) -> Any:
     return value
 
 
+# ------------------------------------------------------------------ probe seeds
+
+_PROBE_SALT = 0
+
+
+def set_probe_salt(salt: int) -> None:
+    """Shift every probe seed by ``salt`` (``probe_seed``); 0, the default, keeps the stored cases.
+
+    The instructor's ``course-il grade --reference`` path draws a salt the
+    submission cannot know before it runs, so that the probes' inputs are new
+    and the stored expected data cannot be replayed; the reference outputs for
+    the same salt are computed from the solution notebooks.
+    """
+    global _PROBE_SALT
+    if not isinstance(salt, int) or isinstance(salt, bool) or salt < 0:
+        raise ValueError(f"the probe salt must be an integer >= 0, got {salt!r}")
+    _PROBE_SALT = salt
+
+
+def probe_salt() -> int:
+    """The salt ``set_probe_salt`` set (0 unless the reference path set one)."""
+    return _PROBE_SALT
+
+
+def probe_seed(seed: int) -> int:
+    """The seed a probe uses for its stored case seed ``seed``: ``seed`` itself without a salt, else a
+    fresh seed in [0, 2**31) mixed from both (the same pair always gives the same seed)."""
+    if _PROBE_SALT == 0:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, _PROBE_SALT]).generate_state(1)[0] >> 1)
+
+
 # ------------------------------------------------------------------ expected data
 
 
