@@ -72,7 +72,9 @@ def main(argv: list[str]) -> int:
     torch.set_num_threads(1)
 
     from autograder import contract
-    from autograder.core import plain
+    from autograder.core import plain, set_probe_salt
+
+    set_probe_salt(int(spec.get("salt", 0)))
     from course_il.exercises import ExerciseLoadError, ExerciseNotDone, is_stub, load
 
     exercise = contract.get(spec["exercise"])

@@ -104,10 +104,13 @@ def run_probes(
     cases: tuple[str, ...],
     timeout: float = DEFAULT_TIMEOUT,
     memory_mb: int | None = DEFAULT_MEMORY_MB,
+    *,
+    salt: int = 0,
 ) -> ProbeRun:
     """Load ``notebook`` in a child process and run the probes of ``exercise_id`` for ``cases``.
 
     The child stops at the first case whose probe raises (grading is all-or-nothing).
+    ``salt`` (``autograder.core.set_probe_salt``) shifts every probe seed; 0 keeps the stored cases.
     """
     if timeout <= 0:
         raise ValueError(f"timeout must be > 0 seconds, got {timeout}")
@@ -117,7 +120,7 @@ def run_probes(
         spec = tmpdir / "spec.json"
         result = tmpdir / "result.json"
         out, err = tmpdir / "stdout.txt", tmpdir / "stderr.txt"
-        spec.write_text(json.dumps({"notebook": str(notebook), "exercise": exercise_id, "cases": list(cases)}))
+        spec.write_text(json.dumps({"notebook": str(notebook), "exercise": exercise_id, "cases": list(cases), "salt": int(salt)}))
         t0 = time.perf_counter()
         with out.open("wb") as fout, err.open("wb") as ferr:
             proc = subprocess.Popen(
