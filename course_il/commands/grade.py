@@ -22,13 +22,30 @@ single notebook; with several notebooks use --json-dir DIR, which writes one
 file per submission, named after its path below the folder the notebooks share
 (submissions/alice/01_behavior_cloning.ipynb -> DIR/alice__01_behavior_cloning.json).
 
+A class at once: quote the pattern ('submissions/*/01_behavior_cloning.ipynb',
+expanded here, so it works without a shell and on Windows; ** recurses), give
+--jobs N to grade N notebooks at a time in worker processes (a progress bar on
+stderr; each exercise still in its own sandboxed process), and --csv FILE for
+the grade book: one row per student and exercise (student, path, notebook,
+exercise, points, max_points, status, summary, sha256, graded_at; the student is
+the part of the path that differs between submissions, e.g. the folder name).
+Rows are appended as each submission finishes, so an interrupted batch (Ctrl-C,
+a killed process, a reboot) loses at most the submissions in flight: run the
+same command again and it grades only the submissions that FILE does not hold
+yet with the same content (sha256); --force grades them all again. A
+submission whose grading fails in any way (it cannot be read, the grader
+raises, its worker process dies) gets rows with status "error" and the reason;
+the batch goes on.
+
 exit status:
-  0  at least one file was graded (whatever the scores; files that could not
-     be graded are reported with 0 points)
+  0  at least one file was graded, or is in the --csv grade book already
+     (whatever the scores; files that could not be graded are reported with
+     0 points)
   2  bad options, no file could be graded, or the grader's expected data are
      stale (run `course-il assign`)
   3  the grader itself failed while judging an exercise ("grader error" in the
-     table): a bug in the grader, reported with the results
+     table) or grading a file: a bug in the grader, reported with the results
+  130  interrupted (Ctrl-C): the --csv rows written so far stay; rerun to go on
 
 A path that does not exist but names a notebook of the current folder (typing
 notebooks/01_behavior_cloning.ipynb in a terminal already in notebooks/) grades
@@ -39,11 +56,13 @@ examples:
   course-il grade 01_behavior_cloning.ipynb           # from a terminal in notebooks/
   course-il grade alice.ipynb --json results.json
   course-il grade submissions/*/01_behavior_cloning.ipynb --json-dir results/
+  course-il grade 'submissions/*/01_behavior_cloning.ipynb' --jobs 2 --csv grades.csv
   course-il grade --list
 """
 
 EXIT_NOTHING_GRADED = 2
 EXIT_GRADER_ERROR = 3
+EXIT_INTERRUPTED = 130
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,6 +80,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(submissions/alice/NN.ipynb -> DIR/alice__NN.json)")
     parser.add_argument("--exercise", action="append", default=None, metavar="ID",
                         help="grade only this exercise (e.g. 01.fit); may be repeated")
+    parser.add_argument("--jobs", "-j", type=int, default=None, metavar="N",
+                        help="grade N notebooks at a time, each in a worker process (default: one at a time, "
+                             "in this process)")
+    parser.add_argument("--csv", type=Path, default=None, metavar="FILE",
+                        help="the grade book: one row per student and exercise, appended as each submission "
+                             "finishes; a rerun skips the submissions FILE holds with the same sha256")
+    parser.add_argument("--force", action="store_true",
+                        help="with --csv: grade again the submissions FILE already holds")
     parser.add_argument("--list", action="store_true", help="print the exercise contract (id, notebook, function, points)")
 
 
@@ -114,8 +141,9 @@ def _usage(message: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     from autograder import contract
-    from autograder.grading import (GradingError, StaleExpectedError, format_result, grade_notebook,
-                                   results_file_names, ungradable, write_gradescope)
+    from autograder.grading import StaleExpectedError, format_result, results_file_names, write_gradescope
+    from autograder.grading.batch import (GradesCsv, Graded, Progress, csv_rows, expand_paths, grade_each, sha256_of,
+                                          student_names)
 
     if args.list:
         print(contract_table())
@@ -134,36 +162,87 @@ def run(args: argparse.Namespace) -> int:
             return _usage(f"unknown exercise {', '.join(unknown)}; see course-il grade --list")
     if args.json is not None and args.json_dir is not None:
         return _usage("give --json FILE (one notebook) or --json-dir DIR (one file per notebook), not both")
-    if args.json is not None and len(args.notebooks) > 1:
-        return _usage(f"--json writes the results.json of one submission, but {len(args.notebooks)} notebooks were "
+    if args.jobs is not None and args.jobs < 1:
+        return _usage(f"--jobs must be >= 1, got {args.jobs}")
+    if args.force and args.csv is None:
+        return _usage("--force regrades what the --csv grade book holds: give --csv FILE too")
+    paths, unmatched = expand_paths(args.notebooks)
+    for pattern in unmatched:
+        print(f"course-il grade: no file matches {pattern}", file=sys.stderr)
+    if not paths:
+        print("course-il grade: no file could be graded", file=sys.stderr)
+        return EXIT_NOTHING_GRADED
+    if args.json is not None and len(paths) > 1:
+        return _usage(f"--json writes the results.json of one submission, but {len(paths)} notebooks were "
                       "given: use --json-dir DIR for one results file per notebook")
-    resolved = [resolve_notebook(p) for p in args.notebooks]
+    resolved = []
+    for path in paths:
+        path, note = resolve_notebook(path)
+        if note:
+            print(note)
+        resolved.append(path)
     names: dict[Path, str] = {}
     if args.json_dir is not None:
         try:
-            names = results_file_names([p for p, _ in resolved])
+            names = results_file_names(resolved)
         except ValueError as exc:
             return _usage(str(exc))
+    students = student_names(resolved)
+    # grade_notebook's keyword arguments, the same for every file (and every worker)
+    options = {"timeout": args.timeout, "memory_mb": args.memory_mb or None, "exercise_ids": args.exercise}
 
-    results = []
-    for path, note in resolved:
-        if note:
-            print(note)
+    todo, book, shas = resolved, None, {}
+    if args.csv is not None:
         try:
-            result = grade_notebook(path, timeout=args.timeout, memory_mb=args.memory_mb or None,
-                                    exercise_ids=args.exercise)
-        except StaleExpectedError as exc:  # the grader's fault, the same for every file: stop, write nothing
-            print(f"course-il grade: the grader cannot grade anything: {exc}", file=sys.stderr)
-            return EXIT_NOTHING_GRADED
-        except GradingError as exc:
-            # said once, on stderr; the results files still record it with 0 points
-            print(f"course-il grade: {path}: {exc}{_missing_hint(path)}", file=sys.stderr)
-            result = ungradable(path, str(exc), args.exercise)
-            results.append(result)
-            continue
-        print(format_result(result))
-        print()
-        results.append(result)
+            book = GradesCsv(args.csv, force=args.force)
+        except ValueError as exc:
+            return _usage(str(exc))
+        shas = {p: sha256_of(p) for p in resolved}
+        todo = [p for p in resolved if not book.done(p, shas[p], args.exercise)]
+        if len(todo) < len(resolved):
+            print(f"course-il grade: {len(resolved) - len(todo)} of {len(resolved)} submissions are in {args.csv} "
+                  "already with the same content (sha256): not graded again (--force grades them again)",
+                  file=sys.stderr)
+        book.start(todo, args.exercise)
+
+    progress = Progress(len(todo)) if len(todo) > 1 else None
+    done: list[Graded] = []
+    batch = grade_each(todo, jobs=args.jobs, **options)
+    try:
+        for graded in batch:
+            result = graded.result
+            if progress:
+                progress.clear()
+            if graded.note:  # said once, on stderr; the results files still record it with 0 points
+                print(f"course-il grade: {graded.note}{_missing_hint(graded.path)}", file=sys.stderr)
+            else:
+                print(format_result(result))
+                print(flush=True)
+            if book is not None:
+                book.append(csv_rows(result, students[graded.path], str(graded.path), shas[graded.path]))
+            if args.json_dir is not None:
+                write_gradescope(result, args.json_dir / names[graded.path])
+            done.append(graded)
+            if progress:
+                progress.advance(f"{students[graded.path]}: {result.score:g} / {result.max_score:g}")
+    except StaleExpectedError as exc:  # the grader's fault, the same for every file: stop, write nothing more
+        if progress:
+            progress.close()
+        print(f"course-il grade: the grader cannot grade anything: {exc}", file=sys.stderr)
+        return EXIT_NOTHING_GRADED
+    except KeyboardInterrupt:
+        batch.close()  # stops the workers and the exercise in flight
+        if progress:
+            progress.close()
+        kept = f"; {args.csv} holds them: run the same command again to grade the rest" if book is not None else ""
+        print(f"course-il grade: interrupted after {len(done)} of {len(todo)} notebooks{kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        batch.close()
+        if progress:
+            progress.close()
+
+    results = [g.result for g in done]
     graded = [r for r in results if r.error is None]
     if len(results) > 1:
         total = sum(r.score for r in results)
@@ -171,19 +250,21 @@ def run(args: argparse.Namespace) -> int:
         failed = len(results) - len(graded)
         print(f"{len(results)} notebooks: {total:g} / {best:g} points"
               + (f"; {failed} could not be graded (0 points)" if failed else ""))
-    if args.json is not None:
+    if args.json is not None and results:
         print(f"wrote {write_gradescope(results[0], args.json)}")
     if args.json_dir is not None:
-        for result in results:
-            write_gradescope(result, args.json_dir / names[result.path])
         print(f"wrote {len(results)} results files to {args.json_dir}")
-    if not graded:
+    if book is not None:
+        print(f"wrote the rows of {len(results)} submissions to {args.csv} "
+              f"({len(resolved) - len(todo)} were there already)")
+    if not graded and len(todo) == len(resolved):
         print("course-il grade: no file could be graded", file=sys.stderr)
         return EXIT_NOTHING_GRADED
     bugs = [(r.path, e) for r in results for e in r.grader_errors]
-    if bugs:
-        print(f"course-il grade: the grader failed while judging {len(bugs)} exercise(s) "
-              f"({', '.join(f'{p.name}: {e.exercise.id}' for p, e in bugs)}): a bug in the grader, "
-              "not in the submissions", file=sys.stderr)
+    broken = [g.path for g in done if g.grader_failed]
+    if bugs or broken:
+        what = [f"{p.name}: {e.exercise.id}" for p, e in bugs] + [f"{p}" for p in broken]
+        print(f"course-il grade: the grader failed while judging {len(bugs)} exercise(s) and grading {len(broken)} "
+              f"file(s) ({', '.join(what)}): a bug in the grader, not in the submissions", file=sys.stderr)
         return EXIT_GRADER_ERROR
     return 0

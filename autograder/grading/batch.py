@@ -1,0 +1,469 @@
+"""Grade a class: many submissions, in parallel worker processes, into a CSV that a rerun resumes.
+
+``grade_each(paths, jobs=N, **options)`` grades every file with ``grade_notebook``
+(``options``: its keyword arguments) and yields a ``Graded`` per file as it
+finishes, in the order they finish. With ``jobs`` None the files are graded one
+after the other in this process; with ``jobs >= 1`` in that many worker
+processes, each grading one notebook at a time (its exercises still run in
+their own sandboxed children). Whatever happens to one file — the file cannot be
+graded, the grader raises on it, its worker dies (a submission that kills its
+parent process, the OOM killer) — becomes a 0-point result with that message,
+and the other files are graded. Only stale expected data (``StaleExpectedError``,
+the grader's fault and the same for every file) stop the batch.
+
+``GradesCsv`` is the class's grade book: one row per student and exercise
+(``CSV_COLUMNS``), appended and flushed as each submission finishes, so that a
+batch killed at any moment loses at most the submissions in flight; a rerun
+skips the submissions whose rows it already holds for the same file content
+(sha256).
+
+``expand_paths`` expands glob patterns itself (a quoted pattern works without a
+shell, and on Windows); ``student_names`` names each submission after the part
+of its path that differs from the others' (``submissions/alice/01.ipynb`` ->
+``alice``).
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import hashlib
+import io
+import os
+import signal
+import sys
+import time
+import traceback
+from collections import deque
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, TextIO
+
+from autograder.grading.runner import GradingError, NotebookResult, StaleExpectedError, grade_notebook, ungradable
+
+# the columns of the grade book; ``exercise`` is empty on the one row of a file that names no assignment
+CSV_COLUMNS = ("student", "path", "notebook", "exercise", "points", "max_points", "status", "summary", "sha256",
+               "graded_at")
+
+# Every worker and every child it starts: one torch thread, and OpenMP threads that sleep instead of
+# spinning (two busy-waiting torch processes on 2 cores ran 80x slower than one).
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE", "MPLBACKEND": "Agg"}
+
+
+# ------------------------------------------------------------------ which files, which students
+
+
+def expand_paths(args: Sequence[str | Path]) -> tuple[list[Path], list[str]]:
+    """The files to grade, in order and each once, and the patterns that matched nothing.
+
+    A path that exists is taken as it is (even with ``[`` in its name); one with
+    ``*``, ``?`` or ``[`` is a glob pattern (``**`` recurses), expanded in sorted
+    order; any other path is kept, so that a missing file is reported as one.
+    """
+    out: list[Path] = []
+    seen: set[Path] = set()
+    unmatched: list[str] = []
+
+    def add(path: Path) -> None:
+        key = path.resolve()
+        if key not in seen:
+            seen.add(key)
+            out.append(path)
+
+    for arg in args:
+        text = str(arg)
+        if Path(text).exists() or not glob.has_magic(text):
+            add(Path(text))
+            continue
+        matches = sorted(glob.glob(text, recursive=True))
+        if not matches:
+            unmatched.append(text)
+        for match in matches:
+            add(Path(match))
+    return out, unmatched
+
+
+def student_names(paths: Sequence[Path]) -> dict[Path, str]:
+    """Each submission's student: the first part of its path below the folder all of them share.
+
+    ``submissions/alice/01.ipynb`` and ``submissions/bob/01.ipynb`` give ``alice`` and ``bob``;
+    files side by side (``alice.ipynb``, ``bob.ipynb``) give their stems; a lone file its folder's name.
+    """
+    resolved = [Path(p).resolve() for p in paths]
+    if len(resolved) == 1:
+        return {paths[0]: resolved[0].parent.name or resolved[0].stem}
+    common = Path(os.path.commonpath([str(p.parent) for p in resolved])) if resolved else Path()
+    names = {}
+    for given, full in zip(paths, resolved):
+        rel = full.relative_to(common)
+        names[given] = rel.parts[0] if len(rel.parts) > 1 else rel.stem
+    return names
+
+
+def sha256_of(path: Path) -> str:
+    """The file's sha256 (hex), or ``""`` when it cannot be read (missing: its rows say so)."""
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+    except OSError:
+        return ""
+    return digest.hexdigest()
+
+
+# ------------------------------------------------------------------ the grade book
+
+
+def csv_rows(result: NotebookResult, student: str, path: str, sha256: str) -> list[dict[str, str]]:
+    """The grade-book rows of one submission: one per exercise, or one row (no exercise) for a file
+    that names no assignment."""
+    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    base = {"student": student, "path": path, "notebook": result.notebook, "sha256": sha256, "graded_at": stamp}
+    if not result.results:
+        summary = f"error: {result.error}" if result.error else "no exercise graded"
+        return [{**base, "exercise": "", "points": "0", "max_points": "0", "status": "error", "summary": summary}]
+    return [{**base, "exercise": r.exercise.id, "points": f"{r.score:g}", "max_points": f"{r.max_score:g}",
+             "status": r.status, "summary": r.summary} for r in result.results]
+
+
+class GradesCsv:
+    """``grades.csv``: read what an earlier run left, then append each submission's rows as it finishes.
+
+    A submission is *done* when the file holds rows with its current sha256 for
+    every exercise asked for (or its no-exercise error row). ``start(todo)``
+    rewrites the file without the rows that the submissions about to be graded
+    will replace (another sha256, or the exercises asked for again), so that
+    the file ends with each submission once. A line cut short by a kill is dropped.
+    """
+
+    def __init__(self, path: str | Path, force: bool = False) -> None:
+        self.path = Path(path)
+        self.force = force
+        self.rows: list[dict[str, str]] = []
+        if self.path.exists():
+            with self.path.open(newline="", encoding="utf-8") as f:
+                reader = csv.DictReader(f)
+                if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
+                    raise ValueError(f"{self.path} is not a grade book of course-il grade (its columns are "
+                                     f"{', '.join(reader.fieldnames or []) or 'none'}): give another --csv FILE")
+                self.rows = [row for row in reader if None not in row.values() and None not in row]
+
+    @staticmethod
+    def _key(path: str | Path) -> str:
+        return str(Path(path).resolve())
+
+    def done(self, path: Path, sha256: str, exercise_ids: Sequence[str] | None) -> bool:
+        """Does the file already hold this submission, at this content, for these exercises?"""
+        from autograder import contract
+
+        if self.force:
+            return False
+        rows = [r for r in self.rows if self._key(r["path"]) == self._key(path)]
+        if not rows or any(r["sha256"] != sha256 for r in rows):
+            return False
+        have = {r["exercise"] for r in rows}
+        if "" in have:
+            return True
+        if exercise_ids is None:
+            notebook = rows[0]["notebook"]
+            want = {ex.id for ex in contract.exercises(notebook)} if notebook in contract.NOTEBOOKS else {"?"}
+        else:
+            want = set(exercise_ids)
+        return want <= have
+
+    def start(self, todo: Sequence[Path], exercise_ids: Sequence[str] | None) -> None:
+        """Drop the rows the submissions in ``todo`` will replace, and write the file (atomically)."""
+        keys = {self._key(p) for p in todo}
+        ids = None if exercise_ids is None else set(exercise_ids) | {""}
+        self.rows = [r for r in self.rows
+                     if self._key(r["path"]) not in keys or (ids is not None and r["exercise"] not in ids)]
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with tmp.open("w", newline="", encoding="utf-8") as f:
+            writer = csv.DictWriter(f, CSV_COLUMNS)
+            writer.writeheader()
+            writer.writerows(self.rows)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+
+    def append(self, rows: list[dict[str, str]]) -> None:
+        """Append one submission's rows in one write, flushed to disk: a kill loses none of them or,
+        at worst, cuts the last line (dropped when read back)."""
+        buf = io.StringIO()
+        csv.DictWriter(buf, CSV_COLUMNS).writerows(rows)
+        with self.path.open("a", newline="", encoding="utf-8") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        self.rows += rows
+
+
+# ------------------------------------------------------------------ grading one file, in a worker or here
+
+
+@dataclass
+class Graded:
+    """One file's outcome: its result (0 points with the error when it could not be graded), a note
+    for stderr (why it could not be graded), and whether the grader itself failed on it."""
+
+    path: Path
+    result: NotebookResult
+    note: str | None = None
+    grader_failed: bool = False
+
+
+def grade_one(path: Path, options: dict[str, Any]) -> Graded:
+    """``grade_notebook(path, **options)``, with every failure but stale expected data made a result."""
+    try:
+        return Graded(path, grade_notebook(path, **options))
+    except StaleExpectedError:
+        raise
+    except GradingError as exc:
+        return Graded(path, ungradable(path, str(exc), options.get("exercise_ids")), note=f"{path}: {exc}")
+    except Exception as exc:  # a bug in the grader, on this one file: reported, the batch goes on
+        tb = "".join(traceback.format_exception(exc)).rstrip()
+        message = f"the grader failed on this file ({type(exc).__name__}: {exc}); tell your instructor\n{tb}"
+        return Graded(path, ungradable(path, message, options.get("exercise_ids")),
+                      note=f"{path}: the grader failed: {type(exc).__name__}: {exc}", grader_failed=True)
+
+
+def _set_pdeathsig() -> None:
+    """Linux: SIGTERM this worker when the batch process dies (even by SIGKILL), so nothing grades on."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _worker_main(conn, options: dict[str, Any]) -> None:
+    """A worker: grade the files the batch sends, one at a time, until it sends None or goes away.
+
+    SIGTERM (from the batch on Ctrl-C, or when the batch dies) raises KeyboardInterrupt, so the
+    sandbox's cleanup kills the exercise child in flight before the worker exits. SIGINT is the
+    batch's to handle (a Ctrl-C in the terminal reaches the whole process group).
+    """
+    os.environ.update(WORKER_ENV)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    _set_pdeathsig()
+    if os.getppid() == 1:  # the batch died before the line above
+        return
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+    try:
+        while True:
+            task = conn.recv()
+            if task is None:
+                return
+            index, path = task
+            try:
+                graded = grade_one(Path(path), options)
+                conn.send(("graded", index, graded))
+            except StaleExpectedError as exc:
+                conn.send(("stale", index, str(exc)))
+    except (KeyboardInterrupt, EOFError, BrokenPipeError):
+        return
+
+
+def _death(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "no exit status"
+    if exitcode < 0:
+        try:
+            return f"signal {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"signal {-exitcode}"
+    return f"exit code {exitcode}"
+
+
+class _Worker:
+    def __init__(self, ctx, options: dict[str, Any]) -> None:
+        self.conn, theirs = ctx.Pipe()
+        self.process = ctx.Process(target=_worker_main, args=(theirs, options), daemon=True,
+                                   name="course-il-grade-worker")
+        saved = {k: os.environ.get(k) for k in WORKER_ENV}
+        os.environ.update(WORKER_ENV)  # the spawned interpreter starts with them, before any import
+        try:
+            self.process.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        theirs.close()
+        self.task: tuple[int, Path] | None = None
+
+    def send(self, index: int, path: Path) -> None:
+        self.task = (index, path)
+        self.conn.send((index, str(path)))
+
+    def stop(self, grace: float) -> None:
+        """Ask it to exit; SIGTERM when it is busy or does not; SIGKILL after ``grace`` seconds."""
+        if self.process.is_alive():
+            try:
+                if self.task is None:
+                    self.conn.send(None)
+                else:
+                    self.process.terminate()
+            except (OSError, ValueError):
+                self.process.terminate()
+            self.process.join(grace)
+            if self.process.is_alive():
+                self.process.terminate()
+                self.process.join(grace)
+            if self.process.is_alive():
+                self.process.kill()
+                self.process.join()
+        self.conn.close()
+
+
+def _in_workers(paths: Sequence[Path], jobs: int, options: dict[str, Any]) -> Iterator[Graded]:
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    # spawn, not fork: a fresh interpreter on every platform, and nothing of this process's state copied
+    ctx = multiprocessing.get_context("spawn")
+    todo = deque(enumerate(paths))
+    workers: list[_Worker] = []
+    try:
+        workers = [_Worker(ctx, options) for _ in range(min(jobs, len(paths)))]
+        while True:
+            for w in workers:
+                if w.task is None and todo:
+                    w.send(*todo.popleft())
+            busy = [w for w in workers if w.task is not None]
+            if not busy:
+                return
+            ready = set(wait([w.conn for w in busy] + [w.process.sentinel for w in busy]))
+            for w in busy:
+                if w.conn not in ready and w.process.sentinel not in ready:
+                    continue
+                index, path = w.task
+                message = None
+                try:
+                    if w.conn.poll():
+                        message = w.conn.recv()
+                except (EOFError, OSError):
+                    message = None
+                if message is None:  # the worker died with this file in hand
+                    w.process.join(5)
+                    why = _death(w.process.exitcode)
+                    error = (f"the process grading this file died ({why}) before it finished: does the "
+                             "submission kill its parent process, or use far more memory than the limit?")
+                    w.task = None
+                    w.stop(1.0)
+                    workers[workers.index(w)] = _Worker(ctx, options)
+                    yield Graded(path, ungradable(path, error, options.get("exercise_ids")),
+                                 note=f"{path}: {error}")
+                    continue
+                w.task = None
+                kind, _, payload = message
+                if kind == "stale":
+                    raise StaleExpectedError(payload)
+                yield payload
+    finally:
+        for w in workers:
+            w.stop(grace=5.0)
+
+
+def grade_each(paths: Sequence[Path], jobs: int | None = None, **options: Any) -> Iterator[Graded]:
+    """Grade each file with ``grade_notebook(path, **options)``; yield a ``Graded`` per file as it finishes.
+
+    ``jobs`` None: one after the other in this process; ``jobs >= 1``: that many worker processes.
+    Raises ``StaleExpectedError`` (after stopping the workers) when the grader's expected data are
+    stale. Closing the generator (Ctrl-C in the loop over it) stops the workers and the exercise
+    children they run.
+    """
+    if jobs is None:
+        for path in paths:
+            yield grade_one(path, options)
+        return
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    previous = signal.getsignal(signal.SIGTERM)
+    # a SIGTERM to the batch stops it as Ctrl-C does: workers and their children included
+    handler_set = False
+    try:
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+        handler_set = True
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield from _in_workers(paths, jobs, options)
+    finally:
+        if handler_set:
+            signal.signal(signal.SIGTERM, previous)
+
+
+# ------------------------------------------------------------------ the progress bar
+
+
+class Progress:
+    """done/total, submissions per minute and the time left, on stderr.
+
+    On a terminal one line redrawn in place (``clear()`` before printing
+    anything else); elsewhere (a log, CI) one line per finished submission.
+    """
+
+    def __init__(self, total: int, stream: TextIO | None = None, width: int = 24) -> None:
+        self.total, self.done, self.width = total, 0, width
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.monotonic()
+        self._shown = False
+
+    def _line(self) -> str:
+        elapsed = time.monotonic() - self.t0
+        rate = 60.0 * self.done / elapsed if elapsed > 0 and self.done else 0.0
+        left = self.total - self.done
+        eta = _clock(left * 60.0 / rate) if rate else "?"
+        filled = int(self.width * self.done / self.total) if self.total else self.width
+        bar = "#" * filled + "-" * (self.width - filled)
+        return (f"grading [{bar}] {self.done}/{self.total}  {rate:.1f}/min  "
+                f"elapsed {_clock(elapsed)}  ETA {eta if left else '0:00'}")
+
+    def advance(self, what: str = "") -> None:
+        self.done += 1
+        if self.tty:
+            self.draw()
+        else:
+            print(self._line() + (f"  ({what})" if what else ""), file=self.stream, flush=True)
+
+    def draw(self) -> None:
+        if self.tty:
+            self.stream.write("\r" + self._line() + "\033[K")
+            self.stream.flush()
+            self._shown = True
+
+    def clear(self) -> None:
+        if self.tty and self._shown:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+            self._shown = False
+
+    def close(self) -> None:
+        if self.tty and self._shown:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._shown = False
+
+
+def _clock(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
