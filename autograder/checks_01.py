@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import Check, allclose, close, fail, plain, run_in_process, type_name
+from autograder.core import Check, allclose, close, fail, plain, probe_seed, run_in_process, type_name
 from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
@@ -44,7 +44,7 @@ class _ProbeNet(nn.Module):
         super().__init__()
         self.l1 = nn.Linear(obs_dim, hidden)
         self.l2 = nn.Linear(hidden, act_dim)
-        rng = np.random.default_rng(seed)
+        rng = np.random.default_rng(probe_seed(seed))
         with torch.no_grad():
             for p in self.parameters():
                 p.copy_(torch.from_numpy(rng.normal(0.0, 0.6, size=tuple(p.shape)).astype(np.float32)))
@@ -54,7 +54,7 @@ class _ProbeNet(nn.Module):
 
 
 def _inputs(batch: int, obs_dim: int, act_dim: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
-    rng = np.random.default_rng(seed + 1000)
+    rng = np.random.default_rng(probe_seed(seed + 1000))
     obs = torch.from_numpy(rng.normal(size=(batch, obs_dim)).astype(np.float32))
     act = torch.from_numpy(rng.uniform(-1.0, 1.0, size=(batch, act_dim)).astype(np.float32))
     return obs, act
@@ -74,7 +74,7 @@ class _isolated_rng:
     def __enter__(self) -> None:
         self._fork = torch.random.fork_rng(devices=[])
         self._fork.__enter__()
-        torch.manual_seed(self.seed)
+        torch.manual_seed(probe_seed(self.seed))
 
     def __exit__(self, *exc: object) -> None:
         self._fork.__exit__(*exc)
@@ -305,7 +305,7 @@ class _RecordingDataset:
 
 
 def _fit_problem(case: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
-    rng = np.random.default_rng(case["seed"])
+    rng = np.random.default_rng(probe_seed(case["seed"]))
     obs = rng.normal(size=(case["N"], case["O"])).astype(np.float32)
     w = rng.normal(size=(case["O"], case["D"])).astype(np.float32)
     act = (0.8 * np.tanh(obs @ w)).astype(np.float32)  # a smooth target a small net fits quickly
@@ -339,7 +339,7 @@ def _run_fit(fit: Callable[..., Any], case: dict[str, Any], gen_seed: int, n_ste
     obs, act = _fit_problem(case)
     net = _ProbeNet(case["O"], case["D"], case["seed"] + 1, hidden=16)
     start = [p.detach().clone() for p in net.parameters()]
-    generator = torch.Generator().manual_seed(gen_seed)
+    generator = torch.Generator().manual_seed(probe_seed(gen_seed))
     dataset = _RecordingDataset(obs, act, generator)
     loss_fn = _RecordingLoss()
     with _isolated_rng(12345):
@@ -577,17 +577,17 @@ def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., An
     from course_il.policies import TorchAgent, policy_for_env
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
-    policy = policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"], seed=cfg["seed"])  # seeds its own init: the global RNG is still fresh
+    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=probe_seed(cfg["seed"]), progress=False)
+    policy = policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"], seed=probe_seed(cfg["seed"]))  # seeds its own init: the global RNG is still fresh
     t_fit = time.perf_counter()
     losses = _as_floats(fit(policy, mse_bc_loss, demos, cfg["n_steps"], batch_size=cfg["batch_size"],
-                            lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"])))
+                            lr=cfg["lr"], generator=torch.Generator().manual_seed(probe_seed(cfg["seed"]))))
     t_train = time.perf_counter() - t_fit
     obs, act = demos.tensors()
     with torch.no_grad():
         policy.eval()
         action_error = float(torch.mean(torch.abs(policy(obs) - act)))  # an L1 metric of our own, not the loss
-    result = evaluate(ENV_ID, TorchAgent(policy), n_episodes=cfg["n_eval"], seed=cfg["eval_seed"])
+    result = evaluate(ENV_ID, TorchAgent(policy), n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]))
     return {
         "config": dict(cfg),
         "n_transitions": len(demos),

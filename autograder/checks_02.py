@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import Check, fail, plain, run_in_process, type_name
+from autograder.core import Check, fail, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "02_gaussian_mixtures"
 LOG_2PI = math.log(2 * math.pi)
@@ -57,7 +57,7 @@ class _isolated_rng:
     def __enter__(self) -> None:
         self._fork = torch.random.fork_rng(devices=[])
         self._fork.__enter__()
-        torch.manual_seed(self.seed)
+        torch.manual_seed(probe_seed(self.seed))
 
     def __exit__(self, *exc: object) -> None:
         self._fork.__exit__(*exc)
@@ -130,7 +130,7 @@ _GRAD_COEF = 0.37  # the probe backpropagates sum_b (1 + 0.37 b) * log_prob_b: n
 def lp_inputs(case: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """The float32 inputs of one case, from its seed (NumPy: stable across versions)."""
     B, K, D = case["B"], case["K"], case["D"]
-    rng = np.random.default_rng(case["seed"])
+    rng = np.random.default_rng(probe_seed(case["seed"]))
     logits = rng.normal(0.0, 1.5, (B, K))
     means = rng.normal(0.0, 1.0, (B, K, D))
     log_stds = rng.uniform(*case["log_std"], (B, K, D))
@@ -148,7 +148,7 @@ def lp_extreme_inputs(seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tens
     one), every component sharp and far (exp of the log-densities underflows to 0), a dominant wide
     component, logits of +1e3 twice, and moderate rows with log-stds of 5 and -10.
     """
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(probe_seed(seed))
     K, D = 3, 2
     means = rng.normal(0.0, 1.0, (8, K, D))
     logits = np.array([[1e3, -1e3, 0.0], [-1e3, 1e3, -1e3], [1e3, 1e3, -1e3], [0.0, 1e3, -1e3],
@@ -421,7 +421,7 @@ def sample_inputs(spec: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor, tor
 def rows_inputs(spec: dict[str, Any], seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, list[int]]:
     """Rows that each make one component certain with logits of +1e3 / -1e3, tiny stds (exp(-6)); -> + the chosen k."""
     B, K, D = spec["B"], spec["K"], spec["D"]
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(probe_seed(seed))
     chosen = [int(k) for k in rng.integers(0, K, B)]
     logits = np.full((B, K), -1e3)
     logits[np.arange(B), chosen] = 1e3
@@ -458,7 +458,7 @@ def probe_gmm_sample(gmm_sample: Callable[..., Any], hidden: bool = False) -> di
     case = "hidden" if hidden else "visible"
     spec = _S_CASES[case]
     seed = spec["seed"]
-    gen = lambda s: torch.Generator().manual_seed(s)  # noqa: E731
+    gen = lambda s: torch.Generator().manual_seed(probe_seed(s))  # noqa: E731
     data: dict[str, Any] = {}
     with _isolated_rng(seed + 7):
         logits, means, log_stds = sample_inputs(spec)
@@ -466,14 +466,14 @@ def probe_gmm_sample(gmm_sample: Callable[..., Any], hidden: bool = False) -> di
         out, err = _call_sampler(gmm_sample, logits, means, log_stds, gen(seed))
         data["main"] = _sample_record(out, err, (N, D))
         # the same seed again, after the global RNG moved on: the same samples
-        torch.manual_seed(seed + 99)
+        torch.manual_seed(probe_seed(seed + 99))
         torch.rand(5)
         out, err = _call_sampler(gmm_sample, logits, means, log_stds, gen(seed))
         data["repeat"] = _sample_record(out, err, (N, D), _N_REPEAT)
         out, err = _call_sampler(gmm_sample, logits, means, log_stds, gen(seed + 1))
         data["other_seed"] = _sample_record(out, err, (N, D), _N_REPEAT)
         # the global RNG: a known seed before the call, the next draws after it
-        torch.manual_seed(seed + 3)
+        torch.manual_seed(probe_seed(seed + 3))
         out, err = _call_sampler(gmm_sample, logits[:50], means[:50], log_stds[:50], gen(seed + 2))
         data["global_after"] = plain(torch.rand(4, dtype=torch.float64))
         oc = spec["one_component"]
@@ -543,7 +543,7 @@ def judge_gmm_sample(data: dict[str, Any], expected: dict[str, Any] | None = Non
              expected="the same samples for the same generator seed", got="different samples",
              hint="pass generator=generator to every torch.multinomial / torch.randn / torch.rand call; "
                   "torch.distributions' .sample() cannot take a generator, so do not use it here")
-    g = torch.Generator().manual_seed(spec["seed"] + 3)
+    g = torch.Generator().manual_seed(probe_seed(spec["seed"] + 3))
     if not np.allclose(np.asarray(data["global_after"]), torch.rand(4, generator=g, dtype=torch.float64).numpy(), rtol=0, atol=0):
         fail("gmm_sample draws from torch's global RNG (torch.manual_seed's stream moved during the call)",
              expected="the global RNG untouched", got="it was used",
@@ -690,9 +690,9 @@ def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dic
     from course_il.train import train_loop
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
+    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=probe_seed(cfg["seed"]), progress=False)
     policy = gmm_policy_for_env(ENV_ID, cfg["n_components"], cfg["hidden"], cfg["depth"], log_prob_fn=gmm_log_prob,
-                                sample_fn=gmm_sample, seed=cfg["seed"])
+                                sample_fn=gmm_sample, seed=probe_seed(cfg["seed"]))
     # PyTorch's default initialisation and a low sampling temperature: at this small budget that measured
     # better than means started on demonstrated actions at T=1 (50 %, 5 %, 50 % on training seeds 0-2)
 
@@ -701,10 +701,10 @@ def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dic
 
     t_fit = time.perf_counter()
     losses = train_loop(policy, nll, demos, cfg["n_steps"], cfg["batch_size"], cfg["lr"],
-                        torch.Generator().manual_seed(cfg["seed"]))
+                        torch.Generator().manual_seed(probe_seed(cfg["seed"])))
     t_train = time.perf_counter() - t_fit
-    agent = TorchAgent(policy, seed=cfg["seed"], mode="sample", temperature=cfg["temperature"])
-    result = evaluate(ENV_ID, agent, n_episodes=cfg["n_eval"], seed=cfg["eval_seed"])
+    agent = TorchAgent(policy, seed=probe_seed(cfg["seed"]), mode="sample", temperature=cfg["temperature"])
+    result = evaluate(ENV_ID, agent, n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]))
     return {
         "config": dict(cfg),
         "n_transitions": len(demos),

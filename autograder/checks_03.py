@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import Check, allclose, fail, plain, run_in_process, type_name
+from autograder.core import Check, allclose, fail, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "03_autoregressive"
 ALPHA_TOTAL = 1e-3
@@ -55,7 +55,7 @@ class _isolated_rng:
     def __enter__(self) -> None:
         self._fork = torch.random.fork_rng(devices=[])
         self._fork.__enter__()
-        torch.manual_seed(self.seed)
+        torch.manual_seed(probe_seed(self.seed))
 
     def __exit__(self, *exc: object) -> None:
         self._fork.__exit__(*exc)
@@ -111,7 +111,7 @@ _DISC_CASES: dict[str, dict[str, dict[str, Any]]] = {
 def _disc_inputs(case: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``act (B + 6, D)`` float32 (random rows at least 1 % of a bin from any edge, then the rows
     low, high, below low, above high, far below, far above), ``low``, ``high`` (D,), ``bins (B, D)``."""
-    rng = np.random.default_rng(case["seed"])
+    rng = np.random.default_rng(probe_seed(case["seed"]))
     low = np.asarray(case["low"], dtype=np.float32)
     high = np.asarray(case["high"], dtype=np.float32)
     n = case["n_bins"]
@@ -404,7 +404,7 @@ def joint_tables(spec: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     dimensions are strongly correlated while each marginal stays broad.
     """
     c, n, d = spec["C"], spec["N"], spec["D"]
-    rng = np.random.default_rng(spec["seed"])
+    rng = np.random.default_rng(probe_seed(spec["seed"]))
     combos = np.array(list(itertools.product(range(n), repeat=d)))  # (N**D, D), row-major
     theta = rng.normal(0.0, 0.4, size=(c, n**d))
     for s in range(c):
@@ -492,7 +492,7 @@ def _lp_inputs(spec: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     combos = np.array(list(itertools.product(range(spec["N"]), repeat=spec["D"])))
     states = np.repeat(np.arange(spec["C"]), len(combos))
     bins = np.tile(combos, (spec["C"], 1))
-    order = np.random.default_rng(spec["shuffle"]).permutation(len(states))
+    order = np.random.default_rng(probe_seed(spec["shuffle"])).permutation(len(states))
     return states[order], bins[order]
 
 
@@ -663,7 +663,7 @@ def _run_sampler(ar_sample: Callable[..., Any], case: dict[str, Any], states: np
                  **kwargs: Any) -> dict[str, Any]:
     model = JointModel(case["model"])
     obs = model.obs(states)
-    torch.manual_seed(global_seed)
+    torch.manual_seed(probe_seed(global_seed))
     try:
         with torch.no_grad():
             out = ar_sample(model.logits, obs, case["model"]["D"], **kwargs)
@@ -699,7 +699,7 @@ def probe_ar_sample(ar_sample: Callable[..., Any], hidden: bool = False) -> dict
     case = _SAMPLE_CASES["hidden" if hidden else "visible"]
     states = _sample_states(case)
     s1, s2, s3 = case["gen_seeds"]
-    gen = lambda s: torch.Generator().manual_seed(s)  # noqa: E731
+    gen = lambda s: torch.Generator().manual_seed(probe_seed(s))  # noqa: E731
     few = np.arange(case["model"]["C"]).repeat(8)
     with _isolated_rng(0):
         return {
@@ -916,17 +916,17 @@ def _probe_ar_integration(discretize, undiscretize, ar_log_prob, ar_sample, cfg:
 
     t0 = time.perf_counter()
     env_id = cfg["env_id"]
-    demos = collect_demos(env_id, mixes(env_id)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
+    demos = collect_demos(env_id, mixes(env_id)[cfg["mix"]], cfg["n_demos"], seed=probe_seed(cfg["seed"]), progress=False)
     policy = AutoregressivePolicy.for_env(env_id, n_bins=cfg["n_bins"], hidden=cfg["hidden"], depth=cfg["depth"],
-                                          seed=cfg["seed"], order=cfg["order"], discretize_fn=discretize,
+                                          seed=probe_seed(cfg["seed"]), order=cfg["order"], discretize_fn=discretize,
                                           undiscretize_fn=undiscretize,
                                           log_prob_fn=ar_log_prob, sample_fn=ar_sample)
     t_fit = time.perf_counter()
     losses = train_loop(policy, nll_loss, demos, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"], lr=cfg["lr"],
-                        generator=torch.Generator().manual_seed(cfg["seed"]))
+                        generator=torch.Generator().manual_seed(probe_seed(cfg["seed"])))
     t_train = time.perf_counter() - t_fit
-    result = evaluate(env_id, binned_agent(policy, seed=cfg["seed"], temperature=cfg["temperature"]),
-                      n_episodes=cfg["n_eval"], seed=cfg["eval_seed"])
+    result = evaluate(env_id, binned_agent(policy, seed=probe_seed(cfg["seed"]), temperature=cfg["temperature"]),
+                      n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]))
     return {
         "config": dict(cfg),
         "n_transitions": len(demos),

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import Check, allclose, close, fail, plain, run_in_process, type_name
+from autograder.core import Check, allclose, close, fail, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "04_diffusion"
 
@@ -58,7 +58,7 @@ class _isolated_rng:
     def __enter__(self) -> None:
         self._fork = torch.random.fork_rng(devices=[])
         self._fork.__enter__()
-        torch.manual_seed(self.seed)
+        torch.manual_seed(probe_seed(self.seed))
 
     def __exit__(self, *exc: object) -> None:
         self._fork.__exit__(*exc)
@@ -237,7 +237,7 @@ def _random_alphas_cumprod(T: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def _q_inputs(B: int, D: int, T: int, seed: int) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(probe_seed(seed))
     x0 = (rng.choice([-1.0, 1.0], size=(B, D)) * rng.uniform(0.3, 1.0, size=(B, D))).astype(np.float32)
     noise = (rng.choice([-1.0, 1.0], size=(B, D)) * rng.uniform(0.3, 1.5, size=(B, D))).astype(np.float32)
     t = rng.integers(0, T, size=B)
@@ -352,7 +352,7 @@ class _ProbeEps(nn.Module):
         self.l1 = nn.Linear(obs_dim + act_dim + 1, hidden)
         self.l2 = nn.Linear(hidden, act_dim)
         self.T = T
-        rng = np.random.default_rng(seed)
+        rng = np.random.default_rng(probe_seed(seed))
         with torch.no_grad():
             for p in self.parameters():
                 p.copy_(torch.from_numpy(rng.normal(0.0, 0.5, size=tuple(p.shape)).astype(np.float32)))
@@ -379,7 +379,7 @@ _LOSS_CASES: dict[str, dict[str, Any]] = {
 
 
 def _loss_inputs(case: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    rng = np.random.default_rng(case["seed"] + 100)
+    rng = np.random.default_rng(probe_seed(case["seed"] + 100))
     obs = _f32(rng.normal(size=(case["B"], case["O"])))
     act = _f32(rng.uniform(-1.0, 1.0, size=(case["B"], case["D"])))
     ac = _f32(np.linspace(0.98, 0.02, case["T"]))  # strictly inside (0, 1): eps is recoverable from x_t
@@ -391,7 +391,7 @@ def _run_loss(diffusion_loss: Callable[..., Any], case: dict[str, Any], gen_seed
     model = _ProbeEps(case["O"], case["D"], case["T"], case["seed"])
     before = [obs.clone(), act.clone(), ac.clone()]
     with _isolated_rng(global_seed):
-        out = diffusion_loss(model, obs, act, ac, torch.Generator().manual_seed(gen_seed))
+        out = diffusion_loss(model, obs, act, ac, torch.Generator().manual_seed(probe_seed(gen_seed)))
     rec: dict[str, Any] = {"type": type_name(out), "n_calls": len(model.calls)}
     if isinstance(out, torch.Tensor):
         rec.update(shape=list(out.shape), requires_grad=bool(out.requires_grad),
@@ -537,7 +537,7 @@ class _LinearEps:
     """A fixed smooth epsilon-model of the check: eps = tanh(x W + obs V + c t / T); records the t it is given."""
 
     def __init__(self, obs_dim: int, act_dim: int, T: int, seed: int):
-        rng = np.random.default_rng(seed)
+        rng = np.random.default_rng(probe_seed(seed))
         self.W = _f32(rng.normal(0, 0.8, size=(act_dim, act_dim)))
         self.V = _f32(rng.normal(0, 0.8, size=(obs_dim, act_dim)))
         self.c = _f32(rng.normal(0, 1.0, size=(act_dim,)))
@@ -562,7 +562,7 @@ _STEP_CASES: dict[str, dict[str, Any]] = {
 
 
 def _step_inputs(case: dict[str, Any]) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(case["seed"])
+    rng = np.random.default_rng(probe_seed(case["seed"]))
     T = case["T"]
     betas = np.sort(rng.uniform(0.01, 0.3, size=T)).astype(np.float32)
     return {"obs": rng.normal(size=(case["B"], case["O"])).astype(np.float32),
@@ -744,7 +744,7 @@ FAR = 0.4            # a sample farther than this from every mean lands between 
 
 
 def _sampler_obs(mix: dict[str, Any]) -> torch.Tensor:
-    rng = np.random.default_rng(mix["seed"])
+    rng = np.random.default_rng(probe_seed(mix["seed"]))
     return _f32(rng.uniform(-0.3, 0.3, size=(mix["B"], mix["O"])))
 
 
@@ -774,17 +774,17 @@ def _run_sampler(fn: Callable[..., Any], mix: dict[str, Any], gen_seed: int, glo
     D = len(mix["means"][0])
     b, a = _f32(betas), _f32(ac)
     before = [obs.clone(), b.clone(), a.clone()]
-    gen = torch.Generator().manual_seed(gen_seed)
+    gen = torch.Generator().manual_seed(probe_seed(gen_seed))
     with _isolated_rng(global_seed):
         if kind == "ddpm":
             out = fn(model, obs, D, b, gen)
         else:
             out = fn(model, obs, D, a, n_steps, gen)
     rec = _sample_stats(out, obs, mix)
-    one_draw = torch.Generator().manual_seed(gen_seed)
+    one_draw = torch.Generator().manual_seed(probe_seed(gen_seed))
     torch.randn((obs.shape[0], D), generator=one_draw)
     rec["one_draw_only"] = bool(torch.equal(gen.get_state(), one_draw.get_state()))
-    rec["generator_used"] = not bool(torch.equal(gen.get_state(), torch.Generator().manual_seed(gen_seed).get_state()))
+    rec["generator_used"] = not bool(torch.equal(gen.get_state(), torch.Generator().manual_seed(probe_seed(gen_seed)).get_state()))
     rec["calls"] = [c["t"] for c in model.calls]
     rec["same_t"] = all(c["same_t"] for c in model.calls)
     rec["integer_t"] = all(c["integer"] for c in model.calls)
@@ -1022,19 +1022,19 @@ def _probe_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss:
     from course_il.train import train_loop
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
+    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=probe_seed(cfg["seed"]), progress=False)
     obs_dim, act_dim = demos.obs.shape[1], demos.act.shape[1]
     with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(cfg["seed"])
+        torch.manual_seed(probe_seed(cfg["seed"]))
         net = EpsNet(obs_dim, act_dim, hidden=cfg["hidden"], depth=cfg["depth"])
     betas = cosine_beta_schedule(cfg["T"])
-    policy = DiffusionPolicy(net, betas, loss_fn=diffusion_loss, ddpm_sample=ddpm_sample, seed=cfg["seed"],
+    policy = DiffusionPolicy(net, betas, loss_fn=diffusion_loss, ddpm_sample=ddpm_sample, seed=probe_seed(cfg["seed"]),
                              sampler=cfg["sampler"]).normalize_to(demos.tensors()[1])
     t_fit = time.perf_counter()
     losses = train_loop(policy, diffusion_bc_loss, demos, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"],
-                        lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"]))
+                        lr=cfg["lr"], generator=torch.Generator().manual_seed(probe_seed(cfg["seed"])))
     t_train = time.perf_counter() - t_fit
-    result = evaluate(ENV_ID, TorchAgent(policy, seed=cfg["seed"]), n_episodes=cfg["n_eval"], seed=cfg["eval_seed"],
+    result = evaluate(ENV_ID, TorchAgent(policy, seed=probe_seed(cfg["seed"])), n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]),
                       keep_trajectories=True)
     sides = "".join(str((tr.final_info or {}).get("fork_sides", "")) for tr in result.trajectories or [])
     return {

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from autograder.core import Check, allclose, close, fail, plain, run_in_process, type_name
+from autograder.core import Check, allclose, close, fail, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "05_covariate_shift"
 
@@ -115,7 +115,7 @@ def probe_state_visitation(state_visitation: Callable[..., Any], hidden: bool = 
 
     env = GridWorldEnv(g["map"], slip=g["slip"])
     expert = GridWorldExpert(env, "left")
-    trajs = [rollout(env, expert, g["seed"] + i) for i in range(g["n"])]
+    trajs = [rollout(env, expert, probe_seed(g["seed"] + i)) for i in range(g["n"])]
     rec = _visit_record(state_visitation, trajs, env.shape)
     rec["n_states"] = int(sum(len(t) for t in trajs))
     data["gridworld"] = rec
@@ -268,7 +268,7 @@ class _Agent:
         self.expert, self.rule, self.eps, self.script = expert, rule, eps, script or {}
         self.reset_seeds: list[Any] = []
         self.actions: list[list[int]] = []
-        self.rng = np.random.default_rng(987_654)  # used if the policy is never reset
+        self.rng = np.random.default_rng(probe_seed(987_654))  # used if the policy is never reset
         self.t = 0
         self.last: int | None = None
 
@@ -338,8 +338,8 @@ def _probe_mistakes_once(expected_mistakes: Callable[..., Any], cfg: dict[str, A
     expert = GridWorldExpert(GridWorldEnv(cfg["map"]), "left")
     agent = _Agent(expert, cfg["rule"], cfg.get("eps", 0.0), cfg.get("script"))
     env = _recording_env(cfg["map"], agent, max_steps=500)
-    out = expected_mistakes(env, agent, expert, cfg["horizon"], cfg["n"], cfg["seed"])
-    rec: dict[str, Any] = {"type": type_name(out), "horizon": cfg["horizon"], "n": cfg["n"], "seed": cfg["seed"],
+    out = expected_mistakes(env, agent, expert, cfg["horizon"], cfg["n"], probe_seed(cfg["seed"]))
+    rec: dict[str, Any] = {"type": type_name(out), "horizon": cfg["horizon"], "n": cfg["n"], "seed": probe_seed(cfg["seed"]),
                            "known": cfg.get("known")}
     try:
         rec["value"] = float(out)

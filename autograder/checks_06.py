@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from autograder.core import Check, fail, plain, run_in_process, type_name
+from autograder.core import Check, fail, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "06_dagger"
 
@@ -153,7 +153,7 @@ def _demos(base: Any, n: int, seed: int) -> Any:
     from course_il.rollout import rollout
 
     expert = GridWorldExpert(base, "left")
-    trajs = [rollout(base, expert, seed + i) for i in range(n)]
+    trajs = [rollout(base, expert, probe_seed(seed + i)) for i in range(n)]
     return Dataset.from_trajectories(trajs, "course_il/GridWorld-v0")
 
 
@@ -236,7 +236,7 @@ def probe_dagger(dagger: Callable[..., Any], hidden: bool = False) -> dict[str, 
     W = base.shape[1]
     betas = list(cfg["betas"])
     result = dagger(env, expert, policy, fit_fn, demos, len(betas), cfg["episodes_per_round"],
-                    lambda i: betas[int(i)], cfg["seed"])
+                    lambda i: betas[int(i)], probe_seed(cfg["seed"]))
     summary = _summarise(log, W)
     return {"config": plain(cfg), "demos": {"size": len(demos), "cells": [_cell_of(o, W) for o in demos.obs],
                                             "acts": [int(a) for a in demos.act]},
@@ -402,7 +402,7 @@ def _probe_hg_once(hg_dagger: Callable[..., Any], cfg: dict[str, Any], never: bo
     W = base.shape[1]
     demos = _demos(base, cfg["n_demos"], 2000 + cfg["seed"])
     rule = _off_corridor_rule(log, W, never)
-    result = hg_dagger(env, expert, policy, fit_fn, demos, cfg["n_rounds"], cfg["episodes_per_round"], rule, cfg["seed"])
+    result = hg_dagger(env, expert, policy, fit_fn, demos, cfg["n_rounds"], cfg["episodes_per_round"], rule, probe_seed(cfg["seed"]))
     # per step: who drove, and whether the rule fired for that state (the last rule call before the step)
     steps, fired, episodes = [], None, []
     decision = None
@@ -527,24 +527,24 @@ def probe_dagger_integration(dagger: Callable[..., Any], hidden: bool = False) -
     cfg = INTEGRATION
     t0 = time.perf_counter()
     with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(cfg["seed"])
+        torch.manual_seed(probe_seed(cfg["seed"]))
         env = gym.make("course_il/GridWorld-v0", map_name=cfg["map"])
         expert = GridWorldExpert(env.unwrapped, "left")
-        demos = expert_demos(env, expert, cfg["n_demos"], seed=cfg["seed"])
+        demos = expert_demos(env, expert, cfg["n_demos"], seed=probe_seed(cfg["seed"]))
         obs_dim = demos.obs.shape[1]
         rates = {}
         for name in ("bc", "dagger"):
-            policy = make_discrete_policy("mlp", obs_dim, hidden=cfg["hidden"], seed=cfg["seed"], epsilon=cfg["epsilon"])
-            fit_fn = make_fit(n_steps=cfg["round_steps"], seed=cfg["seed"])
+            policy = make_discrete_policy("mlp", obs_dim, hidden=cfg["hidden"], seed=probe_seed(cfg["seed"]), epsilon=cfg["epsilon"])
+            fit_fn = make_fit(n_steps=cfg["round_steps"], seed=probe_seed(cfg["seed"]))
             n_labels = 0
             if name == "bc":
                 fit_fn(policy, demos)
             else:
                 result = dagger(env, expert, policy, fit_fn, demos, cfg["n_rounds"], cfg["episodes_per_round"],
-                                constant_beta(0.0), cfg["seed"])
+                                constant_beta(0.0), probe_seed(cfg["seed"]))
                 n_labels = int(getattr(result, "n_expert_labels", 0))
             agent = CellTableAgent.from_policy(policy, env.unwrapped)
-            wins = sum(rollout(env, agent, episode_seed(cfg["eval_seed"], i)).success for i in range(cfg["n_eval"]))
+            wins = sum(rollout(env, agent, episode_seed(probe_seed(cfg["eval_seed"]), i)).success for i in range(cfg["n_eval"]))
             rates[name] = {"successes": int(wins), "episodes": cfg["n_eval"], "n_labels": n_labels}
     return {"config": dict(cfg), **rates, "seconds": time.perf_counter() - t0}
 
