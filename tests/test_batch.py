@@ -1,0 +1,284 @@
+"""Batch grading: ``course-il grade 'submissions/*/NN.ipynb' --jobs N --csv grades.csv``.
+
+One cheap exercise (``01.mse_bc_loss``, a few ms of probes) keeps each grading at
+about one child start-up; the batches run in worker processes, through the
+console script where a test kills or interrupts them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from autograder.grading.batch import CSV_COLUMNS, GradesCsv, Progress, expand_paths, student_names
+from course_il.commands import grade as grade_cmd
+from wrong.build import RELEASE_01, SOLUTION_01, replace_cells
+
+EXERCISE = "01.mse_bc_loss"
+NB = "01_behavior_cloning.ipynb"
+SIG = "def mse_bc_loss(policy, obs, act):\n"
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+
+# Kills the batch's worker process that grades it: the topmost ancestor that multiprocessing spawned.
+KILL_MY_WORKER = "import os, signal\n" + SIG + """\
+    pid, worker = os.getpid(), None
+    while pid > 1:
+        with open(f"/proc/{pid}/stat") as f:
+            pid = int(f.read().rsplit(")", 1)[1].split()[1])
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            if b"--multiprocessing-fork" in f.read():
+                worker = pid
+    if worker:
+        os.kill(worker, signal.SIGKILL)
+    raise RuntimeError("no worker process above this one")
+"""
+
+
+def slow_loss(pid_file: Path, go_file: Path) -> str:
+    """A correct ``mse_bc_loss`` that writes its process id, then waits until ``go_file`` exists."""
+    return "import os, time\n" + SIG + f"""\
+    with open({str(pid_file)!r}, "w") as f:
+        f.write(str(os.getpid()))
+    while not os.path.exists({str(go_file)!r}):
+        time.sleep(0.1)
+    return ((policy(obs) - act) ** 2).sum(-1).mean()
+"""
+
+
+def run_grade(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser()
+    grade_cmd.add_arguments(parser)
+    return grade_cmd.run(parser.parse_args(argv))
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def submissions(root: Path, solved: list[str], stubs: list[str]) -> Path:
+    for name in solved:
+        (root / name).mkdir(parents=True)
+        (root / name / NB).write_bytes(SOLUTION_01.read_bytes())
+    for name in stubs:
+        (root / name).mkdir(parents=True)
+        (root / name / NB).write_bytes(RELEASE_01.read_bytes())
+    return root
+
+
+def graded_students(stderr: str) -> list[str]:
+    """The students of the progress lines ``grading [...] 3/6 ... (alice: 3 / 3)`` (stderr is not a terminal)."""
+    return [line.rsplit("(", 1)[1].split(":")[0] for line in stderr.splitlines()
+            if line.startswith("grading [") and line.endswith(")")]
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def wait_for(condition, seconds: float) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return condition()
+
+
+def grade_process(pattern: Path, csv_path: Path, *extra: str, cwd: Path) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "course_il", "grade", str(pattern), "--jobs", "2", "--csv", str(csv_path),
+           "--exercise", EXERCISE, *extra]
+    return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # its own process group, as a terminal's job
+
+
+# ------------------------------------------------------------------ the pieces, without grading
+
+
+def test_patterns_are_expanded_here_and_paths_kept(tmp_path: Path, monkeypatch) -> None:
+    for name in ("bob", "alice", "odd [1]"):
+        (tmp_path / "subs" / name).mkdir(parents=True)
+        (tmp_path / "subs" / name / NB).write_text("{}")
+    monkeypatch.chdir(tmp_path)
+    paths, unmatched = expand_paths(["subs/*/01_*.ipynb", "subs/alice/" + NB, "subs/odd [1]/" + NB,
+                                     "nope/*.ipynb", "missing.ipynb"])
+    assert [p.as_posix() for p in paths] == ["subs/alice/" + NB, "subs/bob/" + NB, "subs/odd [1]/" + NB,
+                                             "missing.ipynb"]  # sorted, each once, a literal path kept as it is
+    assert unmatched == ["nope/*.ipynb"]
+    assert list(student_names(paths[:3]).values()) == ["alice", "bob", "odd [1]"]
+    assert list(student_names([Path("s/alice.ipynb"), Path("s/bob.ipynb")]).values()) == ["alice", "bob"]
+    assert list(student_names([Path("s/a/x/01.ipynb"), Path("s/b/01.ipynb")]).values()) == ["a", "b"]
+    assert list(student_names([Path("subs/alice/01.ipynb")]).values()) == ["alice"]
+
+
+def _row(path: str, exercise: str, sha: str = "s1", notebook: str = "01_behavior_cloning") -> dict[str, str]:
+    return {"student": Path(path).parent.name, "path": path, "notebook": notebook, "exercise": exercise,
+            "points": "0", "max_points": "3", "status": "failed", "summary": "failed: x", "sha256": sha,
+            "graded_at": "2026-01-01T00:00:00Z"}
+
+
+def test_grade_book_resume_rules(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    book_path = tmp_path / "grades.csv"
+    book = GradesCsv(book_path)
+    book.start([], None)
+    book.append([_row("a/01.ipynb", EXERCISE), _row("a/01.ipynb", "01.fit")])
+    book.append([_row("b/01.ipynb", "", notebook="")])  # a file that names no assignment: one row
+    with book_path.open("a") as f:
+        f.write("c,c/01.ipynb,01_behavior_cloning,01.fit,4")  # a line cut short by a kill
+    book = GradesCsv(book_path)
+    assert [r["path"] for r in book.rows] == ["a/01.ipynb", "a/01.ipynb", "b/01.ipynb"]
+    a, b, c = Path("a/01.ipynb"), Path("b/01.ipynb"), Path("c/01.ipynb")
+    assert book.done(a, "s1", [EXERCISE]) and book.done(a, "s1", [EXERCISE, "01.fit"])
+    assert not book.done(a, "s1", None)  # 01.bc_integration was never graded
+    assert not book.done(a, "s2", [EXERCISE])  # resubmitted: another content
+    assert book.done(b, "s1", None) and not book.done(c, "", None)
+    assert not GradesCsv(book_path, force=True).done(a, "s1", [EXERCISE])
+    book.start([a], ["01.fit"])  # regrading a's 01.fit drops only that row
+    assert [(r["path"], r["exercise"]) for r in read_csv(book_path)] == [("a/01.ipynb", EXERCISE), ("b/01.ipynb", "")]
+    book.start([a, b], None)
+    assert read_csv(book_path) == []
+    (tmp_path / "other.csv").write_text("name,score\nx,1\n")
+    with pytest.raises(ValueError, match="is not a grade book of course-il grade"):
+        GradesCsv(tmp_path / "other.csv")
+
+
+def test_progress_line_says_done_total_rate_and_eta(capsys) -> None:
+    progress = Progress(4, stream=sys.stderr)
+    progress.t0 -= 30  # two done in 30 s: 4 per minute, 2 left: 30 s
+    progress.advance()
+    progress.advance("bob: 3 / 3")
+    line = capsys.readouterr().err.splitlines()[-1]
+    assert line.startswith("grading [############------------] 2/4  4.0/min") and "ETA 0:30" in line
+    assert line.endswith("(bob: 3 / 3)")
+
+
+def test_force_needs_a_grade_book_and_jobs_a_count(capsys) -> None:
+    assert run_grade([str(RELEASE_01), "--force"]) == 2
+    assert run_grade([str(RELEASE_01), "--jobs", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "give --csv FILE too" in err and "--jobs must be >= 1" in err
+
+
+def test_a_pattern_that_matches_nothing_says_so(tmp_path: Path, capsys) -> None:
+    assert run_grade([str(tmp_path / "*" / NB)]) == 2
+    err = capsys.readouterr().err
+    assert f"no file matches {tmp_path / '*' / NB}" in err and "no file could be graded" in err
+
+
+# ------------------------------------------------------------------ batches
+
+
+@pytest.mark.requires_solutions
+@pytest.mark.slow
+@linux_only
+def test_a_batch_in_two_workers_gives_one_row_per_student_and_exercise(tmp_path: Path, capsys) -> None:
+    subs = submissions(tmp_path / "submissions", ["alice", "carol"], ["dave", "erin"])
+    replace_cells(SOLUTION_01, subs / "bert" / NB, {"mse_bc_loss": KILL_MY_WORKER})  # its grading kills its worker
+    (subs / "frank").mkdir()
+    (subs / "frank" / NB).write_text("print('not a notebook')")
+    book, out_dir = tmp_path / "grades.csv", tmp_path / "results"
+    pattern = str(subs / "*" / "01_*.ipynb")
+    assert run_grade([pattern, "--jobs", "2", "--csv", str(book), "--exercise", EXERCISE,
+                      "--json-dir", str(out_dir)]) == 0
+    out, err = capsys.readouterr()
+    rows = read_csv(book)
+    assert list(rows[0]) == list(CSV_COLUMNS)
+    by_student = {r["student"]: r for r in rows}
+    assert len(rows) == 6 and set(by_student) == {"alice", "bert", "carol", "dave", "erin", "frank"}
+    assert all(r["exercise"] == EXERCISE and r["max_points"] == "3" for r in rows)
+    assert {s: (r["points"], r["status"]) for s, r in by_student.items()} == {
+        "alice": ("3", "passed"), "carol": ("3", "passed"), "dave": ("0", "error"), "erin": ("0", "error"),
+        "bert": ("0", "error"), "frank": ("0", "error")}
+    assert "not implemented yet" in by_student["dave"]["summary"]
+    assert "the process grading this file died (signal SIGKILL)" in by_student["bert"]["summary"]
+    assert "not a notebook" in by_student["frank"]["summary"]
+    assert by_student["alice"]["sha256"] == by_student["carol"]["sha256"] != by_student["dave"]["sha256"]
+    assert by_student["alice"]["path"] == str(subs / "alice" / NB) and by_student["alice"]["notebook"] == NB[:-6]
+    # the terminal table and the Gradescope files, as without --jobs
+    assert out.count("total") == 4 and "6 notebooks: 6 / 18 points; 2 could not be graded (0 points)" in out
+    assert {p.name: json.loads(p.read_text())["score"] for p in out_dir.iterdir()} == {
+        f"{s}__01_behavior_cloning.json": 3.0 if s in ("alice", "carol") else 0.0 for s in by_student}
+    assert sorted(graded_students(err)) == sorted(by_student) and "6/6" in err
+
+
+@pytest.mark.requires_solutions
+@pytest.mark.slow
+@linux_only
+def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: Path) -> None:
+    subs = submissions(tmp_path / "submissions", ["bob", "carol", "dave"], ["erin", "fay"])
+    pid_file, go = tmp_path / "slow.pid", tmp_path / "go"
+    replace_cells(SOLUTION_01, subs / "aaron" / NB, {"mse_bc_loss": slow_loss(pid_file, go)})  # waits for `go`
+    book = tmp_path / "grades.csv"
+    pattern = subs / "*" / NB
+    proc = grade_process(pattern, book, cwd=tmp_path)
+    try:
+        # aaron holds one worker; once the other has written three submissions, kill the batch outright
+        assert wait_for(lambda: book.exists() and len(read_csv(book)) >= 3, 90), proc.communicate(timeout=5)
+        assert pid_file.exists()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    first = read_csv(book)
+    kept = [r["student"] for r in first]
+    assert 3 <= len(kept) < 6 and "aaron" not in kept and len(set(kept)) == len(kept)
+    # nothing grades on: the workers stop with the batch, and the exercise child with its worker
+    slow_pid = int(pid_file.read_text())
+    assert wait_for(lambda: not pid_alive(slow_pid), 15), f"exercise process {slow_pid} outlived the batch"
+
+    go.touch()
+    again = grade_process(pattern, book, cwd=tmp_path)
+    out, err = again.communicate(timeout=120)
+    assert again.returncode == 0, err
+    assert f"{len(kept)} of 6 submissions are in {book} already" in err
+    assert sorted(graded_students(err)) == sorted({"aaron", "bob", "carol", "dave", "erin", "fay"} - set(kept))
+    rows = read_csv(book)
+    assert rows[: len(first)] == first  # the finished ones untouched (their graded_at too)
+    assert sorted(r["student"] for r in rows) == ["aaron", "bob", "carol", "dave", "erin", "fay"]
+    assert {r["student"]: r["points"] for r in rows} == {"aaron": "3", "bob": "3", "carol": "3", "dave": "3",
+                                                        "erin": "0", "fay": "0"}
+
+    forced = grade_process(pattern, book, "--force", cwd=tmp_path)
+    out, err = forced.communicate(timeout=120)
+    assert forced.returncode == 0, err
+    assert len(graded_students(err)) == 6 and "already" not in err
+    rows = read_csv(book)
+    assert sorted(r["student"] for r in rows) == ["aaron", "bob", "carol", "dave", "erin", "fay"]  # each once
+
+
+@pytest.mark.requires_solutions
+@pytest.mark.slow
+@linux_only
+def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> None:
+    subs = submissions(tmp_path / "submissions", [], ["bob"])
+    pid_file, go = tmp_path / "slow.pid", tmp_path / "go"
+    replace_cells(SOLUTION_01, subs / "aaron" / NB, {"mse_bc_loss": slow_loss(pid_file, go)})
+    book = tmp_path / "grades.csv"
+    proc = grade_process(subs / "*" / NB, book, cwd=tmp_path)
+    try:
+        assert wait_for(lambda: pid_file.exists() and book.exists() and len(read_csv(book)) == 1, 90)
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted after 1 of 2 notebooks" in err and "run the same command again" in err
+    assert "Traceback" not in err
+    assert wait_for(lambda: not pid_alive(int(pid_file.read_text())), 10)
+    assert [r["student"] for r in read_csv(book)] == ["bob"]
