@@ -1,8 +1,9 @@
-"""The child process of ``course-il grade``: load a notebook, run one exercise's probes.
+"""The worker of ``course-il grade``: load a notebook, run one exercise's probes, write plain data.
 
-``python -m autograder.grading.child SPEC.json RESULT.json``. SPEC names the
-notebook, the exercise id and the cases; RESULT receives JSON, rewritten after
-every case so that a crash later leaves the earlier cases readable::
+``run(spec)`` runs inside the worker process that ``autograder.grading.supervisor``
+sets up (limits, isolation); ``spec`` names the notebook, the exercise id, the
+cases, the probe salt and ``result``, the file that receives JSON, rewritten
+after every case so that a crash later leaves the earlier cases readable::
 
     {"cases": {"visible": {"status": "ok", "data": {...}}, ...}, "finished": true}
     {"cases": {"visible": {"status": "error", "exception": "NameError", "message": ..., "hint": ...,
@@ -12,8 +13,11 @@ every case so that a crash later leaves the earlier cases readable::
 ``skipped`` lists the load errors of cells the loader skipped (not this
 exercise's own cells: the exercise is graded without them).
 
-Only plain data crosses back (JSON, never pickle), so the parent never
-unpickles anything a student's code could have shaped.
+Only plain data crosses back (JSON, never pickle), and the parent validates it
+(``autograder.grading.sandbox.validate_result``) before any judge reads it: the
+student's code runs in this process and could have written anything.
+``python -m autograder.grading.child SPEC.json RESULT.json`` runs it unsandboxed
+(for debugging a check).
 """
 
 from __future__ import annotations
@@ -59,9 +63,9 @@ def _error_record(exc: BaseException, notebook: Path) -> dict[str, Any]:
     }
 
 
-def main(argv: list[str]) -> int:
-    spec_path, result_path = Path(argv[1]), Path(argv[2])
-    spec = json.loads(spec_path.read_text(encoding="utf-8"))
+def run(spec: dict[str, Any]) -> int:
+    """Load ``spec["notebook"]``, run the probes of ``spec["exercise"]`` and write ``spec["result"]``; exit code 0."""
+    result_path = Path(spec["result"])
     notebook = Path(spec["notebook"])
 
     import warnings
@@ -112,6 +116,11 @@ def main(argv: list[str]) -> int:
     payload["finished"] = True
     _write(result_path, payload)
     return 0
+
+
+def main(argv: list[str]) -> int:
+    spec = json.loads(Path(argv[1]).read_text(encoding="utf-8"))
+    return run({**spec, "result": argv[2]})
 
 
 if __name__ == "__main__":
