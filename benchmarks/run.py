@@ -40,6 +40,7 @@ SECTIONS = [
     "autoregressive",  # binned heads (notebook 03): training seconds to 90 % on ObstacleAvoid, ms/action
     "diffusion",  # diffusion (notebook 04): training seconds to the threshold, DDIM-10 vs DDPM-100 sampling speed
     "dagger",  # DAgger / HG-DAgger (notebook 06): seconds per run, labels, unsafe events, final success
+    "grading",  # course-il grade --jobs 1/2: notebooks of 01 graded per minute, where the seconds go
 ]
 
 TARGETS = {  # env steps/s
