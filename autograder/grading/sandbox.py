@@ -246,6 +246,11 @@ def use_zygote() -> bool:
     return hasattr(os, "fork") and sys.platform.startswith("linux")
 
 
+def _use_pid_namespace() -> bool:
+    """A PID namespace per exercise (root on Linux; ``COURSE_IL_GRADE_PIDNS=0`` uses the subreaper sweep)."""
+    return sys.platform.startswith("linux") and os.geteuid() == 0 and os.environ.get("COURSE_IL_GRADE_PIDNS") != "0"
+
+
 def grading_user() -> tuple[int, int]:
     """The (uid, gid) isolated children run as: ``COURSE_IL_GRADE_UID`` / ``COURSE_IL_GRADE_GID``, default nobody."""
     uid = int(os.environ.get("COURSE_IL_GRADE_UID", DEFAULT_UID))
@@ -269,7 +274,22 @@ def isolation_problem() -> str | None:
     uid, _ = grading_user()
     if uid == 0:
         return "cannot use uid 0 (COURSE_IL_GRADE_UID must name an unprivileged user)"
+    if not use_zygote() and not _reachable_by_others(Path(sys.base_prefix)):
+        # a fresh interpreter imports the standard library after dropping to the uid; the zygote has already
+        return (f"cannot start Python as that user: {sys.base_prefix} is not readable by other users (e.g. a pyenv "
+                "under /root); use the zygote (COURSE_IL_GRADE_ZYGOTE=1) or a Python installed for all users")
     return None
+
+
+def _reachable_by_others(path: Path) -> bool:
+    """Can a user that is neither owner nor group member read ``path`` (and pass through every parent)?"""
+    try:
+        for p in [*reversed(path.parents), path]:
+            if not os.stat(p).st_mode & 0o001:
+                return False
+        return bool(os.stat(path).st_mode & 0o004)
+    except OSError:
+        return False
 
 
 def _grading_error(message: str) -> Exception:
@@ -401,7 +421,7 @@ def run_probes(
         spec = {"notebook": str(nb_path), "exercise": exercise_id, "cases": list(cases), "salt": int(salt),
                 "result": str(result), "timeout": float(timeout), "memory_mb": int(memory_mb) if memory_mb else None,
                 "isolate": bool(isolate), "hide": hidden, "uid": uid, "gid": gid, "workdir": str(workdir),
-                "blank": str(blank), "pidns": sys.platform.startswith("linux") and os.geteuid() == 0}
+                "blank": str(blank), "pidns": _use_pid_namespace()}
         status_r, status_w = os.pipe()
         flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
         fout, ferr = os.open(out, flags, 0o600), os.open(err, flags, 0o600)
