@@ -3,7 +3,7 @@
 One nbgrader *assignment* per notebook, named after the notebook's stem
 (``01_behavior_cloning``), in a course directory built in a temporary folder::
 
-    <tmp>/nbgrader_config.py
+    <tmp>/nbgrader_config.py          (a copy of autograder/nbgrader_config.py)
     <tmp>/source/01_behavior_cloning/01_behavior_cloning.ipynb
 
 ``nbgrader generate_assignment`` strips the solutions and hidden tests, clears
@@ -31,20 +31,9 @@ TEXT_STUB = ("> \u270f\ufe0f **Your answer** (written, graded by hand): double-c
              "below with your answer, then Shift+Enter.\n\n"
              "YOUR ANSWER HERE")
 
-NBGRADER_CONFIG = '''\
-# nbgrader configuration of a course_il course directory (written by course-il).
-c = get_config()
-c.CourseDirectory.course_id = "{course_id}"
-c.CourseDirectory.root = {root!r}
-c.CourseDirectory.db_url = "sqlite:///" + {db!r}
-# Execution during autograde: notebooks run their fast profile (NBGRADER_EXECUTION is set by
-# nbgrader itself); a cell may take a while on a laptop CPU.
-c.Execute.timeout = {timeout}
-c.Execute.interrupt_on_timeout = True
-c.ClearSolutions.code_stub = {{"python": "# YOUR CODE HERE\\n{stub}"}}
-# a written answer looks like one: marked, and it says how to edit it
-c.ClearSolutions.text_stub = {text_stub!a}
-'''
+# the course directory's nbgrader_config.py (timeouts, stderr, the stubs above): one file, also what
+# `course-il assign --course-dir DIR` gives the instructor
+NBGRADER_CONFIG = Path(__file__).resolve().parents[1] / "nbgrader_config.py"
 
 
 class ReleaseError(RuntimeError):
@@ -85,14 +74,13 @@ def run_nbgrader(args: list[str], course_dir: Path, timeout: float | None = 1800
     return proc
 
 
-def make_course_dir(root: str | Path, notebooks: Iterable[str | Path], timeout: int = 600) -> Path:
-    """An nbgrader course directory at ``root`` with ``source/<stem>/<stem>.ipynb`` per notebook."""
+def make_course_dir(root: str | Path, notebooks: Iterable[str | Path]) -> Path:
+    """An nbgrader course directory at ``root`` with ``source/<stem>/<stem>.ipynb`` per notebook and the
+    kit's ``nbgrader_config.py`` (an existing one, perhaps edited by the instructor, is kept)."""
     root = Path(root).resolve()
     root.mkdir(parents=True, exist_ok=True)
-    (root / "nbgrader_config.py").write_text(
-        NBGRADER_CONFIG.format(course_id=COURSE_ID, root=str(root), db=str(root / "gradebook.db"), timeout=timeout,
-                               stub=NBGRADER_STUB, text_stub=TEXT_STUB)
-    )
+    if not (root / "nbgrader_config.py").exists():
+        shutil.copyfile(NBGRADER_CONFIG, root / "nbgrader_config.py")
     for nb in notebooks:
         nb = Path(nb)
         dest = root / "source" / nb.stem
@@ -149,14 +137,17 @@ def dumps_notebook(nb: dict[str, Any]) -> str:
     return text if text.endswith("\n") else text + "\n"
 
 
-def build_release(solutions: str | Path, out_dir: str | Path, work_dir: str | Path | None = None) -> list[Path]:
-    """Release every notebook of ``solutions`` through nbgrader into ``out_dir``; returns the files written."""
+def build_release(solutions: str | Path, out_dir: str | Path, work_dir: str | Path | None = None,
+                  course_dir: str | Path | None = None) -> list[Path]:
+    """Release every notebook of ``solutions`` through nbgrader into ``out_dir``; returns the files written.
+    With ``course_dir`` the nbgrader course directory is that folder and is kept (its gradebook too), and
+    its ``release/<stem>/<stem>.ipynb`` is the same file as ``out_dir/<stem>.ipynb``."""
     notebooks = solution_notebooks(solutions)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     with tempfile.TemporaryDirectory(prefix="course_il_nbgrader_") as tmp:
-        course = make_course_dir(Path(work_dir or tmp) / "course", notebooks)
+        course = make_course_dir(course_dir or Path(work_dir or tmp) / "course", notebooks)
         for nb_path in notebooks:
             release = generate_assignment(course, nb_path.stem)
             released = json.loads((release / nb_path.name).read_text(encoding="utf-8"))
@@ -168,6 +159,9 @@ def build_release(solutions: str | Path, out_dir: str | Path, work_dir: str | Pa
             dest = out_dir / nb_path.name
             dest.write_text(text, encoding="utf-8")
             written.append(dest)
+            if course_dir is not None:
+                (release / nb_path.name).write_text(text, encoding="utf-8")
+                written.append(release / nb_path.name)
     return written
 
 

@@ -19,6 +19,11 @@ directory (one assignment per notebook, named NN_name), runs
 checksums kept). It then runs the autograder's probes on the solutions and
 writes autograder/expected/NN_name.json. The output is deterministic.
 
+--course-dir DIR keeps the nbgrader course directory in DIR instead of a
+temporary folder, ready for `nbgrader autograde ... --course-dir DIR`: the
+kit's nbgrader_config.py (written once; an edited one is kept), source/ (copies
+of solutions/), release/ (the same notebooks as notebooks/) and gradebook.db.
+
 The expected data go to ./autograder/expected when that folder exists in the
 current directory (a checkout of the repository), else to the installed
 autograder package's expected/ folder; --expected DIR overrides both.
@@ -31,6 +36,7 @@ solution or hidden-test marker. It says which folders it compared. CI runs it.
 examples:
   course-il assign
   course-il assign --check
+  course-il assign --course-dir ../il-course      # and keep an nbgrader course directory there
   course-il assign --solutions solutions --out release/
 """
 
@@ -56,6 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--expected", type=Path, default=None, metavar="DIR",
                         help="folder for the expected data (default: ./autograder/expected if it exists, "
                              "else the installed autograder package's)")
+    parser.add_argument("--course-dir", type=Path, default=None, metavar="DIR",
+                        help="keep the nbgrader course directory (config, source/, release/, gradebook) in DIR")
     parser.add_argument("--check", action="store_true",
                         help="regenerate into a temporary folder and fail on any difference or leaked marker")
 
@@ -75,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     expected = args.expected or default_expected_dir()
     try:
         if not args.check:
-            written = build_release(solutions, out)
+            written = build_release(solutions, out, course_dir=args.course_dir)
             written += compute_expected(solutions, expected)
             for path in written:
                 print(f"wrote {path}")
