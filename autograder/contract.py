@@ -103,6 +103,14 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("06.dagger_integration", "06_dagger", ("dagger",), 3, "test_dagger_integration",
                  "autograder.checks_06", "dagger_integration"),
     ),
+    "07_pusht": tuple(
+        Exercise(f"07.{check}", "07_pusht", functions, points, f"test_{check}", "autograder.checks_07", check)
+        for check, functions, points in (
+            ("chunk_demos", ("chunk_demos",), 3),
+            ("receding_horizon_step", ("receding_horizon_step",), 3),
+            ("chunk_integration", ("chunk_demos", "receding_horizon_step"), 2),
+        )
+    ),
 }
 
 

@@ -1,8 +1,11 @@
-"""Action chunks (notebook 07's pieces): the chunk dataset's padding and the receding-horizon executor."""
+"""Action chunks (notebook 07's pieces, plugged into the kit): the chunk dataset and the receding-horizon executor.
+
+The answers live in ``solutions/07_pusht.ipynb``; ``course_il.policies.chunked`` takes them as plug-ins,
+so these tests load them from there (skipped in a copy without ``solutions/``).
+"""
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -10,14 +13,24 @@ from torch import nn
 
 import course_il  # noqa: F401  (registers the environments)
 from course_il.evaluate import evaluate
+from course_il.exercises import load
+from course_il.experiments.pusht import make_env
 from course_il.experts.pusht import PushTExpert
-from course_il.policies.chunked import ChunkedAgent, chunk_dataset
+from course_il.policies.chunked import PUSHT_FAST, PUSHT_FULL, ChunkedAgent, PushTRecipe, chunk_dataset
+from wrong.build import ROOT
+
+pytestmark = pytest.mark.requires_solutions("07_pusht")
 
 
-def test_chunk_dataset_pads_with_the_first_observation_and_the_last_action() -> None:
+@pytest.fixture(scope="module")
+def ex():
+    return load(ROOT / "solutions" / "07_pusht.ipynb", ["chunk_demos", "receding_horizon_step"])
+
+
+def test_chunk_dataset_pads_with_the_first_observation_and_the_last_action(ex) -> None:
     obs = np.arange(4, dtype=np.float32)[:, None] * np.array([[1.0, 10.0]], dtype=np.float32)  # (4, 2)
     act = np.arange(4, dtype=np.float32)[:, None] + 100.0  # (4, 1)
-    ds = chunk_dataset([(obs, act), (obs[:1], act[:1])], obs_horizon=2, pred_horizon=3)
+    ds = chunk_dataset([(obs, act), (obs[:1], act[:1])], obs_horizon=2, pred_horizon=3, chunk_fn=ex.chunk_demos)
     x, y = ds.tensors()
     assert x.shape == (5, 4) and y.shape == (5, 3) and len(ds) == 5
     np.testing.assert_array_equal(x[0], [0, 0, 0, 0])  # t = 0: the first observation twice
@@ -27,42 +40,68 @@ def test_chunk_dataset_pads_with_the_first_observation_and_the_last_action() -> 
     np.testing.assert_array_equal(y[4], [100, 100, 100])  # a one-step episode does not borrow from another
 
 
+def test_chunk_dataset_of_a_dataset_equals_that_of_its_episodes(ex) -> None:
+    from course_il.experiments.pusht import collect
+
+    demos = collect(PUSHT_FAST.replace(n_demos=4), seed=3)
+    a = chunk_dataset(demos, 2, 4, chunk_fn=ex.chunk_demos)
+    b = chunk_dataset([demos.episode(i) for i in range(demos.n_episodes)], 2, 4, chunk_fn=ex.chunk_demos)
+    assert torch.equal(a.obs, b.obs) and torch.equal(a.act, b.act) and a.obs.shape == (len(demos), 36)
+
+
 class Recorder(nn.Module):
-    """A deterministic chunk 'policy' that returns its input's last observation's first entry as every action."""
+    """A deterministic chunk 'policy': action k of a chunk is the newest observation's first entry + 0.01 k."""
 
     def __init__(self, pred_horizon: int) -> None:
         super().__init__()
         self.pred_horizon = pred_horizon
+        self.out_dim = 2 * pred_horizon
         self.calls: list[np.ndarray] = []
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         self.calls.append(x.numpy().copy())
         step = torch.arange(self.pred_horizon, dtype=torch.float32)[None, :] * 0.01
-        return (x[:, -2:-1] + step).repeat_interleave(2, dim=1)  # (B, Tp * 2): action k = obs + 0.01 k
+        return (x[:, -2:-1] + step).repeat_interleave(2, dim=1)  # (B, Tp * 2)
 
 
-def test_the_executor_replans_every_action_horizon_steps_per_episode() -> None:
+def test_the_executor_replans_every_action_horizon_steps_per_episode(ex) -> None:
     policy = Recorder(pred_horizon=4)
-    agent = ChunkedAgent(policy, obs_horizon=3, pred_horizon=4, action_horizon=3)
+    agent = ChunkedAgent(policy, obs_horizon=3, pred_horizon=4, action_horizon=3, step_fn=ex.receding_horizon_step)
     agent.reset(0)
     outs = []
     for t in range(7):
         obs = np.array([[0.1 * t, 0.0], [0.5 + 0.1 * t, 0.0]], dtype=np.float32)
         outs.append(agent.act_batch(obs, [0, 1]))
-    assert len(policy.calls) == 3  # steps 0, 3, 6: one batched call for both episodes each time
+    assert len(policy.calls) == 3 and agent.n_plans == 6  # steps 0, 3, 6: one batched call for both episodes
     np.testing.assert_allclose(policy.calls[0][0], [0, 0, 0, 0, 0, 0])  # history padded with the first obs
     np.testing.assert_allclose(policy.calls[1][1], [0.6, 0, 0.7, 0, 0.8, 0], atol=1e-6)  # the last 3, oldest first
     np.testing.assert_allclose([o[0, 0] for o in outs], [0, 0.01, 0.02, 0.3, 0.31, 0.32, 0.6], atol=1e-6)
-    # an episode that ends drops out; the others keep their own queues
+    # an episode that ends drops out; the others keep their own plans
     agent.act_batch(np.array([[0.9, 0.0]], dtype=np.float32), [1])
     assert len(policy.calls) == 3
+    agent.reset(0)  # a reset forgets every episode: the next step plans afresh
+    agent.act_batch(np.array([[0.2, 0.0]], dtype=np.float32), [1])
+    np.testing.assert_allclose(policy.calls[-1][0], [0.2, 0, 0.2, 0, 0.2, 0], atol=1e-6)
 
 
-def test_bad_horizons_raise() -> None:
+def test_bad_horizons_and_missing_plug_ins_raise(ex) -> None:
     with pytest.raises(ValueError, match="action_horizon"):
-        ChunkedAgent(Recorder(4), obs_horizon=1, pred_horizon=4, action_horizon=5)
+        ChunkedAgent(Recorder(4), obs_horizon=1, pred_horizon=4, action_horizon=5, step_fn=ex.receding_horizon_step)
     with pytest.raises(ValueError, match="obs_horizon"):
-        chunk_dataset([(np.zeros((2, 1)), np.zeros((2, 1)))], obs_horizon=0)
+        chunk_dataset([(np.zeros((2, 1)), np.zeros((2, 1)))], obs_horizon=0, chunk_fn=ex.chunk_demos)
+    with pytest.raises(TypeError, match="step_fn"):
+        ChunkedAgent(Recorder(4), 1, 4, 2, step_fn=None)
+    with pytest.raises(ValueError, match="act_dim"):
+        ChunkedAgent(nn.Identity(), 1, 4, 2, step_fn=ex.receding_horizon_step)
+
+
+def test_the_recipe_validates_and_describes_itself() -> None:
+    assert PUSHT_FULL.chunk == (2, 8, 4) and PUSHT_FULL.demos == "many" and len(PUSHT_FULL.train_seeds) >= 5
+    with pytest.raises(ValueError, match="action_horizon"):
+        PUSHT_FULL.replace(action_horizon=9)
+    with pytest.raises(ValueError, match="demos"):
+        PushTRecipe(demos="left")
+    assert "chunks (To, Tp, Ta) = (2, 8, 4)" in PUSHT_FULL.describe()
 
 
 class ExpertChunks(nn.Module):
@@ -70,16 +109,17 @@ class ExpertChunks(nn.Module):
 
     def __init__(self, pred_horizon: int) -> None:
         super().__init__()
-        self.expert = PushTExpert(gym.make("course_il/PushT-v0", obs_type="keypoints"), "short")
+        self.expert = PushTExpert(make_env(), "short")
         self.pred_horizon = pred_horizon
+        self.out_dim = 2 * pred_horizon
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a = self.expert.label(x[:, -18:].numpy())
         return torch.from_numpy(np.tile(a, (1, self.pred_horizon)))
 
 
-def test_the_expert_run_through_the_executor_with_one_step_chunks_still_succeeds() -> None:
-    env = gym.make("course_il/PushT-v0", obs_type="keypoints")
-    agent = ChunkedAgent(ExpertChunks(4), obs_horizon=2, pred_horizon=4, action_horizon=1)
-    res = evaluate(env, agent, n_episodes=8, seed=50_000)
+def test_the_expert_run_through_the_executor_with_one_step_chunks_still_succeeds(ex) -> None:
+    agent = ChunkedAgent(ExpertChunks(4), obs_horizon=2, pred_horizon=4, action_horizon=1,
+                         step_fn=ex.receding_horizon_step)
+    res = evaluate(make_env(), agent, n_episodes=8, seed=50_000)
     assert res.success_rate >= 0.75, res.summary()

@@ -1,4 +1,4 @@
-"""nbgrader end to end for notebooks 03 to 06 (01 has its own, with broken cells; 02 in test_gmm_grading): the solution pasted into the release gets every auto-graded
+"""nbgrader end to end for notebooks 03 to 07 (01 has its own, with broken cells; 02 in test_gmm_grading): the solution pasted into the release gets every auto-graded
 point, the untouched release none, and ``course-il grade`` agrees. Experiment cells are dropped from the
 submissions so that autograde runs only the exercises and their test cells."""
 
@@ -14,7 +14,7 @@ from autograder.grading import grade_notebook, release
 from wrong.build import ROOT, replace_cells, solution_sources
 
 pytestmark = pytest.mark.requires_solutions
-NOTEBOOKS = ("03_autoregressive", "04_diffusion", "05_covariate_shift", "06_dagger")
+NOTEBOOKS = ("03_autoregressive", "04_diffusion", "05_covariate_shift", "06_dagger", "07_pusht")
 
 
 def _without_experiments(path: Path) -> Path:

@@ -18,6 +18,7 @@ MODULES = (
     "autoregressive",  # 03: binned heads, autoregressive vs factorized (C4, C4-Obstacle)
     "diffusion",  # 04: diffusion policies, DDPM vs DDIM, diffusion vs the mixture (C2-diffusion, C3)
     "dagger",  # 05/06: compounding errors, DAgger and expert intervention (C5, C6, C7)
+    "pusht",  # 07: a diffusion policy on PushT beside MSE and GMM, one step and chunks (C8-PushT)
 )
 
 

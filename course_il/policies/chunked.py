@@ -1,34 +1,46 @@
 """Action chunks: observation history in, a chunk of future actions out, executed with a receding horizon.
 
 Diffusion Policy (Chi et al., 2023) predicts, from the last ``obs_horizon``
-observations, the next ``pred_horizon`` actions, executes the first
-``action_horizon`` of them open loop and then predicts again. This module holds
-the two pieces any head needs for that, independent of the head:
+observations (To), the next ``pred_horizon`` actions (Tp), executes the first
+``action_horizon`` of them (Ta <= Tp) open loop and then predicts again. The two
+pieces that say *how* are the exercises of notebook 07, handed in as plug-ins
+(the reference solutions, or a student's)::
 
-* :func:`chunk_dataset`: the training pairs of a demonstration dataset, one per
-  time step ``t`` of every episode: the observations ``t - obs_horizon + 1 .. t``
-  flattened (the first observation repeated before the episode's start) and the
-  actions ``t .. t + pred_horizon - 1`` flattened (the last action repeated past
-  its end), as Diffusion Policy pads them;
-* :class:`ChunkedAgent`: the receding-horizon executor for the kit's batched
-  evaluation (``wants_episode_ids = True``): per episode an observation history
-  and a queue of actions; the policy is called, for all episodes whose queue is
-  empty at once, on the stacked histories, and the first ``action_horizon``
-  actions of each chunk are queued.
+    ex = course_il.exercises.load("solutions/07_pusht.ipynb")
+    data = chunk_dataset(demos, To, Tp, chunk_fn=ex.chunk_demos)         # training pairs
+    agent = ChunkedAgent(policy, To, Tp, Ta, step_fn=ex.receding_horizon_step)
 
-A head is any ``nn.Module`` mapping (B, obs_horizon * O) to (B, pred_horizon * D),
-through ``act(x, generator=..., **kw)`` (a diffusion policy) or ``forward`` (an MSE
-network): :class:`course_il.policies.diffusion.DiffusionPolicy` works unchanged,
-with ``act_dim = pred_horizon * D``.
+* ``chunk_demos(obs (N, O), act (N, D), episode_starts (E,), obs_horizon, pred_horizon)
+  -> (obs_chunks (N, To * O), act_chunks (N, Tp * D))``: one training pair per
+  step of every episode;
+* ``receding_horizon_step(obs (B, O), history (B, To, O), plan (B, Tp, D), k (B,),
+  chunk_fn, action_horizon) -> (action (B, D), history, plan, k)``: one step of
+  the executor for a batch of episodes (``k`` = -1 marks an episode's first step).
+
+This module holds only the plumbing around them: :class:`ChunkDataset` (what
+``course_il.train.train_loop`` trains on) and :class:`ChunkedAgent`, the
+executor for the kit's batched evaluation (``wants_episode_ids = True``), which
+keeps each episode's history, plan and counter and stacks them for the live
+episodes. A head is any ``nn.Module`` mapping (B, To * O) to (B, Tp * D), by
+``act(x, generator=..., **kw)`` (a diffusion or mixture policy) or ``forward``
+(an MSE network): :class:`course_il.policies.diffusion.DiffusionPolicy` works
+unchanged with ``act_dim = Tp * D``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
+
+from course_il.policies.diffusion import DiffusionRecipe
+
+ChunkFn = Callable[..., tuple[torch.Tensor, torch.Tensor]]
+StepFn = Callable[..., tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]]
 
 
 class ChunkDataset:
@@ -45,36 +57,43 @@ class ChunkDataset:
         return len(self.obs)
 
 
-def _check_horizons(**horizons: int) -> None:
+def check_horizons(**horizons: int) -> None:
+    """``ValueError`` naming the first horizon that is not an integer >= 1."""
     for name, value in horizons.items():
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
 
-def chunk_dataset(demos: Any, obs_horizon: int = 2, pred_horizon: int = 16) -> ChunkDataset:
-    """The chunk pairs of ``demos`` (a :class:`course_il.data.Dataset`, or a list of (obs (T, O), act (T, D)))."""
-    _check_horizons(obs_horizon=obs_horizon, pred_horizon=pred_horizon)
+def _episodes(demos: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(obs (N, O), act (N, D), episode_starts (E,)) of a Dataset or a list of (obs (T, O), act (T, D))."""
     if hasattr(demos, "episode_starts"):
         obs, act = np.asarray(demos.obs, dtype=np.float32), np.asarray(demos.act, dtype=np.float32)
-        starts, lengths = np.asarray(demos.episode_starts), np.asarray(demos.episode_lengths)
-        episodes = [(obs[s:s + n], act[s:s + n]) for s, n in zip(starts, lengths)]
+        lengths = np.asarray(demos.episode_lengths())
+        starts = np.asarray(demos.episode_starts())[lengths > 0]
     else:
-        episodes = [(np.asarray(o, dtype=np.float32), np.asarray(a, dtype=np.float32)) for o, a in demos]
-    xs, ys = [], []
-    for o, a in episodes:
-        n = len(a)
-        if n == 0:
-            continue
-        a = a.reshape(n, -1)
-        t = np.arange(n)
-        oi = np.clip(t[:, None] - np.arange(obs_horizon - 1, -1, -1)[None, :], 0, n - 1)  # (n, To), oldest first
-        ai = np.clip(t[:, None] + np.arange(pred_horizon)[None, :], 0, n - 1)  # (n, Tp)
-        xs.append(o[oi].reshape(n, -1))
-        ys.append(a[ai].reshape(n, -1))
-    if not xs:
+        pairs = [(np.asarray(o, dtype=np.float32), np.asarray(a, dtype=np.float32)) for o, a in demos]
+        pairs = [(o.reshape(len(o), -1), a.reshape(len(a), -1)) for o, a in pairs if len(a)]
+        if not pairs:
+            raise ValueError("chunk_dataset: the demonstrations hold no steps")
+        starts = np.cumsum([0] + [len(a) for _, a in pairs[:-1]])
+        obs, act = np.concatenate([o for o, _ in pairs]), np.concatenate([a for _, a in pairs])
+    if len(act) == 0:
         raise ValueError("chunk_dataset: the demonstrations hold no steps")
-    return ChunkDataset(torch.from_numpy(np.concatenate(xs)), torch.from_numpy(np.concatenate(ys)),
-                        obs_horizon, pred_horizon)
+    return obs, act.reshape(len(act), -1), starts.astype(np.int64)
+
+
+def chunk_dataset(demos: Any, obs_horizon: int = 2, pred_horizon: int = 8, *, chunk_fn: ChunkFn) -> ChunkDataset:
+    """The chunk pairs of ``demos`` (a :class:`course_il.data.Dataset`, or a list of (obs (T, O), act (T, D)))
+    made by ``chunk_fn`` (notebook 07's ``chunk_demos``)."""
+    check_horizons(obs_horizon=obs_horizon, pred_horizon=pred_horizon)
+    obs, act, starts = _episodes(demos)
+    x, y = chunk_fn(torch.from_numpy(obs), torch.from_numpy(act), torch.from_numpy(starts), int(obs_horizon),
+                    int(pred_horizon))
+    n, o, d = len(obs), obs.shape[1], act.shape[1]
+    if tuple(x.shape) != (n, obs_horizon * o) or tuple(y.shape) != (n, pred_horizon * d):
+        raise ValueError(f"chunk_fn returned shapes {tuple(x.shape)} and {tuple(y.shape)}; expected "
+                         f"({n}, {obs_horizon * o}) and ({n}, {pred_horizon * d})")
+    return ChunkDataset(x.float().contiguous(), y.float().contiguous(), obs_horizon, pred_horizon)
 
 
 class ChunkedAgent:
@@ -84,72 +103,153 @@ class ChunkedAgent:
         policy: maps (B, obs_horizon * O) to (B, pred_horizon * act_dim), by ``act(x, generator=..., **act_kwargs)``
             if it has one, else by calling it (its output is then clipped to [-1, 1]).
         obs_horizon, pred_horizon, action_horizon: To, Tp and Ta (Ta <= Tp): each chunk's first Ta actions run.
+        step_fn: ``receding_horizon_step`` of notebook 07 (which actions run, when to plan again).
+        act_dim: D, the size of one action (default: the policy's ``act_dim`` or ``out_dim`` over Tp).
         seed: seeds the agent's generator (re-seeded by ``reset(seed)``).
+
+    ``n_policy_calls`` counts the batched calls of the policy and ``n_plans`` the chunks planned.
     """
 
     wants_episode_ids = True
 
-    def __init__(self, policy: nn.Module, obs_horizon: int = 2, pred_horizon: int = 16, action_horizon: int = 8,
-                 seed: int = 0, name: str | None = None, **act_kwargs: Any) -> None:
-        _check_horizons(obs_horizon=obs_horizon, pred_horizon=pred_horizon, action_horizon=action_horizon)
+    def __init__(self, policy: nn.Module, obs_horizon: int = 2, pred_horizon: int = 8, action_horizon: int = 4,
+                 *, step_fn: StepFn, act_dim: int | None = None, seed: int = 0, name: str | None = None,
+                 **act_kwargs: Any) -> None:
+        check_horizons(obs_horizon=obs_horizon, pred_horizon=pred_horizon, action_horizon=action_horizon)
         if action_horizon > pred_horizon:
             raise ValueError(f"action_horizon ({action_horizon}) must be at most pred_horizon ({pred_horizon})")
-        self.policy = policy
+        if not callable(step_fn):
+            raise TypeError("ChunkedAgent needs step_fn=receding_horizon_step (notebook 07)")
+        self.policy, self.step_fn = policy, step_fn
+        out = act_dim
+        if out is None:
+            size = getattr(policy, "act_dim", None) or getattr(policy, "out_dim", None)
+            if size is None or int(size) % int(pred_horizon):
+                raise ValueError("ChunkedAgent cannot tell the size of one action from the policy: pass act_dim")
+            out = int(size) // int(pred_horizon)
+        self.act_dim = int(out)
         self.obs_horizon, self.pred_horizon, self.action_horizon = int(obs_horizon), int(pred_horizon), int(action_horizon)
         self.act_kwargs = act_kwargs
         self.name = name
         self.generator = torch.Generator().manual_seed(int(seed))
         self._stochastic = callable(getattr(policy, "act", None))
-        self._history: dict[int, list[np.ndarray]] = {}
-        self._queue: dict[int, list[np.ndarray]] = {}
+        self._state: dict[int, tuple[torch.Tensor, torch.Tensor, int]] = {}  # episode -> (history, plan, k)
         self.n_policy_calls = 0
+        self.n_plans = 0
 
     def __repr__(self) -> str:
         return self.name or f"ChunkedAgent({type(self.policy).__name__}, To={self.obs_horizon}, " \
                             f"Tp={self.pred_horizon}, Ta={self.action_horizon})"
 
     def reset(self, seed: int | None = None) -> None:
-        """Forget every episode's history and queue; re-seed the generator."""
-        self._history.clear()
-        self._queue.clear()
+        """Forget every episode's history and plan; re-seed the generator."""
+        self._state.clear()
         if seed is not None:
             self.generator.manual_seed(int(seed))
 
     @torch.no_grad()
-    def _chunks(self, x: np.ndarray) -> np.ndarray:
+    def chunks(self, x: torch.Tensor) -> torch.Tensor:
+        """The policy on stacked histories: (n, To * O) -> (n, Tp * D) (the ``chunk_fn`` of ``step_fn``)."""
         self.policy.eval()
-        t = torch.as_tensor(x, dtype=torch.float32)
+        x = torch.as_tensor(x, dtype=torch.float32)
         if self._stochastic:
-            out = self.policy.act(t, generator=self.generator, **self.act_kwargs)
+            out = self.policy.act(x, generator=self.generator, **self.act_kwargs)
         else:
-            out = self.policy(t).clamp(-1.0, 1.0)
+            out = self.policy(x).clamp(-1.0, 1.0)
         self.n_policy_calls += 1
-        return out.detach().numpy().astype(np.float32).reshape(len(x), self.pred_horizon, -1)
+        self.n_plans += len(x)
+        return out.detach().float()
 
+    @torch.no_grad()
     def act_batch(self, obs: np.ndarray, episode_ids: Any = None) -> np.ndarray:
         """obs (B, O) of the live episodes ``episode_ids`` (default 0..B-1) -> actions (B, D)."""
-        obs = np.asarray(obs, dtype=np.float32)
-        ids = list(range(len(obs))) if episode_ids is None else [int(i) for i in episode_ids]
-        if len(ids) != len(obs):
-            raise ValueError(f"act_batch got {len(obs)} observations for {len(ids)} episode ids")
-        for i, o in zip(ids, obs):
-            hist = self._history.get(i)
-            if hist is None:  # an episode's first step: its history is its first observation repeated
-                self._history[i] = [o] * self.obs_horizon
-                self._queue[i] = []
-            else:
-                hist.append(o)
-                del hist[:-self.obs_horizon]
-        need = [i for i in ids if not self._queue[i]]
-        if need:
-            x = np.stack([np.concatenate(self._history[i]) for i in need])
-            for i, chunk in zip(need, self._chunks(x)):
-                self._queue[i] = list(chunk[:self.action_horizon])
-        return np.stack([self._queue[i].pop(0) for i in ids])
+        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        ids = list(range(len(obs_t))) if episode_ids is None else [int(i) for i in episode_ids]
+        if len(ids) != len(obs_t):
+            raise ValueError(f"act_batch got {len(obs_t)} observations for {len(ids)} episode ids")
+        o = obs_t.shape[1]
+        fresh = (torch.zeros(self.obs_horizon, o), torch.zeros(self.pred_horizon, self.act_dim), -1)  # k = -1: new
+        states = [self._state.get(i, fresh) for i in ids]
+        history = torch.stack([h for h, _, _ in states])  # (B, To, O)
+        plan = torch.stack([p for _, p, _ in states])  # (B, Tp, D)
+        k = torch.tensor([c for _, _, c in states], dtype=torch.long)  # (B,) actions of the plan already run
+        action, history, plan, k = self.step_fn(obs_t, history, plan, k, self.chunks, self.action_horizon)
+        for row, i in enumerate(ids):
+            self._state[i] = (history[row].clone(), plan[row].clone(), int(k[row]))
+        return torch.as_tensor(action).detach().numpy().astype(np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """One episode at a time (episode id 0; call ``reset`` between episodes)."""
         return self.act_batch(np.asarray(obs, dtype=np.float32).reshape(1, -1), [0])[0]
 
 
-__all__ = ["ChunkDataset", "ChunkedAgent", "chunk_dataset"]
+# ====================================================================== the recipe of notebook 07
+
+
+@dataclass(frozen=True)
+class PushTRecipe(DiffusionRecipe):
+    """The budget of notebook 07 and ``course-il reproduce``'s PushT experiment: demonstrations of a mix
+    of the expert's styles on keypoint observations, three heads (MSE, GMM, diffusion) with one action
+    per step, and the diffusion head on action chunks. ``lr`` is the diffusion head's."""
+
+    demos: str = "many"
+    """the demonstrator mix (``PushTExpert.MIXES``: "many" is half cw, half ccw; "one" is the short way)"""
+    obs_horizon: int = 2
+    """To: observations the chunked head sees (the newest last)"""
+    pred_horizon: int = 8
+    """Tp: actions per predicted chunk"""
+    action_horizon: int = 4
+    """Ta: actions of each chunk executed before planning again"""
+    mse_lr: float = 1e-3
+    """Adam learning rate of the MSE head"""
+    gmm_lr: float = 1e-3
+    """Adam learning rate of the mixture head"""
+    n_components: int = 5
+    """mixture components K of the GMM head"""
+
+    POSITIVE_INTS = DiffusionRecipe.POSITIVE_INTS + ("obs_horizon", "pred_horizon", "action_horizon", "n_components")
+
+    def _validate(self) -> None:
+        super()._validate()
+        from course_il.experts.pusht import PushTExpert
+
+        if self.demos not in PushTExpert.MIXES:
+            self._bad("demos", self.demos, f"one of {tuple(PushTExpert.MIXES)}")
+        if self.action_horizon > self.pred_horizon:
+            self._bad("action_horizon", self.action_horizon, f"at most pred_horizon = {self.pred_horizon}")
+        for name in ("mse_lr", "gmm_lr"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+                self._bad(name, v, "a finite number > 0")
+
+    @property
+    def chunk(self) -> tuple[int, int, int]:
+        """(To, Tp, Ta)"""
+        return self.obs_horizon, self.pred_horizon, self.action_horizon
+
+    def describe(self) -> str:
+        return (f"{self.n_demos} demos ('{self.demos}'), {self.n_steps} Adam steps (batch {self.batch_size}), "
+                f"MLPs {self.depth}x{self.hidden}, diffusion T = {self.T} / DDIM {self.ddim_steps}, "
+                f"chunks (To, Tp, Ta) = {self.chunk}, {len(self.train_seeds)} seeds x {self.n_eval} episodes")
+
+
+PUSHT_FULL = PushTRecipe(name="pusht-full", n_demos=1000, n_steps=15000, batch_size=256, lr=3e-3, hidden=256, depth=3,
+                         T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4))
+"""Notebook 07 and ``course-il reproduce`` (measured in ``benchmarks/pusht_imitation.py``; see docs/exercises.md)."""
+
+PUSHT_FAST = PUSHT_FULL.replace(name="pusht-fast", n_demos=40, n_steps=300, hidden=128, T=20, ddim_steps=5,
+                                n_eval=8, train_seeds=(0,))
+"""Fast mode (COURSE_IL_FAST=1): CI and nbgrader run notebook 07 with it; the numbers are not the claims'."""
+
+
+def pusht_profile(fast: bool | None = None) -> PushTRecipe:
+    """``PUSHT_FAST`` or ``PUSHT_FULL``; ``fast=None`` asks :func:`course_il.fast_mode`."""
+    if fast is None:
+        from course_il import fast_mode
+
+        fast = fast_mode()
+    return PUSHT_FAST if fast else PUSHT_FULL
+
+
+__all__ = ["PUSHT_FAST", "PUSHT_FULL", "ChunkDataset", "ChunkedAgent", "PushTRecipe", "check_horizons",
+           "chunk_dataset", "pusht_profile"]
