@@ -13,7 +13,7 @@ import importlib
 import sys
 
 # order = order in --help
-COMMANDS = ("collect", "show", "assign", "grade", "reproduce")
+COMMANDS = ("collect", "show", "assign", "grade", "gradescope-bundle", "reproduce")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        module = importlib.import_module(f"course_il.commands.{name}")
+        module = importlib.import_module(f"course_il.commands.{name.split('-')[0]}")  # gradescope-bundle: gradescope.py
         p = sub.add_parser(
             name,
             help=module.HELP,

@@ -1,0 +1,220 @@
+"""The Gradescope bundle: ``course-il gradescope-bundle`` and its ``run_autograder``, in a fake autograder root.
+
+The bundle is unpacked into ``ROOT/source`` of a temporary folder, ``setup.sh``
+runs with the install skipped (``AUTOGRADER_SKIP_INSTALL``; ``AUTOGRADER_VENV``
+is this venv), and ``run_autograder`` grades ``ROOT/submission`` as Gradescope
+would; every results.json is validated against Gradescope's format
+(https://gradescope-autograders.readthedocs.io/en/latest/specs/).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import jsonschema
+import pytest
+
+from autograder.grading import gradescope
+from course_il.cli import main
+from wrong.build import RELEASE_01, ROOT, SOLUTION_01, replace_cells
+
+NB = "01_behavior_cloning.ipynb"
+pytestmark = pytest.mark.requires_solutions("01_behavior_cloning")
+
+_VISIBILITY = {"enum": ["hidden", "after_due_date", "after_published", "visible"]}
+_SCORE = {"type": "number", "minimum": 0}
+RESULTS_SCHEMA = {  # Gradescope's results.json, as its specification describes it
+    "type": "object",
+    "required": ["score", "execution_time", "output", "tests", "stdout_visibility"],
+    "properties": {
+        "score": _SCORE,
+        "execution_time": {"type": "integer", "minimum": 0},
+        "output": {"type": "string", "minLength": 1},
+        "visibility": _VISIBILITY,
+        "stdout_visibility": _VISIBILITY,
+        "extra_data": {"type": "object"},
+        "tests": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "required": ["name", "score", "max_score", "output", "visibility", "status"],
+                "properties": {
+                    "name": {"type": "string", "minLength": 1},
+                    "score": _SCORE,
+                    "max_score": _SCORE,
+                    "status": {"enum": ["passed", "failed"]},
+                    "output": {"type": "string"},
+                    "visibility": _VISIBILITY,
+                    "number": {"type": "string"},
+                    "tags": {"type": "array", "items": {"type": "string"}},
+                },
+            },
+        },
+        "leaderboard": {"type": "array"},
+    },
+}
+
+
+def valid_results(path: Path) -> dict:
+    doc = json.loads(path.read_text())  # strict JSON: no NaN (Gradescope's parser rejects it)
+    jsonschema.validate(doc, RESULTS_SCHEMA)
+    assert all(t["score"] <= t["max_score"] for t in doc["tests"])
+    if doc["tests"]:
+        assert doc["score"] == pytest.approx(sum(t["score"] for t in doc["tests"]))
+    return doc
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("bundle") / "bundle.zip"
+    assert main(["gradescope-bundle", "01", "-o", str(out)]) == 0
+    return out
+
+
+def env_for(root: Path) -> dict[str, str]:
+    return {**os.environ, "AUTOGRADER_ROOT": str(root), "AUTOGRADER_VENV": sys.prefix, "AUTOGRADER_SKIP_INSTALL": "1",
+            "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
+
+
+@pytest.fixture(scope="module")
+def autograder_root(bundle: Path, tmp_path_factory) -> Path:
+    """A fake /autograder after Gradescope's image build: the zip in source/, setup.sh run, run_autograder copied."""
+    root = tmp_path_factory.mktemp("autograder")
+    with zipfile.ZipFile(bundle) as zf:
+        for info in zf.infolist():  # as Gradescope unpacks it: the executable bits kept
+            target = Path(zf.extract(info, root / "source"))
+            mode = info.external_attr >> 16
+            if mode:
+                target.chmod(mode & 0o777)
+    proc = subprocess.run(["bash", str(root / "source" / "setup.sh")], env=env_for(root), capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    shutil.copy2(root / "source" / "run_autograder", root / "run_autograder")
+    return root
+
+
+def run_autograder(root: Path, files: dict[str, Path | str]) -> dict:
+    """Put ``files`` (name -> notebook path or text) in the submission folder, run run_autograder, read results."""
+    for folder in ("submission", "results"):
+        shutil.rmtree(root / folder, ignore_errors=True)
+        (root / folder).mkdir()
+    for name, content in files.items():
+        target = root / "submission" / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(content, Path):
+            shutil.copy2(content, target)
+        else:
+            target.write_text(content)
+    proc = subprocess.run([str(root / "run_autograder")], cwd=root, env=env_for(root), capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return valid_results(root / "results" / "results.json")
+
+
+# ------------------------------------------------------------------ the bundle
+
+
+def test_the_bundle_holds_setup_run_autograder_the_wheel_and_only_its_reference(bundle: Path) -> None:
+    with zipfile.ZipFile(bundle) as zf:
+        names = zf.namelist()
+        assert {"setup.sh", "run_autograder", f"reference/{NB}"} <= set(names)
+        assert all(zf.getinfo(n).external_attr >> 16 & stat.S_IXUSR for n in ("setup.sh", "run_autograder"))
+        wheel = next(n for n in names if n.endswith(".whl"))
+        setup = zf.read("setup.sh").decode()
+        run = zf.read("run_autograder").decode()
+        assert zf.read(f"reference/{NB}") == SOLUTION_01.read_bytes()
+        assert [n for n in names if n.startswith("reference/")] == [f"reference/{NB}"]  # no other solution
+        inner = zipfile.ZipFile(zf.open(wheel))
+        files = inner.namelist()
+    assert "autograder/grading/gradescope.py" in files and "course_il/cli.py" in files
+    assert not any("solutions" in f or f.endswith(".ipynb") for f in files)
+    # torch first (the Makefile's pin, overridable), then the kit from the wheel in the zip
+    assert 'TORCH_SPEC="${TORCH_SPEC:-torch==2.13.0}"' in setup
+    assert setup.index('"$TORCH_SPEC"') < setup.index(f'"$SOURCE"/{wheel}')
+    assert 'install -d -m 700 "$ROOT/reference"' in setup and 'rm -rf "$SOURCE/reference"' in setup
+    assert "--reference \"$ROOT/reference\"" in run and "--timeout 60 " in run
+
+
+def test_the_timeout_keeps_a_run_inside_gradescopes_ten_minutes(tmp_path: Path, capsys) -> None:
+    from autograder import contract
+
+    for notebook in contract.NOTEBOOKS:
+        n = len(contract.exercises(notebook))
+        worst = gradescope.worst_case_seconds(n, gradescope.default_timeout(n))
+        assert worst <= gradescope.RUN_BUDGET_SECONDS < gradescope.GRADESCOPE_LIMIT_SECONDS, notebook
+    assert main(["gradescope-bundle", "01_behavior_cloning", "-o", str(tmp_path / "b.zip"), "--timeout", "200",
+                 "--wheel", str(tmp_path / "none.whl")]) == 2
+    assert "could take 720 s" in capsys.readouterr().err and not (tmp_path / "b.zip").exists()
+    assert main(["gradescope-bundle", "99_nope", "-o", str(tmp_path / "b.zip")]) == 2
+    assert "no assignment '99_nope'" in capsys.readouterr().err
+    assert gradescope.assignment_of(RELEASE_01) == "01_behavior_cloning"
+    assert gradescope.assignment_of("01_behavior_cloning.ipynb") == "01_behavior_cloning"
+
+
+def test_setup_puts_the_reference_where_only_root_reads_it(autograder_root: Path) -> None:
+    reference = autograder_root / "reference"
+    assert stat.S_IMODE(reference.stat().st_mode) == 0o700
+    assert stat.S_IMODE((reference / NB).stat().st_mode) == 0o600
+    assert not (autograder_root / "source" / "reference").exists()
+    assert stat.S_IMODE((autograder_root / "source").stat().st_mode) == 0o700
+
+
+# ------------------------------------------------------------------ run_autograder
+
+
+def test_no_notebook_several_notebooks_or_another_assignment_say_so(autograder_root: Path) -> None:
+    doc = run_autograder(autograder_root, {})
+    assert doc["score"] == 0 and doc["tests"] == [] and "No notebook was submitted" in doc["output"]
+    assert f"upload {NB}" in doc["output"]
+    doc = run_autograder(autograder_root, {"notes.txt": "hello"})
+    assert "No notebook was submitted (the submission holds notes.txt)" in doc["output"]
+    doc = run_autograder(autograder_root, {"a.ipynb": RELEASE_01, "b/c.ipynb": RELEASE_01})
+    assert doc["score"] == 0 and "2 notebooks were submitted (a.ipynb, b/c.ipynb)" in doc["output"]
+    assert f"submit only {NB}" in doc["output"]
+    other = ROOT / "notebooks" / "02_gaussian_mixtures.ipynb"
+    doc = run_autograder(autograder_root, {"02_gaussian_mixtures.ipynb": other})
+    assert "is the notebook of 02_gaussian_mixtures, but this assignment is 01_behavior_cloning" in doc["output"]
+
+
+def test_a_file_that_is_not_a_notebook_scores_0_with_the_reason(autograder_root: Path) -> None:
+    doc = run_autograder(autograder_root, {NB: "print('not a notebook')", ".ipynb_checkpoints/x.ipynb": "{}"})
+    assert doc["score"] == 0 and "could not be graded" in doc["output"] and "not a notebook" in doc["output"]
+    assert [t["max_score"] for t in doc["tests"]] == [3.0, 4.0, 3.0]
+
+
+def readable_by_others(path: Path) -> bool:
+    return all(os.stat(p).st_mode & 0o005 == 0o005 for p in [*path.parents, path]) if path.exists() else False
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0,
+                    reason="the bundle's --reference path runs students' code as another user: needs root on Linux")
+@pytest.mark.xfail(not readable_by_others(Path(sys.base_prefix)), strict=False,
+                   reason=f"this Python ({sys.base_prefix}) is readable by root only: an isolated child cannot import "
+                          "the modules torch imports lazily at the first optimizer step (cProfile), unless the zygote "
+                          "has imported them (Gradescope's Python is the system's, readable by all)")
+def test_run_autograder_grades_a_correct_and_a_wrong_submission(autograder_root: Path, tmp_path: Path) -> None:
+    doc = run_autograder(autograder_root, {NB: SOLUTION_01})
+    assert [(t["name"], t["score"], t["status"]) for t in doc["tests"]] == [
+        ("01.mse_bc_loss (mse_bc_loss)", 3.0, "passed"), ("01.fit (fit)", 4.0, "passed"),
+        ("01.bc_integration (mse_bc_loss + fit)", 3.0, "passed")], doc
+    assert doc["score"] == 10.0 and doc["output"] == f"{NB}: 10 / 10 points"
+    assert doc["stdout_visibility"] == "hidden" and doc["execution_time"] < gradescope.RUN_BUDGET_SECONDS
+    log = (autograder_root / "results" / "results.json").parent
+    assert not (log / "results.json.partial").exists()
+
+    wrong = replace_cells(SOLUTION_01, tmp_path / "alice.ipynb",
+                          {"mse_bc_loss": "def mse_bc_loss(policy, obs, act):\n"
+                                          "    return ((policy(obs) - act) ** 2).sum()\n"})
+    doc = run_autograder(autograder_root, {"alice.ipynb": wrong, "notes.md": "my notes"})  # a renamed copy
+    by_name = {t["name"]: t for t in doc["tests"]}
+    assert by_name["01.mse_bc_loss (mse_bc_loss)"]["score"] == 0
+    assert by_name["01.mse_bc_loss (mse_bc_loss)"]["status"] == "failed"
+    assert by_name["01.fit (fit)"]["score"] == 4.0 and doc["score"] < 10
