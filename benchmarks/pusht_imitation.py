@@ -1,4 +1,4 @@
-"""How imitable the PushT expert is: behaviour cloning of one style, one step or in action chunks. Not in CI.
+"""How imitable the PushT expert is: behaviour cloning of one style or a mix, one step or in action chunks. Not in CI.
 
 The measurement behind the calibration in ``course_il/experts/pusht.py``'s
 docstring and the groundwork of notebook 07 (issue 13): ``n_demos`` episodes
@@ -15,7 +15,10 @@ Heads:
 * ``diffusion-chunks``: notebook 04's diffusion head (its reference solution's
   functions, DDIM 10 steps) on action chunks through ``ChunkedAgent``.
 
-Chunks: ``--chunk To,Tp,Ta`` (observation horizon, prediction horizon, executed steps; default 2,16,8).
+Chunks: ``--chunk To,Tp,Ta`` (observation horizon, prediction horizon, executed steps; default 2,16,8),
+made and executed by notebook 07's reference functions (``chunk_demos``, ``receding_horizon_step``).
+``--style many`` demonstrates half ``cw``, half ``ccw`` (the experiment of notebook 07, which runs
+``course_il/experiments/pusht.py`` with the same heads, and a GMM, over five seeds).
 
 Run (one thread, under nice; one run at a time on the shared machine):
 ``nice -n 10 python benchmarks/pusht_imitation.py --head mse --demos 1000 --steps 15000``.
@@ -35,6 +38,11 @@ mean maximum coverage, final coverage, success):
   0 % [0, 4]; (1, 1, 1), i.e. one action from the current observation:
   0.87 +- 0.03, 0.84, 36 % [27, 46]; 113 s. With this eps-MLP, chunks cost
   coverage (as they do for MSE); one-step diffusion is the best head measured.
+
+On the multimodal mix (``many``: 500 ``cw`` + 500 ``ccw`` demos, one step, same budget): ``mse`` 0.53 +- 0.07,
+final 0.49, success 10 %; ``diffusion`` (lr 3e-3, DDIM 10) 0.81 +- 0.05, final 0.77, success 50 %, turning
+cw 40 / ccw 47 times; notebook 02's GMM (K = 5, 3 x 256, lr 1e-3, means started at demonstrated actions)
+0.87 +- 0.03, final 0.83, success 52 %, cw 48 / ccw 39; 97-125 s of training each.
 """
 
 from __future__ import annotations
@@ -56,6 +64,7 @@ from course_il.data import Dataset  # noqa: E402
 from course_il.evaluate import evaluate  # noqa: E402
 from course_il.experts.pusht import PushTExpert  # noqa: E402
 from course_il.policies import TorchAgent  # noqa: E402
+from course_il.exercises import load  # noqa: E402
 from course_il.policies.chunked import ChunkedAgent, chunk_dataset  # noqa: E402
 from course_il.policies.mlp import MLP  # noqa: E402
 from course_il.recipe import FULL  # noqa: E402
@@ -71,6 +80,8 @@ def make_env() -> gym.Env:
 
 
 def demonstrations(style: str, n_demos: int) -> list:
+    if style == "many":  # half cw, half ccw
+        return demonstrations("cw", n_demos // 2) + demonstrations("ccw", n_demos - n_demos // 2)
     expert = PushTExpert(make_env(), style)
 
     class Agent:
@@ -96,6 +107,7 @@ def run(head: str, style: str = "short", n_demos: int = 1000, n_steps: int = 150
     t0 = time.perf_counter()
     trajectories = demonstrations(style, n_demos)
     collect_s = time.perf_counter() - t0
+    ex07 = load(ROOT / "solutions" / "07_pusht.ipynb", ["chunk_demos", "receding_horizon_step"])
     generator = torch.Generator().manual_seed(seed)
     t0 = time.perf_counter()
     if head == "mse":
@@ -106,23 +118,23 @@ def run(head: str, style: str = "short", n_demos: int = 1000, n_steps: int = 150
         agent = TorchAgent(trained.policy)
     else:
         to, tp, ta = chunk
-        data = chunk_dataset([(t.obs, t.act) for t in trajectories], to, tp)
+        data = chunk_dataset([(t.obs, t.act) for t in trajectories], to, tp, chunk_fn=ex07.chunk_demos)
         x, y = data.tensors()
         if head == "mse-chunks":
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(seed)
                 policy = MLP(x.shape[1], y.shape[1], 256, 3)
             train_loop(policy, mse, data, n_steps, 256, lr, generator)
-            agent = ChunkedAgent(policy, to, tp, ta)
+            agent = ChunkedAgent(policy, to, tp, ta, step_fn=ex07.receding_horizon_step)
         elif head == "diffusion-chunks":
-            import course_il.exercises as exercises
             from course_il.policies.diffusion import DiffusionPolicy, diffusion_bc_loss
 
-            ex = exercises.load(ROOT / "solutions" / "04_diffusion.ipynb")
+            ex = load(ROOT / "solutions" / "04_diffusion.ipynb")
             policy = DiffusionPolicy.from_exercises(ex, x.shape[1], y.shape[1], T=100, hidden=256, depth=3, seed=seed,
                                                     ddim_steps=10).normalize_to(y)
             train_loop(policy, diffusion_bc_loss, data, n_steps, 256, lr, generator)
-            agent = ChunkedAgent(policy, to, tp, ta, seed=seed + 1, sampler="ddim", n_steps=10)
+            agent = ChunkedAgent(policy, to, tp, ta, step_fn=ex07.receding_horizon_step, seed=seed + 1,
+                                 sampler="ddim", n_steps=10)
         else:
             raise ValueError(f"unknown head {head!r}")
     train_s = time.perf_counter() - t0
@@ -140,7 +152,7 @@ def run(head: str, style: str = "short", n_demos: int = 1000, n_steps: int = 150
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--head", default="mse", choices=("mse", "mse-chunks", "diffusion-chunks"))
-    p.add_argument("--style", default="short", choices=PushTExpert.STYLES)
+    p.add_argument("--style", default="short", choices=PushTExpert.STYLES + ("many",))
     p.add_argument("--demos", type=int, default=1000)
     p.add_argument("--steps", type=int, default=15000)
     p.add_argument("--eval", type=int, default=100)

@@ -40,6 +40,9 @@ GMM_NOTEBOOK = "02_gaussian_mixtures"
 BC_NOTEBOOK = "01_behavior_cloning"
 COVERAGE_GOAL = 0.70
 HEADS = ("MSE", "GMM", "diffusion", "diffusion, chunks")
+FIRST_SEED_ONLY = ("diffusion, chunks",)
+"""heads trained on the first training seed only (the claim's three heads run on every seed): a full run on
+one CPU thread takes about 8 minutes of CPU per seed for all four"""
 PUBLISHED = {"diffusion policy (state, CNN)": (0.95, 0.91), "LSTM-GMM (state)": (0.67, 0.61)}
 """Chi et al. (2023), PushT with state observations, max coverage: (best checkpoint, average of the last ten)"""
 
@@ -222,6 +225,8 @@ def pusht_heads(ctx: Context) -> list[Claim]:
         demos = collect(r, seed)
         collect_s = time.perf_counter() - t0
         for head in HEADS:
+            if head in FIRST_SEED_ONLY and seed != r.train_seeds[0]:
+                continue
             policy, agent, losses, train_s = train_head(head, demos, r, seed, chunks=chunks, diffusion=diffusion,
                                                         gmm=gmm, mse_loss=mse_loss)
             run = coverage_run(agent, seed, r.n_eval)
@@ -229,24 +234,27 @@ def pusht_heads(ctx: Context) -> list[Claim]:
             results[head].append(run)
             if seed == r.train_seeds[0] and head == "diffusion":
                 keep["diffusion"] = agent
-        print(f"  PushT seed {seed}: " + ", ".join(
-            f"{h} {np.mean(results[h][-1]['max_coverage']):.2f}" for h in HEADS)
-            + f" (collected {collect_s:.0f} s, trained " + "/".join(f"{results[h][-1]['train_s']:.0f}" for h in HEADS)
-            + " s)", flush=True)
+        done = [h for h in HEADS if results[h] and results[h][-1]["seed"] == seed]
+        print(f"  PushT seed {seed}: " + ", ".join(f"{h} {np.mean(results[h][-1]['max_coverage']):.2f}" for h in done)
+              + f" (collected {collect_s:.0f} s, trained " + "/".join(f"{results[h][-1]['train_s']:.0f}" for h in done)
+              + " s)", flush=True)
     rates = {h: pooled_coverage(runs) for h, runs in results.items()}
     for h, p in rates.items():
         modes: dict[str, int] = {}
         for run in results[h]:
             for m, c in run["modes"].items():
                 modes[m] = modes.get(m, 0) + c
-        ctx.heads.append(head_row(h + (f" {chunk_of(h, r)}" if h.endswith("chunks") else ""), ENV_ID, r.demos,
+        name = h + (f" {chunk_of(h, r)}" if h.endswith("chunks") else "") + (
+            f" (seed {r.train_seeds[0]})" if h in FIRST_SEED_ONLY and len(r.train_seeds) > 1 else "")
+        ctx.heads.append(head_row(name, ENV_ID, r.demos,
                                   pooled(results[h]), modes=", ".join(f"{m} {c}" for m, c in modes.items() if c),
                                   train_s=p["train_s"], ms_per_action=p["ms_per_action"]))
     diff = rates["diffusion"]
     holds = diff["mean"] >= COVERAGE_GOAL
     figures = [_bar_figure(ctx, rates, r)]
     figures += _gifs(ctx, r, keep.get("diffusion"))
-    rows = [{"head": h + (f" (To, Tp, Ta) = {chunk_of(h, r)}" if h.endswith("chunks") else ""),
+    rows = [{"head": h + (f" (To, Tp, Ta) = {chunk_of(h, r)}" if h.endswith("chunks") else "")
+             + (f", seed {r.train_seeds[0]} only" if h in FIRST_SEED_ONLY and len(r.train_seeds) > 1 else ""),
              "mean max coverage [95% CI]": fmt_cov(p),
              "per seed": " ".join(f"{s['mean']:.2f}" for s in p["per_seed"]),
              "worst seed": f"{p['worst_seed_mean']:.2f} (seed {p['worst_seed']})",
