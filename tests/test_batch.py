@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -28,30 +29,40 @@ NB = "01_behavior_cloning.ipynb"
 SIG = "def mse_bc_loss(policy, obs, act):\n"
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 
-# Kills the batch's worker process that grades it: the topmost ancestor that multiprocessing spawned.
-KILL_MY_WORKER = "import os, signal\n" + SIG + """\
-    pid, worker = os.getpid(), None
-    while pid > 1:
-        with open(f"/proc/{pid}/stat") as f:
-            pid = int(f.read().rsplit(")", 1)[1].split()[1])
-        with open(f"/proc/{pid}/cmdline", "rb") as f:
-            if b"--multiprocessing-fork" in f.read():
-                worker = pid
-    if worker:
-        os.kill(worker, signal.SIGKILL)
-    raise RuntimeError("no worker process above this one")
-"""
-
-
-def slow_loss(pid_file: Path, go_file: Path) -> str:
-    """A correct ``mse_bc_loss`` that writes its process id, then waits until ``go_file`` exists."""
-    return "import os, time\n" + SIG + f"""\
-    with open({str(pid_file)!r}, "w") as f:
-        f.write(str(os.getpid()))
-    while not os.path.exists({str(go_file)!r}):
+def waiting_loss(marker: Path, go: Path) -> str:
+    """A correct ``mse_bc_loss`` that holds ``marker`` open (how the test finds the process that runs it, whatever
+    PID namespace that process is in), then waits until ``go`` exists."""
+    return "import os, time\n_held = []\n" + SIG + f"""\
+    _held.append(open({str(marker)!r}, "a"))
+    while not os.path.exists({str(go)!r}):
         time.sleep(0.1)
     return ((policy(obs) - act) ** 2).sum(-1).mean()
 """
+
+
+def holders(path: Path) -> list[int]:
+    """The processes (this machine's pids) that hold ``path`` open."""
+    found = []
+    for fd_dir in Path("/proc").glob("[0-9]*/fd"):
+        try:
+            if any(os.readlink(fd) == str(path) for fd in fd_dir.iterdir()):
+                found.append(int(fd_dir.parent.name))
+        except OSError:
+            continue
+    return found
+
+
+def worker_above(pid: int) -> int | None:
+    """The batch's worker process above ``pid``: its topmost ancestor that multiprocessing spawned."""
+    worker = None
+    while pid > 1:
+        try:
+            pid = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            if b"--multiprocessing-fork" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                worker = pid
+        except (OSError, ValueError, IndexError):
+            break
+    return worker
 
 
 def run_grade(argv: list[str]) -> int:
@@ -81,14 +92,6 @@ def graded_students(stderr: str) -> list[str]:
             if line.startswith("grading [") and line.endswith(")")]
 
 
-def pid_alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def wait_for(condition, seconds: float) -> bool:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
@@ -98,8 +101,8 @@ def wait_for(condition, seconds: float) -> bool:
     return condition()
 
 
-def grade_process(pattern: Path, csv_path: Path, *extra: str, cwd: Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "course_il", "grade", str(pattern), "--jobs", "2", "--csv", str(csv_path),
+def grade_process(pattern: Path, csv_path: Path, *extra: str, cwd: Path, jobs: int = 2) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "course_il", "grade", str(pattern), "--jobs", str(jobs), "--csv", str(csv_path),
            "--exercise", EXERCISE, *extra]
     return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # its own process group, as a terminal's job
@@ -187,14 +190,30 @@ def test_a_pattern_that_matches_nothing_says_so(tmp_path: Path, capsys) -> None:
 @linux_only
 def test_a_batch_in_two_workers_gives_one_row_per_student_and_exercise(tmp_path: Path, capsys) -> None:
     subs = submissions(tmp_path / "submissions", ["alice", "carol"], ["dave", "erin"])
-    replace_cells(SOLUTION_01, subs / "bert" / NB, {"mse_bc_loss": KILL_MY_WORKER})  # its grading kills its worker
+    marker, go = tmp_path / "bert.running", tmp_path / "go"
+    replace_cells(SOLUTION_01, subs / "bert" / NB, {"mse_bc_loss": waiting_loss(marker, go)})
     (subs / "frank").mkdir()
     (subs / "frank" / NB).write_text("print('not a notebook')")
     book, out_dir = tmp_path / "grades.csv", tmp_path / "results"
+    killed: list[int] = []
+
+    def kill_berts_worker() -> None:  # what the OOM killer or a crash of the grader would do, mid-grading
+        if wait_for(lambda: holders(marker), 90):
+            worker = worker_above(holders(marker)[0])
+            if worker:
+                os.kill(worker, signal.SIGKILL)
+                killed.append(worker)
+        go.touch()
+
+    killer = threading.Thread(target=kill_berts_worker, daemon=True)
+    killer.start()
     pattern = str(subs / "*" / "01_*.ipynb")
     assert run_grade([pattern, "--jobs", "2", "--csv", str(book), "--exercise", EXERCISE,
                       "--json-dir", str(out_dir)]) == 0
+    killer.join(10)
     out, err = capsys.readouterr()
+    assert killed, "the worker grading bert was not found"
+    assert wait_for(lambda: not holders(marker), 10)  # its exercise died with it
     rows = read_csv(book)
     assert list(rows[0]) == list(CSV_COLUMNS)
     by_student = {r["student"]: r for r in rows}
@@ -220,15 +239,15 @@ def test_a_batch_in_two_workers_gives_one_row_per_student_and_exercise(tmp_path:
 @linux_only
 def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: Path) -> None:
     subs = submissions(tmp_path / "submissions", ["bob", "carol", "dave"], ["erin", "fay"])
-    pid_file, go = tmp_path / "slow.pid", tmp_path / "go"
-    replace_cells(SOLUTION_01, subs / "aaron" / NB, {"mse_bc_loss": slow_loss(pid_file, go)})  # waits for `go`
+    marker, go = tmp_path / "aaron.running", tmp_path / "go"
+    replace_cells(SOLUTION_01, subs / "aaron" / NB, {"mse_bc_loss": waiting_loss(marker, go)})  # waits for `go`
     book = tmp_path / "grades.csv"
     pattern = subs / "*" / NB
     proc = grade_process(pattern, book, cwd=tmp_path)
     try:
         # aaron holds one worker; once the other has written three submissions, kill the batch outright
         assert wait_for(lambda: book.exists() and len(read_csv(book)) >= 3, 90), proc.communicate(timeout=5)
-        assert pid_file.exists()
+        assert holders(marker)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
@@ -238,11 +257,10 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
     kept = [r["student"] for r in first]
     assert 3 <= len(kept) < 6 and "aaron" not in kept and len(set(kept)) == len(kept)
     # nothing grades on: the workers stop with the batch, and the exercise child with its worker
-    slow_pid = int(pid_file.read_text())
-    assert wait_for(lambda: not pid_alive(slow_pid), 15), f"exercise process {slow_pid} outlived the batch"
+    assert wait_for(lambda: not holders(marker), 15), f"processes {holders(marker)} outlived the batch"
 
     go.touch()
-    again = grade_process(pattern, book, cwd=tmp_path)
+    again = grade_process(pattern, book, cwd=tmp_path, jobs=1)  # one worker: its start-up is most of the time
     out, err = again.communicate(timeout=120)
     assert again.returncode == 0, err
     assert f"{len(kept)} of 6 submissions are in {book} already" in err
@@ -253,7 +271,7 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
     assert {r["student"]: r["points"] for r in rows} == {"aaron": "3", "bob": "3", "carol": "3", "dave": "3",
                                                         "erin": "0", "fay": "0"}
 
-    forced = grade_process(pattern, book, "--force", cwd=tmp_path)
+    forced = grade_process(pattern, book, "--force", cwd=tmp_path, jobs=1)
     out, err = forced.communicate(timeout=120)
     assert forced.returncode == 0, err
     assert len(graded_students(err)) == 6 and "already" not in err
@@ -266,12 +284,12 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
 @linux_only
 def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> None:
     subs = submissions(tmp_path / "submissions", [], ["bob"])
-    pid_file, go = tmp_path / "slow.pid", tmp_path / "go"
-    replace_cells(SOLUTION_01, subs / "aaron" / NB, {"mse_bc_loss": slow_loss(pid_file, go)})
+    marker, go = tmp_path / "aaron.running", tmp_path / "go"
+    replace_cells(SOLUTION_01, subs / "aaron" / NB, {"mse_bc_loss": waiting_loss(marker, go)})
     book = tmp_path / "grades.csv"
     proc = grade_process(subs / "*" / NB, book, cwd=tmp_path)
     try:
-        assert wait_for(lambda: pid_file.exists() and book.exists() and len(read_csv(book)) == 1, 90)
+        assert wait_for(lambda: holders(marker) and book.exists() and len(read_csv(book)) == 1, 90)
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
         out, err = proc.communicate(timeout=30)
     finally:
@@ -280,5 +298,5 @@ def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> 
     assert proc.returncode == 130, err
     assert "interrupted after 1 of 2 notebooks" in err and "run the same command again" in err
     assert "Traceback" not in err
-    assert wait_for(lambda: not pid_alive(int(pid_file.read_text())), 10)
+    assert wait_for(lambda: not holders(marker), 10), f"processes {holders(marker)} outlived the batch"
     assert [r["student"] for r in read_csv(book)] == ["bob"]
