@@ -64,6 +64,26 @@ def build_autograded_01(root: Path) -> Path:
     return course
 
 
+def nbgrader_classes() -> dict[str, list[type]]:
+    """Every configurable class nbgrader's apps know (``nbgrader --help-all`` lists the same), by name."""
+    from nbgrader.apps import NbGraderApp
+    from nbgrader.exchange import default as default_exchange
+
+    classes = list(NbGraderApp()._classes_default())
+    classes += [getattr(default_exchange, name) for name in default_exchange.__all__]
+    by_name: dict[str, list[type]] = {}
+    for cls in classes:
+        by_name.setdefault(cls.__name__, []).append(cls)
+    return by_name
+
+
+def unknown_options(cfg) -> list[str]:
+    """``Section.option`` of a loaded config that no nbgrader class has (traitlets would ignore them)."""
+    known = nbgrader_classes()
+    return [f"{section}.{option}" for section, options in cfg.items() for option in options
+            if not any(option in cls.class_traits(config=True) for cls in known.get(section, []))]
+
+
 @pytest.fixture(scope="session")
 def autograded_01(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return build_autograded_01(tmp_path_factory.mktemp("nbgrader_01"))

@@ -1,29 +1,33 @@
-"""docs/instructors.md cannot rot: its laptop walkthrough is run, command by command.
+"""docs/instructors.md cannot rot: its laptop walkthrough and its Gradescope bundle are run, command by command.
 
 Every ```bash block of the guide carries a marker on the line above it:
 
-- ``<!-- run -->``: the walkthrough's blocks (between ``<!-- walkthrough: laptop`` and
-  ``<!-- end walkthrough -->``) are run in order, each by ``bash -euo pipefail`` in the folder the
-  previous one ended in, starting in a copy of the repository's top folder (``autograder/``,
-  ``solutions/`` and ``notebooks/`` of notebook 01 only, to keep it short); each must succeed,
-  print what the ``<!-- output -->`` block under it shows, and leave the files the guide names;
+- ``<!-- run -->``: the blocks of a walkthrough (between ``<!-- walkthrough: NAME`` and
+  ``<!-- end walkthrough -->``; NAME is ``laptop`` or ``gradescope``) are run in order, each by
+  ``bash -euo pipefail`` in the folder the previous one ended in, starting in a copy of the
+  repository's top folder (``autograder/``, and ``solutions/`` and ``notebooks/`` of notebook 01
+  only, to keep it short); each must succeed, print what the ``<!-- output -->`` block under it
+  shows, and leave the files the guide names;
 - ``<!-- not run: reason -->``: shown, not run, and the reason says why: the install (the test runs
-  in the kit's installed venv), the formgrader (a web page), JupyterHub's commands (they need a hub,
-  its Unix users and a shared exchange folder);
-- ``<!-- not run yet: ... -->``: commands of features still being added (Gradescope's bundle).
+  in the kit's installed venv), the formgrader (a web page), ``--reference`` (needs root),
+  JupyterHub's commands (they need a hub, its Unix users and a shared exchange folder: instead the
+  nbgrader subcommands, config options and JupyterLab plugins they name are checked to exist).
 
-The whole walkthrough (``course-il assign``, nbgrader autograde of two whole notebooks, feedback,
-export, the batch ``course-il grade``) takes about two minutes on two busy cores.
+The laptop walkthrough (``course-il assign``, nbgrader autograde of two whole notebooks, feedback,
+export, the batch ``course-il grade`` and its resume) takes about two and a half minutes on two busy
+cores; the Gradescope bundle a few seconds.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import os
 import re
 import shutil
 import subprocess
 import sys
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,7 +46,7 @@ class Block:
     marker: str | None  # "run", "output", "not run", "not run yet" or None (no marker above it)
     reason: str
     line: int
-    in_walkthrough: bool
+    walkthrough: str | None  # the walkthrough it is part of (laptop, gradescope), or None
     output: list[str] = field(default_factory=list)  # the <!-- output --> block that follows, line by line
 
 
@@ -50,13 +54,14 @@ def guide_blocks(text: str) -> list[Block]:
     """The fenced blocks of the guide, each with the marker on the line above it (blank lines skipped)."""
     blocks: list[Block] = []
     lines = text.splitlines()
-    inside, i = False, 0
+    inside, i = None, 0
     while i < len(lines):
         line = lines[i]
-        if line.startswith("<!-- walkthrough: laptop"):
-            inside = True
+        start = re.match(r"<!--\s*walkthrough:\s*(\w+)", line)
+        if start:
+            inside = start.group(1)
         elif line.startswith("<!-- end walkthrough"):
-            inside = False
+            inside = None
         fence = re.match(r"^(\s*)```(\w*)\s*$", line)
         if fence:
             indent, lang = fence.groups()
@@ -75,13 +80,14 @@ def guide_blocks(text: str) -> list[Block]:
 
 def test_every_bash_block_says_whether_it_is_run() -> None:
     blocks = [b for b in guide_blocks(GUIDE.read_text(encoding="utf-8")) if b.lang == "bash"]
-    walk = [b for b in blocks if b.in_walkthrough]
+    walk = [b for b in blocks if b.walkthrough == "laptop"]
     assert len([b for b in walk if b.marker == "run"]) >= 6, "the laptop walkthrough lost its commands"
+    assert [b for b in blocks if b.walkthrough == "gradescope" and b.marker == "run"], "no Gradescope bundle command"
     for b in blocks:
         assert b.marker in ("run", "not run", "not run yet"), f"docs/instructors.md line {b.line}: a bash block " \
             "without <!-- run --> or <!-- not run: reason --> above it"
         assert b.marker == "run" or b.reason, f"docs/instructors.md line {b.line}: say why it is not run"
-        assert b.marker != "run" or b.in_walkthrough, f"docs/instructors.md line {b.line}: only the walkthrough is run"
+        assert b.marker != "run" or b.walkthrough, f"docs/instructors.md line {b.line}: only walkthroughs are run"
     # the output blocks follow a command that is run
     text_blocks = guide_blocks(GUIDE.read_text(encoding="utf-8"))
     for prev, b in zip(text_blocks, text_blocks[1:]):
@@ -129,7 +135,7 @@ def test_laptop_walkthrough(tmp_path: Path) -> None:
     clone = _clone(tmp_path / "course_il")
     course = tmp_path / "il-course"
     env = _env()
-    run = [b for b in guide_blocks(GUIDE.read_text(encoding="utf-8")) if b.in_walkthrough and b.marker == "run"]
+    run = [b for b in guide_blocks(GUIDE.read_text(encoding="utf-8")) if b.walkthrough == "laptop" and b.marker == "run"]
     cwd, logs = clone, {}
     for block in run:
         log, cwd = _run(block, cwd, env)
@@ -166,3 +172,55 @@ def test_laptop_walkthrough(tmp_path: Path) -> None:
     # the walkthrough reached its end, and changed nothing in the clone's release
     assert "generate_feedback" in " ".join(logs) and "nbgrader export" in " ".join(logs)
     assert (clone / "notebooks" / f"{ASSIGNMENT}.ipynb").read_bytes() == (ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb").read_bytes()
+
+
+@pytest.mark.requires_solutions
+def test_gradescope_bundle(tmp_path: Path) -> None:
+    clone = _clone(tmp_path / "course_il")
+    cwd = clone
+    for block in [b for b in guide_blocks(GUIDE.read_text(encoding="utf-8")) if b.walkthrough == "gradescope" and b.marker == "run"]:
+        log, cwd = _run(block, cwd, _env(), timeout=300)
+    with zipfile.ZipFile(clone / "bundle.zip") as bundle:
+        names = bundle.namelist()
+        assert {"setup.sh", "run_autograder", f"reference/{ASSIGNMENT}.ipynb"} <= set(names), names
+        wheels = [n for n in names if n.endswith(".whl")]
+        assert len(wheels) == 1, names
+        with zipfile.ZipFile(io.BytesIO(bundle.read(wheels[0]))) as wheel:  # the kit, and no answer in it
+            assert not [n for n in wheel.namelist() if n.startswith("solutions/") or n.endswith(".ipynb")]
+            assert "autograder/checks_01.py" in wheel.namelist()
+    assert f"{ASSIGNMENT}.ipynb" in log and "run_autograder" in log  # what `unzip -l` lists
+
+
+def _hub_blocks() -> list[Block]:
+    text = GUIDE.read_text(encoding="utf-8")
+    section = text[text.index("## On JupyterHub"):text.index("## With Gradescope")]
+    return [b for b in guide_blocks(section) if b.lang == "bash"]
+
+
+@pytest.mark.requires_nbgrader
+def test_jupyterhub_commands_name_what_exists(tmp_path: Path) -> None:
+    """The hub's commands are not run (no hub here); what they name must exist in this nbgrader."""
+    from nbgrader.apps import NbGraderApp
+    from traitlets.config.loader import PyFileConfigLoader
+
+    from nbgrader_course import unknown_options
+
+    blocks = _hub_blocks()
+    assert len(blocks) >= 2 and all(b.marker == "not run" for b in blocks)
+    code = "\n".join(b.code for b in blocks)
+    # every `nbgrader SUBCOMMAND` is one
+    used = set(re.findall(r"^\s*nbgrader (\w+)", code, flags=re.M))
+    assert used and used <= set(NbGraderApp.subcommands), used - set(NbGraderApp.subcommands)
+    # the config written by the heredoc names known options only
+    config = re.search(r"<<'EOF'\n(.*?)\nEOF", code, flags=re.S).group(1)
+    (tmp_path / "nbgrader_config.py").write_text(config, encoding="utf-8")
+    cfg = PyFileConfigLoader("nbgrader_config.py", path=str(tmp_path)).load_config()
+    assert cfg.CourseDirectory.course_id == "course_il" and cfg.Exchange.root
+    assert unknown_options(cfg) == []
+    # the JupyterLab plugins and the server extension it disables are nbgrader's
+    plugins = set(re.findall(r"labextension disable .*?(@jupyter/nbgrader:[\w-]+)", code))
+    shipped = " ".join(p.read_text(errors="replace") for p in
+                       (Path(sys.prefix) / "share" / "jupyter" / "labextensions" / "@jupyter" / "nbgrader").rglob("*.js"))
+    assert plugins and all(f'"{p}"' in shipped for p in plugins), plugins
+    for ext in re.findall(r"server extension disable .*?(nbgrader\.server_extensions\.\w+)", code):
+        __import__(ext)

@@ -23,7 +23,7 @@ import pytest
 
 from autograder import contract
 from autograder.grading import release
-from nbgrader_course import ASSIGNMENT, STUDENTS, WARNING_LINE, autograded_01  # noqa: F401 (a fixture)
+from nbgrader_course import ASSIGNMENT, STUDENTS, WARNING_LINE, autograded_01, nbgrader_classes, unknown_options  # noqa: F401
 
 nbgrader = pytest.importorskip("nbgrader")
 
@@ -36,19 +36,6 @@ def _load(course: Path):
     return PyFileConfigLoader("nbgrader_config.py", path=str(course)).load_config()
 
 
-def _nbgrader_classes() -> dict[str, list[type]]:
-    """Every configurable class nbgrader's apps know (``nbgrader --help-all`` lists the same), by name."""
-    from nbgrader.apps import NbGraderApp
-    from nbgrader.exchange import default as default_exchange
-
-    classes = list(NbGraderApp()._classes_default())
-    classes += [getattr(default_exchange, name) for name in default_exchange.__all__]
-    by_name: dict[str, list[type]] = {}
-    for cls in classes:
-        by_name.setdefault(cls.__name__, []).append(cls)
-    return by_name
-
-
 @pytest.fixture(scope="module")
 def course_config(tmp_path_factory: pytest.TempPathFactory):
     course = tmp_path_factory.mktemp("config") / "course"
@@ -58,8 +45,9 @@ def course_config(tmp_path_factory: pytest.TempPathFactory):
 
 def test_config_options_are_all_known_to_nbgrader(course_config) -> None:
     _, cfg = course_config
-    known = _nbgrader_classes()
+    known = nbgrader_classes()
     assert cfg, "the config set nothing"
+    assert unknown_options(cfg) == []
     for section, options in cfg.items():
         assert section in known, f"{section}: not a configurable class of nbgrader {nbgrader.__version__}"
         for option, value in options.items():
