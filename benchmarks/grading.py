@@ -6,10 +6,13 @@ console script, as an instructor runs it (``--jobs 1`` and ``--jobs 2``, a
 fresh grade book each time); the rate counts the whole command, start-up
 included. Goal (issue 12): >= 30 notebooks per minute on 2 cores.
 
-Then where the seconds of one grading go: the start-up of one exercise child
-(a fresh interpreter importing torch and the kit), and each exercise's
-probes run in this process (notebook loaded, probes called, no child), next
-to what the same exercise costs through the sandbox. The load average is
+Then where the seconds of one grading go: what a fresh interpreter importing
+torch and the kit costs (the zygote pays it once per grading process instead
+of once per exercise), the first optimizer step of a process (lazy imports
+that every exercise child that trains pays, unless the zygote took a step
+already), and each exercise's probes run in this process (notebook loaded,
+probes called, no child) next to what the same exercise costs through the
+sandbox. The load average is
 printed beside each number: the machine may be shared.
 """
 
@@ -76,6 +79,17 @@ def child_start_up(repeats: int = 3) -> float:
     return best
 
 
+def first_optimizer_step() -> float:
+    """Seconds of the first Adam step of a process that has imported torch (torch imports torch._dynamo and some
+    800 modules then): what an exercise child that trains pays unless its zygote took that step already."""
+    code = ("import time, torch; torch.set_num_threads(1); net = torch.nn.Linear(2, 1); t = time.perf_counter(); "
+            "opt = torch.optim.Adam(net.parameters()); net(torch.zeros(1, 2)).sum().backward(); opt.step(); "
+            "print(time.perf_counter() - t)")
+    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, **ENV}, check=True, capture_output=True,
+                         text=True)
+    return float(out.stdout.strip())
+
+
 def probes_in_process(notebook: Path) -> dict[str, float]:
     """Seconds of each exercise's load + probes (every case), here, without a child."""
     import torch
@@ -111,7 +125,10 @@ def bench(seconds: float = 1.0, copies: int | None = None) -> list[dict]:
             rate = 60.0 * 2 * copies / wall
             rows.append(_row(f"{copies} solved + {copies} stubs", jobs, 2 * copies, wall,
                              "met" if rate >= GOAL_PER_MINUTE else "MISSED", f"{load_before} -> {_load()}"))
-    rows.append(_row("one exercise child: start-up (python, torch, the kit)", seconds=child_start_up(), load=_load()))
+    rows.append(_row("a fresh interpreter importing torch and the kit (what the zygote saves per exercise)",
+                     seconds=child_start_up(), load=_load()))
+    rows.append(_row("the first optimizer step of a process (lazy imports), in each training child",
+                     seconds=first_optimizer_step(), load=_load()))
     for kind, path in (("solved", ROOT / "solutions" / NB), ("stub", ROOT / "notebooks" / NB)):
         here = probes_in_process(path)
         graded = grade_notebook(path)

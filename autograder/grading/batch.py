@@ -143,6 +143,7 @@ class GradesCsv:
         self.path = Path(path)
         self.force = force
         self.rows: list[dict[str, str]] = []
+        self._by_path: dict[str, list[dict[str, str]]] = {}
         if self.path.exists():
             with self.path.open(newline="", encoding="utf-8") as f:
                 reader = csv.DictReader(f)
@@ -150,10 +151,16 @@ class GradesCsv:
                     raise ValueError(f"{self.path} is not a grade book of course-il grade (its columns are "
                                      f"{', '.join(reader.fieldnames or []) or 'none'}): give another --csv FILE")
                 self.rows = [row for row in reader if None not in row.values() and None not in row]
+        self._index()
 
     @staticmethod
     def _key(path: str | Path) -> str:
         return str(Path(path).resolve())
+
+    def _index(self) -> None:
+        self._by_path = {}
+        for row in self.rows:
+            self._by_path.setdefault(self._key(row["path"]), []).append(row)
 
     def done(self, path: Path, sha256: str, exercise_ids: Sequence[str] | None) -> bool:
         """Does the file already hold this submission, at this content, for these exercises?"""
@@ -161,7 +168,7 @@ class GradesCsv:
 
         if self.force:
             return False
-        rows = [r for r in self.rows if self._key(r["path"]) == self._key(path)]
+        rows = self._by_path.get(self._key(path), [])
         if not rows or any(r["sha256"] != sha256 for r in rows):
             return False
         have = {r["exercise"] for r in rows}
@@ -180,6 +187,7 @@ class GradesCsv:
         ids = None if exercise_ids is None else set(exercise_ids) | {""}
         self.rows = [r for r in self.rows
                      if self._key(r["path"]) not in keys or (ids is not None and r["exercise"] not in ids)]
+        self._index()
         tmp = self.path.with_name(self.path.name + ".tmp")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with tmp.open("w", newline="", encoding="utf-8") as f:
@@ -200,6 +208,8 @@ class GradesCsv:
             f.flush()
             os.fsync(f.fileno())
         self.rows += rows
+        for row in rows:
+            self._by_path.setdefault(self._key(row["path"]), []).append(row)
 
 
 # ------------------------------------------------------------------ grading one file, in a worker or here
@@ -342,9 +352,19 @@ def _in_workers(paths: Sequence[Path], jobs: int, options: dict[str, Any]) -> It
     try:
         workers = [_Worker(ctx, options) for _ in range(min(jobs, len(paths)))]
         while True:
-            for w in workers:
+            for i, w in enumerate(workers):
                 if w.task is None and todo:
-                    w.send(*todo.popleft())
+                    if not w.process.is_alive():  # died while idle (the OOM killer): a new one
+                        w.stop(1.0)
+                        workers[i] = w = _Worker(ctx, options)
+                    task = todo.popleft()
+                    try:
+                        w.send(*task)
+                    except OSError:  # it died just now: the file goes back to the queue, to a new worker
+                        w.task = None
+                        w.stop(1.0)
+                        workers[i] = _Worker(ctx, options)
+                        todo.appendleft(task)
             busy = [w for w in workers if w.task is not None]
             if not busy:
                 return
