@@ -37,13 +37,15 @@ import threading
 import time
 from typing import Any
 
-# what every worker would import anyway; the checks modules come from the contract
+# what the workers would import anyway (torch._dynamo: an optimizer's first step, about a second);
+# the checks modules come from the contract, and every module of PRELOAD_PACKAGES
 PRELOAD = (
-    "numpy", "torch", "torch.nn", "torch.optim", "torch.nn.functional", "course_il", "course_il.exercises",
-    "course_il.data", "course_il.evaluate", "course_il.experts", "course_il.policies", "course_il.train",
-    "course_il.envs", "autograder.core", "autograder.contract", "autograder.grading.child",
-    "autograder.grading.supervisor", "IPython.core.inputtransformer2",
+    "numpy", "numpy.fft", "torch", "torch.nn", "torch.optim", "torch.nn.functional", "torch._dynamo",
+    "course_il", "course_il.exercises", "course_il.data", "course_il.evaluate", "course_il.train",
+    "course_il.recipe", "course_il.rollout", "course_il.interactive", "autograder.core", "autograder.contract",
+    "autograder.grading.child", "autograder.grading.supervisor", "IPython.core.inputtransformer2",
 )
+PRELOAD_PACKAGES = ("course_il.envs", "course_il.experts", "course_il.policies")
 READY = b"ready"
 START_SECONDS = 120.0  # how long the client waits for the zygote's imports
 _MAX_SPEC = 1 << 20
@@ -57,7 +59,17 @@ def preload() -> list[str]:
     failed = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for name in PRELOAD:
+        import pkgutil
+
+        names = list(PRELOAD)
+        for package in PRELOAD_PACKAGES:
+            try:
+                mod = importlib.import_module(package)
+            except Exception:
+                failed.append(package)
+                continue
+            names += [info.name for info in pkgutil.iter_modules(mod.__path__, package + ".")]
+        for name in names:
             try:
                 importlib.import_module(name)
             except Exception:

@@ -1,0 +1,1 @@
+"""The hostile-submission corpus: code that attacks the grader rather than answering the exercise."""
