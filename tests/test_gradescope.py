@@ -189,17 +189,9 @@ def test_a_file_that_is_not_a_notebook_scores_0_with_the_reason(autograder_root:
     assert [t["max_score"] for t in doc["tests"]] == [3.0, 4.0, 3.0]
 
 
-def readable_by_others(path: Path) -> bool:
-    return all(os.stat(p).st_mode & 0o005 == 0o005 for p in [*path.parents, path]) if path.exists() else False
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0,
                     reason="the bundle's --reference path runs students' code as another user: needs root on Linux")
-@pytest.mark.xfail(not readable_by_others(Path(sys.base_prefix)), strict=False,
-                   reason=f"this Python ({sys.base_prefix}) is readable by root only: an isolated child cannot import "
-                          "the modules torch imports lazily at the first optimizer step (cProfile), unless the zygote "
-                          "has imported them (Gradescope's Python is the system's, readable by all)")
 def test_run_autograder_grades_a_correct_and_a_wrong_submission(autograder_root: Path, tmp_path: Path) -> None:
     doc = run_autograder(autograder_root, {NB: SOLUTION_01})
     assert [(t["name"], t["score"], t["status"]) for t in doc["tests"]] == [
