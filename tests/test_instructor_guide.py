@@ -217,6 +217,13 @@ def test_jupyterhub_commands_name_what_exists(tmp_path: Path) -> None:
     cfg = PyFileConfigLoader("nbgrader_config.py", path=str(tmp_path)).load_config()
     assert cfg.CourseDirectory.course_id == "course_il" and cfg.Exchange.root
     assert unknown_options(cfg) == []
+    # and so does every other `c.Section.option = ...` the hub's commands write
+    from traitlets.config import Config
+
+    written = Config()
+    for section, option in re.findall(r"\bc\.(\w+)\.(\w+)\s*=", code):
+        written[section][option] = None
+    assert len(written) >= 2 and unknown_options(written) == []
     # the JupyterLab plugins and the server extension it disables are nbgrader's
     plugins = set(re.findall(r"labextension disable .*?(@jupyter/nbgrader:[\w-]+)", code))
     shipped = " ".join(p.read_text(errors="replace") for p in

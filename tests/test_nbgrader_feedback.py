@@ -131,4 +131,5 @@ def test_feedback_per_student(autograded_01: Path) -> None:
     graded = json.loads((course / "autograded" / "warns" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb").read_text(encoding="utf-8"))
     checks = [c for c in graded["cells"] if c["metadata"].get("nbgrader", {}).get("grade") and c["cell_type"] == "code"]
     assert checks and all(o.get("name") != "stderr" for c in checks for o in c["outputs"])
-    assert all("all hidden checks passed" in "".join(o.get("text", "")) for c in checks[:2] for o in c["outputs"][:1])
+    said = ["".join("".join(o.get("text", "")) for o in c["outputs"]) for c in checks]
+    assert all("passed" in text for text in said) and "all hidden checks passed" in said[0], said
