@@ -577,11 +577,11 @@ def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., An
     from course_il.policies import TorchAgent, policy_for_env
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=probe_seed(cfg["seed"]), progress=False)
-    policy = policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"], seed=probe_seed(cfg["seed"]))  # seeds its own init: the global RNG is still fresh
+    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
+    policy = policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"], seed=cfg["seed"])  # seeds its own init: the global RNG is still fresh
     t_fit = time.perf_counter()
     losses = _as_floats(fit(policy, mse_bc_loss, demos, cfg["n_steps"], batch_size=cfg["batch_size"],
-                            lr=cfg["lr"], generator=torch.Generator().manual_seed(probe_seed(cfg["seed"]))))
+                            lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"])))
     t_train = time.perf_counter() - t_fit
     obs, act = demos.tensors()
     with torch.no_grad():

@@ -690,9 +690,9 @@ def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dic
     from course_il.train import train_loop
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=probe_seed(cfg["seed"]), progress=False)
+    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
     policy = gmm_policy_for_env(ENV_ID, cfg["n_components"], cfg["hidden"], cfg["depth"], log_prob_fn=gmm_log_prob,
-                                sample_fn=gmm_sample, seed=probe_seed(cfg["seed"]))
+                                sample_fn=gmm_sample, seed=cfg["seed"])
     # PyTorch's default initialisation and a low sampling temperature: at this small budget that measured
     # better than means started on demonstrated actions at T=1 (50 %, 5 %, 50 % on training seeds 0-2)
 
@@ -701,10 +701,10 @@ def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dic
 
     t_fit = time.perf_counter()
     losses = train_loop(policy, nll, demos, cfg["n_steps"], cfg["batch_size"], cfg["lr"],
-                        torch.Generator().manual_seed(probe_seed(cfg["seed"])))
+                        torch.Generator().manual_seed(cfg["seed"]))
     t_train = time.perf_counter() - t_fit
-    agent = TorchAgent(policy, seed=probe_seed(cfg["seed"]), mode="sample", temperature=cfg["temperature"])
-    result = evaluate(ENV_ID, agent, n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]))
+    agent = TorchAgent(policy, seed=cfg["seed"], mode="sample", temperature=cfg["temperature"])
+    result = evaluate(ENV_ID, agent, n_episodes=cfg["n_eval"], seed=cfg["eval_seed"])
     return {
         "config": dict(cfg),
         "n_transitions": len(demos),

@@ -916,14 +916,14 @@ def _probe_ar_integration(discretize, undiscretize, ar_log_prob, ar_sample, cfg:
 
     t0 = time.perf_counter()
     env_id = cfg["env_id"]
-    demos = collect_demos(env_id, mixes(env_id)[cfg["mix"]], cfg["n_demos"], seed=probe_seed(cfg["seed"]), progress=False)
+    demos = collect_demos(env_id, mixes(env_id)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
     policy = AutoregressivePolicy.for_env(env_id, n_bins=cfg["n_bins"], hidden=cfg["hidden"], depth=cfg["depth"],
-                                          seed=probe_seed(cfg["seed"]), order=cfg["order"], discretize_fn=discretize,
+                                          seed=cfg["seed"], order=cfg["order"], discretize_fn=discretize,
                                           undiscretize_fn=undiscretize,
                                           log_prob_fn=ar_log_prob, sample_fn=ar_sample)
     t_fit = time.perf_counter()
     losses = train_loop(policy, nll_loss, demos, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"], lr=cfg["lr"],
-                        generator=torch.Generator().manual_seed(probe_seed(cfg["seed"])))
+                        generator=torch.Generator().manual_seed(cfg["seed"]))
     t_train = time.perf_counter() - t_fit
     result = evaluate(env_id, binned_agent(policy, seed=probe_seed(cfg["seed"]), temperature=cfg["temperature"]),
                       n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]))

@@ -1022,19 +1022,19 @@ def _probe_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss:
     from course_il.train import train_loop
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=probe_seed(cfg["seed"]), progress=False)
+    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
     obs_dim, act_dim = demos.obs.shape[1], demos.act.shape[1]
     with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(probe_seed(cfg["seed"]))
+        torch.manual_seed(cfg["seed"])
         net = EpsNet(obs_dim, act_dim, hidden=cfg["hidden"], depth=cfg["depth"])
     betas = cosine_beta_schedule(cfg["T"])
-    policy = DiffusionPolicy(net, betas, loss_fn=diffusion_loss, ddpm_sample=ddpm_sample, seed=probe_seed(cfg["seed"]),
+    policy = DiffusionPolicy(net, betas, loss_fn=diffusion_loss, ddpm_sample=ddpm_sample, seed=cfg["seed"],
                              sampler=cfg["sampler"]).normalize_to(demos.tensors()[1])
     t_fit = time.perf_counter()
     losses = train_loop(policy, diffusion_bc_loss, demos, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"],
-                        lr=cfg["lr"], generator=torch.Generator().manual_seed(probe_seed(cfg["seed"])))
+                        lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"]))
     t_train = time.perf_counter() - t_fit
-    result = evaluate(ENV_ID, TorchAgent(policy, seed=probe_seed(cfg["seed"])), n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]),
+    result = evaluate(ENV_ID, TorchAgent(policy, seed=cfg["seed"]), n_episodes=cfg["n_eval"], seed=cfg["eval_seed"],
                       keep_trajectories=True)
     sides = "".join(str((tr.final_info or {}).get("fork_sides", "")) for tr in result.trajectories or [])
     return {

@@ -527,21 +527,21 @@ def probe_dagger_integration(dagger: Callable[..., Any], hidden: bool = False) -
     cfg = INTEGRATION
     t0 = time.perf_counter()
     with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(probe_seed(cfg["seed"]))
+        torch.manual_seed(cfg["seed"])
         env = gym.make("course_il/GridWorld-v0", map_name=cfg["map"])
         expert = GridWorldExpert(env.unwrapped, "left")
-        demos = expert_demos(env, expert, cfg["n_demos"], seed=probe_seed(cfg["seed"]))
+        demos = expert_demos(env, expert, cfg["n_demos"], seed=cfg["seed"])
         obs_dim = demos.obs.shape[1]
         rates = {}
         for name in ("bc", "dagger"):
-            policy = make_discrete_policy("mlp", obs_dim, hidden=cfg["hidden"], seed=probe_seed(cfg["seed"]), epsilon=cfg["epsilon"])
-            fit_fn = make_fit(n_steps=cfg["round_steps"], seed=probe_seed(cfg["seed"]))
+            policy = make_discrete_policy("mlp", obs_dim, hidden=cfg["hidden"], seed=cfg["seed"], epsilon=cfg["epsilon"])
+            fit_fn = make_fit(n_steps=cfg["round_steps"], seed=cfg["seed"])
             n_labels = 0
             if name == "bc":
                 fit_fn(policy, demos)
             else:
                 result = dagger(env, expert, policy, fit_fn, demos, cfg["n_rounds"], cfg["episodes_per_round"],
-                                constant_beta(0.0), probe_seed(cfg["seed"]))
+                                constant_beta(0.0), cfg["seed"])
                 n_labels = int(getattr(result, "n_expert_labels", 0))
             agent = CellTableAgent.from_policy(policy, env.unwrapped)
             wins = sum(rollout(env, agent, episode_seed(probe_seed(cfg["eval_seed"]), i)).success for i in range(cfg["n_eval"]))
