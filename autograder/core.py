@@ -172,6 +172,18 @@ def probe_salt() -> int:
     return _PROBE_SALT
 
 
+@contextlib.contextmanager
+def salted(salt: int):
+    """Set the probe salt for a block and restore the one before: the grader judges salted probe data
+    under the salt its child used (judges that rebuild a case from its seed call ``probe_seed`` too)."""
+    before = _PROBE_SALT
+    set_probe_salt(salt)
+    try:
+        yield
+    finally:
+        set_probe_salt(before)
+
+
 def probe_seed(seed: int) -> int:
     """The seed a probe uses for its stored case seed ``seed``: ``seed`` itself without a salt, else a
     fresh seed in [0, 2**31) mixed from both (the same pair always gives the same seed)."""
@@ -241,6 +253,36 @@ def validate_expected(
             f"{expected_path(notebook, directory)} is stale: check {check.name!r}, case {case!r} has no expected "
             f"data for {', '.join(missing)} (the checks changed after it was generated): run `course-il assign`"
         )
+
+
+def _kind(value: Any) -> str:
+    return "an object" if isinstance(value, dict) else "a list" if isinstance(value, list) else "a value"
+
+
+def schema_problem(data: Any, reference: Any) -> str | None:
+    """Why ``data`` (what a grading child says a probe returned) cannot be that probe's data, or None.
+
+    The probe fixes its data's top-level keys (its sub-cases: ``main``,
+    ``batch_of_one``, ...) and whether each holds an object, a list or a value,
+    whatever the student's code does; below that, a wrong answer legitimately
+    changes keys, lengths and types (an ``error`` record, a missing gradient), so
+    only the top level is compared with ``reference``, the probe's data for the
+    solution (the stored expected data or the reference outputs of the same case).
+    """
+    if not isinstance(data, dict):
+        return f"the probe data are {_kind(data)}, not an object"
+    if not isinstance(reference, dict):
+        return None
+    extra, missing = sorted(set(data) - set(reference)), sorted(set(reference) - set(data))
+    if extra:
+        return f"keys the probe never writes: {', '.join(map(repr, extra[:5]))}{', ...' if len(extra) > 5 else ''}"
+    if missing:
+        return f"keys the probe always writes are missing: {', '.join(map(repr, missing[:5]))}"
+    for key in sorted(data):
+        got, want = data[key], reference[key]
+        if got is not None and want is not None and _kind(got) != _kind(want):
+            return f"{key!r} holds {_kind(got)} where the probe writes {_kind(want)}"
+    return None
 
 
 def dumps_expected(notebook: str, checks: dict[str, dict[str, Any]]) -> str:

@@ -88,6 +88,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "finishes; a rerun skips the submissions FILE holds with the same sha256")
     parser.add_argument("--force", action="store_true",
                         help="with --csv: grade again the submissions FILE already holds")
+    # the instructor's path (autograder.grading.runner, autograder.grading.reference)
+    parser.add_argument("--reference", type=Path, default=None, metavar="DIR",
+                        help="grade against the solution notebooks in DIR (e.g. solutions/) instead of the stored "
+                             "expected data: the probes' inputs are drawn from a fresh salt the submission cannot "
+                             "know, the reference outputs for it are computed from DIR in a process that runs no "
+                             "student code, and the student's code runs as an unprivileged user in an empty folder "
+                             "that cannot read DIR, the reference outputs or autograder/expected, so stored or "
+                             "forged results score 0 ('rejected: ...' or 'failed: ...'). Run it as root or in a "
+                             "container (Gradescope, JupyterHub) so the sandbox can switch to that user; the network "
+                             "stays open and a kernel exploit is out of its reach")
+    parser.add_argument("--salt", type=int, default=None, metavar="N",
+                        help="with --reference: the probe salt (>= 1) instead of a fresh one, to regrade exactly "
+                             "as a report said (the report prints the salt it used)")
     parser.add_argument("--list", action="store_true", help="print the exercise contract (id, notebook, function, points)")
 
 
@@ -190,6 +203,20 @@ def run(args: argparse.Namespace) -> int:
     students = student_names(resolved)
     # grade_notebook's keyword arguments, the same for every file (and every worker)
     options = {"timeout": args.timeout, "memory_mb": args.memory_mb or None, "exercise_ids": args.exercise}
+    if args.salt is not None and args.reference is None:
+        return _usage("--salt goes with --reference DIR (the stored expected data are those of the unsalted probes)")
+    if args.reference is not None:  # one salt for the whole batch, so each reference output is computed once
+        from autograder.grading.reference import share_reference_dir
+        from autograder.grading.runner import draw_salt
+
+        if not args.reference.is_dir():
+            return _usage(f"--reference {args.reference}: no such folder (give the solutions folder, e.g. solutions/)")
+        if args.salt is not None and args.salt < 1:
+            return _usage(f"--salt must be >= 1 (0 is the stored cases, which a submission can know), got {args.salt}")
+        options.update(reference=args.reference, salt=draw_salt() if args.salt is None else args.salt)
+        share_reference_dir()
+        print(f"probe salt {options['salt']} (reference outputs from {args.reference}/; regrade exactly with "
+              f"--reference {args.reference} --salt {options['salt']})", flush=True)
 
     todo, book, shas = resolved, None, {}
     if args.csv is not None:
