@@ -30,24 +30,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from autograder.checks_04 import _isolated_rng  # the probes' forked, seeded torch RNG
 from autograder.core import Check, fail, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "07_pusht"
-
-
-class _isolated_rng:
-    """Run a probe with torch's global RNG forked and seeded (the caller's state is left alone)."""
-
-    def __init__(self, seed: int):
-        self.seed = seed
-
-    def __enter__(self) -> None:
-        self._fork = torch.random.fork_rng(devices=[])
-        self._fork.__enter__()
-        torch.manual_seed(self.seed)
-
-    def __exit__(self, *exc: object) -> None:
-        self._fork.__exit__(*exc)
 
 
 def _call(fn: Callable[..., Any], *args: Any) -> tuple[Any, str | None]:

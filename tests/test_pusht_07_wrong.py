@@ -34,7 +34,7 @@ def _judge(check_name: str, fn, case: str) -> None:
 def test_corpus_has_at_least_five_wrong_answers_per_exercise() -> None:
     for name in UNIT_CHECKS:
         assert sum(w.check == name for w in CORPUS) >= 5, name
-    assert len({w.name for w in CORPUS if w.check == "chunk_demos"}) == sum(w.check == "chunk_demos" for w in CORPUS)
+    assert len({(w.check, w.name) for w in CORPUS}) == len(CORPUS)
 
 
 @pytest.mark.parametrize("case", ["visible", "hidden"])
