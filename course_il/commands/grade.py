@@ -232,6 +232,24 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
         book.start(todo, args.exercise)
 
+    if args.reference is not None:  # the reference outputs once for the batch, before any student code runs
+        from autograder.grading.reference import ReferenceUnavailable, reference_outputs
+        from autograder.grading.runner import GradingError, identify
+
+        stems = set()
+        for path in todo:
+            try:
+                stems.add(identify(path))
+            except GradingError:  # reported with that file's results
+                pass
+        try:
+            for stem in sorted(stems):
+                reference_outputs(args.reference, stem, options["salt"], {
+                    ex.check for ex in contract.exercises(stem) if not args.exercise or ex.id in args.exercise})
+        except ReferenceUnavailable as exc:
+            print(f"course-il grade: the grader cannot grade anything: {exc}", file=sys.stderr)
+            return EXIT_NOTHING_GRADED
+
     progress = Progress(len(todo)) if len(todo) > 1 else None
     done: list[Graded] = []
     batch = grade_each(todo, jobs=args.jobs, **options)
