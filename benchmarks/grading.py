@@ -4,7 +4,10 @@ A class of ``copies`` correct submissions (``solutions/01``) and ``copies``
 untouched releases (``notebooks/01``, every exercise a stub) is graded by the
 console script, as an instructor runs it (``--jobs 1`` and ``--jobs 2``, a
 fresh grade book each time); the rate counts the whole command, start-up
-included. Goal (issue 12): >= 30 notebooks per minute on 2 cores.
+included. Goal (issue 12): >= 30 notebooks per minute on 2 cores. ``CPU s``
+counts the command and every process under it; ``per min, cores ours`` is
+the rate those CPU seconds give when no one else uses the cores (on a shared
+machine the wall-clock rate is lower; the load average says how shared).
 
 Then where the seconds of one grading go: what a fresh interpreter importing
 torch and the kit costs (the zygote pays it once per grading process instead
@@ -37,10 +40,13 @@ def _load() -> str:
 
 
 def _row(what: str, jobs: int | None = None, notebooks: int | None = None, seconds: float | None = None,
-         met: str | None = None, load: str | None = None) -> dict:
+         met: str | None = None, load: str | None = None, cpu: float | None = None) -> dict:
     per_min = None if notebooks is None or not seconds else round(60.0 * notebooks / seconds, 1)
+    # what the same CPU seconds give when the cores are ours alone (the machine may be shared)
+    idle = None if cpu is None or not notebooks else round(60.0 * notebooks * min(jobs or 1, os.cpu_count() or 1) / cpu, 1)
     return {"what": what, "jobs": jobs, "notebooks": notebooks, "seconds": None if seconds is None else round(seconds, 2),
-            "per minute": per_min, "goal": GOAL_PER_MINUTE if met else None, "met": met, "load 1/5/15 min": load}
+            "per minute": per_min, "goal": GOAL_PER_MINUTE if met else None, "met": met,
+            "CPU s": None if cpu is None else round(cpu, 1), "per min, cores ours": idle, "load 1/5/15 min": load}
 
 
 def class_of(folder: Path, copies: int) -> Path:
@@ -52,19 +58,24 @@ def class_of(folder: Path, copies: int) -> Path:
     return folder
 
 
-def time_batch(folder: Path, jobs: int) -> float:
-    """Wall seconds of ``course-il grade 'folder/*/01_*.ipynb' --jobs N --csv`` (the whole command)."""
+def time_batch(folder: Path, jobs: int) -> tuple[float, float]:
+    """Wall and CPU seconds (the command and every process under it) of ``course-il grade 'folder/*/01_*.ipynb'
+    --jobs N --csv``."""
+    import resource
+
     book = folder.parent / f"grades-{jobs}.csv"
     book.unlink(missing_ok=True)
     cmd = [sys.executable, "-m", "course_il", "grade", str(folder / "*" / "01_*.ipynb"), "--jobs", str(jobs),
            "--csv", str(book)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env={**os.environ, **ENV}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                           text=True, timeout=3600)
     seconds = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"course-il grade exited {proc.returncode}: {proc.stderr[-2000:]}")
-    return seconds
+    return seconds, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def child_start_up(repeats: int = 3) -> float:
@@ -121,10 +132,10 @@ def bench(seconds: float = 1.0, copies: int | None = None) -> list[dict]:
         folder = class_of(Path(tmp) / "submissions", copies)
         for jobs in (1, 2):
             load_before = _load()
-            wall = time_batch(folder, jobs)
+            wall, cpu = time_batch(folder, jobs)
             rate = 60.0 * 2 * copies / wall
             rows.append(_row(f"{copies} solved + {copies} stubs", jobs, 2 * copies, wall,
-                             "met" if rate >= GOAL_PER_MINUTE else "MISSED", f"{load_before} -> {_load()}"))
+                             "met" if rate >= GOAL_PER_MINUTE else "MISSED", f"{load_before} -> {_load()}", cpu))
     rows.append(_row("a fresh interpreter importing torch and the kit (what the zygote saves per exercise)",
                      seconds=child_start_up(), load=_load()))
     rows.append(_row("the first optimizer step of a process (lazy imports), in each training child",

@@ -445,6 +445,7 @@ class Progress:
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.t0 = time.monotonic()
         self._shown = False
+        self.draw()  # 0/total at once on a terminal: the batch has started
 
     def _line(self) -> str:
         elapsed = time.monotonic() - self.t0
