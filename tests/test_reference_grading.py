@@ -291,3 +291,21 @@ def test_salt_options(capsys) -> None:
     assert "--salt must be >= 1" in capsys.readouterr().err
     with pytest.raises(ValueError, match="needs the reference path"):
         grade_notebook(RELEASE_01, salt=5)
+
+
+def test_a_machine_that_cannot_isolate_stops_the_instructors_path(monkeypatch, capsys) -> None:
+    from autograder.grading import runner, sandbox
+
+    if not hasattr(sandbox, "isolation_problem"):
+        pytest.skip("this sandbox has no isolation_problem() to ask")
+    calls = []
+    monkeypatch.setattr(sandbox, "isolation_problem", lambda: "needs root to switch to that user (uid 1000)")
+
+    def run_probes(path, exercise_id, cases, timeout=60.0, memory_mb=None, *, salt=0, isolate=False, hide=()):
+        calls.append(exercise_id)
+
+    monkeypatch.setattr(runner, "run_probes", run_probes)
+    with pytest.raises(ReferenceFailed, match="needs root to switch to that user.*container"):
+        grade_notebook(RELEASE_01, exercise_ids=[LOSS], reference=SOLUTIONS, salt=3)
+    assert run_grade([str(RELEASE_01), "--reference", str(SOLUTIONS)]) == 2
+    assert "the grader cannot grade anything" in capsys.readouterr().err and calls == []

@@ -62,8 +62,9 @@ class StaleExpectedError(GradingError):
 
 
 class ReferenceFailed(StaleExpectedError):
-    """The reference outputs of the instructor's path cannot be computed from the solutions folder
-    (a notebook missing from it, or a solution that fails its own probes): nothing can be graded."""
+    """The instructor's path cannot run: the reference outputs cannot be computed from the solutions
+    folder (a notebook missing from it, a solution that fails its own probes), or the sandbox cannot
+    isolate the student's code here (not root, not Linux). The same for every file: nothing is graded."""
 
 
 def draw_salt() -> int:
@@ -296,9 +297,25 @@ def hidden_paths(reference: str | Path) -> tuple[Path, ...]:
 
 
 def _isolation(hide: tuple[Path, ...]) -> dict[str, Any]:
-    """``isolate=True, hide=...`` for ``run_probes`` where the sandbox offers them, else nothing."""
+    """``isolate=True, hide=...`` for ``run_probes`` where the sandbox offers them, else nothing;
+    ``ReferenceFailed`` when it offers them but cannot isolate on this machine."""
     params = inspect.signature(run_probes).parameters
-    return {"isolate": True, "hide": hide} if "isolate" in params and "hide" in params else {}
+    if "isolate" not in params or "hide" not in params:
+        return {}
+    from autograder.grading import sandbox
+
+    problem = getattr(sandbox, "isolation_problem", lambda: None)()
+    if problem:
+        raise ReferenceFailed(f"the instructor's path (--reference) runs the student's code as an unprivileged "
+                              f"user, which {problem}: run it as root on Linux or in a container where you are root "
+                              "(Gradescope's autograder, a JupyterHub grader pod, Docker)")
+    return {"isolate": True, "hide": hide}
+
+
+def isolation_options(reference: str | Path) -> dict[str, Any]:
+    """The ``run_probes`` options of the instructor's path for this reference folder (``isolate``, ``hide``),
+    or ``ReferenceFailed`` when this machine cannot isolate (checked before anything runs)."""
+    return _isolation(hidden_paths(reference))
 
 
 def grade_notebook(
@@ -340,11 +357,11 @@ def grade_notebook(
         from autograder.grading.reference import ReferenceUnavailable, reference_outputs
 
         used_salt = draw_salt() if salt is None else salt
+        extra = {"salt": used_salt, **isolation_options(reference)}
         try:  # before any student code of this notebook runs
             refs = reference_outputs(reference, notebook, used_salt, {ex.check for ex in selected})
         except ReferenceUnavailable as exc:
             raise ReferenceFailed(str(exc)) from None
-        extra = {"salt": used_salt, **_isolation(hidden_paths(reference))}
     out = NotebookResult(path, notebook, salt=used_salt if reference is not None else None,
                          reference=Path(reference) if reference is not None else None,
                          isolated=bool(extra.get("isolate")))

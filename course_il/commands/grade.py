@@ -234,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.reference is not None:  # the reference outputs once for the batch, before any student code runs
         from autograder.grading.reference import ReferenceUnavailable, reference_outputs
-        from autograder.grading.runner import GradingError, identify
+        from autograder.grading.runner import GradingError, ReferenceFailed, identify, isolation_options
 
         stems = set()
         for path in todo:
@@ -243,10 +243,11 @@ def run(args: argparse.Namespace) -> int:
             except GradingError:  # reported with that file's results
                 pass
         try:
+            isolation_options(args.reference)  # this machine can isolate the student's code
             for stem in sorted(stems):
                 reference_outputs(args.reference, stem, options["salt"], {
                     ex.check for ex in contract.exercises(stem) if not args.exercise or ex.id in args.exercise})
-        except ReferenceUnavailable as exc:
+        except (ReferenceUnavailable, ReferenceFailed) as exc:
             print(f"course-il grade: the grader cannot grade anything: {exc}", file=sys.stderr)
             return EXIT_NOTHING_GRADED
 
