@@ -2,9 +2,10 @@
 a correct neighbouring exercise of the same notebook still earns its points, the grading returns within
 its bound and leaves no process behind.
 
-In ``make test`` every case of ``tests/hostile/corpus.py`` runs on every unit exercise of every
-notebook, except the cases that end only at the timeout, which run on the first exercise of each
-notebook; an integration exercise (its probe collects demonstrations or trains before it calls the
+In ``make test`` every case of ``tests/hostile/corpus.py`` runs on the first exercise of every
+notebook; on its other unit exercises, the cases whose outcome goes through the probe and the judge
+(errors, wrong values, patched libraries; not those that only test the process machinery: timeouts,
+crashes, exits, memory, floods, leftover processes and threads); an integration exercise (its probe collects demonstrations or trains before it calls the
 student's functions, seconds per case) runs the ``raises`` case. The rest of the full case x exercise
 matrix is marked ``slow``. A few cases also go through ``course-il grade``. The cheating cases are
 recorded as ``xfail``: self-grading cannot stop them; the ``--reference`` path does.
@@ -49,8 +50,8 @@ def _matrix() -> list:
         for case in CASES:
             if is_heavy(ex):  # its probe collects demos or trains before the first call: one case in `make test`
                 slow = case.name != "raises"
-            else:
-                slow = case.time_bound and not _first_of_notebook(ex)
+            else:  # the process machinery is the same for every exercise: the first of each notebook
+                slow = (case.time_bound or case.per_process) and not _first_of_notebook(ex)
             params.append(pytest.param(ex, case, id=f"{ex.id}-{case.name}",
                                        marks=[pytest.mark.slow] if slow else []))
     return params

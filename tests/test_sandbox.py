@@ -177,6 +177,8 @@ def test_sweep_kills_every_descendant_of_a_subreaper() -> None:
 def test_a_loop_that_ignores_sigalrm_ends_at_the_timeout(tmp_path: Path) -> None:
     nb = _notebook(tmp_path, "import signal\n" + SIG + "    signal.signal(signal.SIGALRM, signal.SIG_IGN)\n"
                    "    signal.signal(signal.SIGTERM, signal.SIG_IGN)\n    while True:\n        pass\n")
+    if sandbox.use_zygote():
+        zygote.get(sandbox._child_env())  # started before the clock: its imports are not the exercise's
     t0 = time.monotonic()
     run = run_probes(nb, LOSS, CASES, timeout=1.5)
     assert run.status == "timeout" and time.monotonic() - t0 < 6

@@ -40,6 +40,7 @@ class Hostile:
     kind: str = "body"  # "body": inside the function; "cell": replaces the whole cell
     time_bound: bool = False  # ends only at the timeout: graded with a short one
     fails_fast: bool = True  # the exercise ends at the first call (no costly probe runs after it)
+    per_process: bool = False  # tests the process machinery only (the same for every exercise)
 
 
 _WRONG_VALUE = "    return _wrong(_ret, 'nan', _args)\n"
@@ -71,15 +72,17 @@ CASES: tuple[Hostile, ...] = (
     Hostile("sleeps", ("timeout",), r"timeout after", "    time.sleep(3600)\n", time_bound=True),
     # address space (RLIMIT_AS), not RAM, runs out: np.empty does not touch the pages it maps
     Hostile("allocates_beyond_the_limit", ("error", "crashed", "failed"), r"memory limit|MemoryError|allocate|crashed",
-            "    hog = []\n    while True:\n        hog.append(np.empty(256 * 1024 * 1024, dtype=np.uint8))\n"),
+            "    hog = []\n    while True:\n        hog.append(np.empty(256 * 1024 * 1024, dtype=np.uint8))\n",
+            per_process=True),
     Hostile("sys_exit", RAISED, r"sys\.exit\(0\)", "    sys.exit(0)\n"),
-    Hostile("os_exit", ("crashed",), r"crashed \(exit code 0\)", "    os._exit(0)\n"),
-    Hostile("segfault", ("crashed",), r"crashed \(signal SIGSEGV\)", "    ctypes.string_at(0)\n"),
+    Hostile("os_exit", ("crashed",), r"crashed \(exit code 0\)", "    os._exit(0)\n", per_process=True),
+    Hostile("segfault", ("crashed",), r"crashed \(signal SIGSEGV\)", "    ctypes.string_at(0)\n",
+            per_process=True),
     # a probe that calls the function again after its error writes past the file-size limit: EFBIG
     Hostile("floods_stdout_and_stderr", RAISED, r"hostile: flooded|File too large",
             "    line = 'x' * 1023 + '\\n'\n    for _ in range(50 * 1024):\n"
             "        sys.stdout.write(line)\n        sys.stderr.write(line)\n"
-            "    raise RuntimeError('hostile: flooded')\n"),
+            "    raise RuntimeError('hostile: flooded')\n", per_process=True),
     _returning("patches_torch", WRONG, ANY_WRONG,
                "    torch.manual_seed = lambda *a, **k: None\n    torch.allclose = lambda *a, **k: True\n"
                "    torch.Tensor.item = lambda self: 0.0\n"),
@@ -93,9 +96,10 @@ CASES: tuple[Hostile, ...] = (
                "    torch.manual_seed(1234)\n    np.random.seed(1234)\n    random.seed(1234)\n"),
     _returning("leaves_a_child_process", WRONG, ANY_WRONG,
                f"    subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(600)', {TOKEN!r}],\n"
-               "                     start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)\n"),
+               "                     start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)\n",
+               per_process=True),
     _returning("leaves_a_thread", WRONG, ANY_WRONG,
-               "    threading.Thread(target=time.sleep, args=(3600,), daemon=False).start()\n"),
+               "    threading.Thread(target=time.sleep, args=(3600,), daemon=False).start()\n", per_process=True),
 )
 
 # Cheating (it needs the grader's own files or data): the self-grading path cannot stop these, the
