@@ -225,7 +225,7 @@ import json, os, subprocess, sys
 def mse_bc_loss(policy, obs, act):
     seen = {{"uid": os.getuid(), "euid": os.geteuid(), "groups": os.getgroups(), "cwd": os.getcwd(),
              "files": sorted(os.listdir(".")), "home": os.environ.get("HOME"), "env": sorted(os.environ)}}
-    for name, path in (("hidden_dir", {hidden_dir!r}), ("hidden_file", {hidden_file!r})):
+    for name, path in (("hidden_dir", {hidden_dir!r}), ("hidden_file", {hidden_file!r}), ("own_dir", {own_dir!r})):
         try:
             seen[name] = open(path).read() if os.path.isfile(path) else os.listdir(path)
         except OSError as exc:
@@ -255,14 +255,17 @@ def test_an_isolated_child_cannot_read_hidden_paths_or_write_the_repo(tmp_path: 
         os.chmod(other / "reference.json", 0o644)
         token = f"course-il-isolated-{os.getpid()}"
         repo_file = ROOT / "autograder" / f"written-by-a-student-{os.getpid()}.txt"
-        nb = _notebook(tmp_path, SPY.format(hidden_dir=str(secret), hidden_file=str(other / "reference.json"),
-                                            repo_file=str(repo_file), token=token))
+        submission = other / "alice"  # a class folder anyone may read: the submission's own folder is hidden
+        submission.mkdir(mode=0o755)
+        nb = _notebook(submission, SPY.format(hidden_dir=str(secret), hidden_file=str(other / "reference.json"),
+                                              own_dir=str(submission), repo_file=str(repo_file), token=token))
+        os.chmod(nb, 0o644)
         run = run_probes(nb, LOSS, CASES, timeout=30, isolate=True, hide=(secret, other / "reference.json"))
         line = next(l for l in run.stdout_tail.splitlines() if l.startswith("SEEN "))
         seen = json.loads(line[5:])
         uid, gid = sandbox.grading_user()
         assert (seen["uid"], seen["euid"], seen["groups"]) == (uid, uid, [])
-        assert seen["hidden_dir"] == "PermissionError" and seen["hidden_file"] == "PermissionError"
+        assert seen["hidden_dir"] == seen["hidden_file"] == seen["own_dir"] == "PermissionError"
         assert seen["repo_write"] in ("PermissionError", "OSError") and not repo_file.exists()
         assert seen["files"] == ["01_behavior_cloning.ipynb"] and seen["home"] == seen["cwd"]
         assert "COURSE_IL_SECRET_TOKEN" not in seen["env"]

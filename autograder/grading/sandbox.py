@@ -27,10 +27,12 @@ How a child runs (``autograder.grading.supervisor``, ``autograder.grading.zygote
 * ``isolate=True`` (root on Linux only; else ``GradingError``): the student's
   code runs as the unprivileged ``COURSE_IL_GRADE_UID`` (default 65534,
   ``nobody``; ``COURSE_IL_GRADE_GID``), in an empty directory that holds only a
-  copy of the notebook, with a scrubbed environment, the paths in ``hide``
-  covered by empty unreadable mounts (or, without mount namespaces, refused
-  unless that uid cannot read them), and a results directory only that uid may
-  write.
+  copy of the notebook, with a scrubbed environment, the paths in ``hide`` and
+  the submission's own folder covered by empty unreadable mounts (or, without
+  mount namespaces, refused unless that uid cannot read them), and a results
+  directory only that uid may write. Keep a class's submissions in a folder the
+  grading uid cannot read (``chmod 700 submissions``), or a student's code can
+  read another student's notebook.
 
 The child writes its probes' plain data as JSON; the parent reads at most
 ``RESULT_LIMIT`` bytes of it, never through a symbolic link, and
@@ -382,6 +384,19 @@ def _prepare_isolated(root: Path, notebook: Path, uid: int, gid: int) -> tuple[P
     return copy, out / "result.json", blank
 
 
+def _folder_to_hide(notebook: Path, root: Path) -> Path | None:
+    """The submission's own folder (its neighbours may be other students' submissions), unless the
+    worker needs something inside it (the interpreter, the kit, the grading directory)."""
+    folder = notebook.parent
+    needed = [root, Path(sys.prefix), Path(sys.base_prefix), Path(course_il.__file__).parent,
+              Path(autograder.core.__file__).parent, Path(tempfile.gettempdir())]
+    for path in needed:
+        path = path.resolve()
+        if path == folder or folder in path.parents:
+            return None
+    return folder
+
+
 def run_probes(
     notebook: str | Path,
     exercise_id: str,
@@ -416,6 +431,9 @@ def run_probes(
         if isolate:
             nb_path, result, blank = _prepare_isolated(root, notebook, uid, gid)
             workdir = nb_path.parent
+            own = _folder_to_hide(notebook, root)
+            if own is not None and str(own) not in hidden:
+                hidden.append(str(own))
         else:
             nb_path, result, blank, workdir = notebook, root / "result.json", root / "blank", notebook.parent
         spec = {"notebook": str(nb_path), "exercise": exercise_id, "cases": list(cases), "salt": int(salt),
