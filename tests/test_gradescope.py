@@ -210,3 +210,15 @@ def test_run_autograder_grades_a_correct_and_a_wrong_submission(autograder_root:
     assert by_name["01.mse_bc_loss (mse_bc_loss)"]["score"] == 0
     assert by_name["01.mse_bc_loss (mse_bc_loss)"]["status"] == "failed"
     assert by_name["01.fit (fit)"]["score"] == 4.0 and doc["score"] < 10
+
+
+def test_a_run_that_would_pass_its_budget_is_stopped_and_says_so(tmp_path: Path) -> None:
+    # run_autograder stops the grading at its budget (540 s in the bundle), so Gradescope's 10 minutes never hit
+    (tmp_path / "submission").mkdir()
+    replace_cells(SOLUTION_01, tmp_path / "submission" / NB,
+                  {"mse_bc_loss": "import time\ndef mse_bc_loss(policy, obs, act):\n    while True:\n"
+                                  "        time.sleep(0.1)\n"})
+    doc = gradescope.run(tmp_path, "01_behavior_cloning", timeout=60, memory_mb=3072, reference=None, budget=8)
+    assert valid_results(tmp_path / "results" / "results.json") == doc
+    assert doc["score"] == 0 and "Grading took longer than 8 s and was stopped" in doc["output"]
+    assert 8 <= doc["execution_time"] < 30
