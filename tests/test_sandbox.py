@@ -68,19 +68,22 @@ def test_valid_results_pass() -> None:
 
 @pytest.mark.parametrize("payload, says", [
     ([1, 2], "not an object"),
+    ({}, "lack 'cases' and 'finished'"),
+    ({"cases": {}}, "lack 'finished'"),
     ({"cases": [], "finished": True}, "'cases' is a list"),
     ({"cases": {"visible": OK, "extra": OK}, "finished": True}, "cases that were not asked for"),
     ({"cases": {"hidden": OK}, "finished": False}, "not the first ones asked for"),
     ({"cases": {"visible": "ok"}, "finished": True}, "is a str, not an object"),
-    ({"cases": {"visible": {"status": "passed"}}}, "has status 'passed'"),
-    ({"cases": {"visible": {"status": "ok", "data": [1]}}}, "not a JSON object"),
-    ({"cases": {"visible": {"status": "ok", "data": {}, "score": 3}}}, "not status and data"),
-    ({"cases": {"visible": {**ERR, "message": 5}}}, "'message' is int"),
-    ({"cases": {"visible": {k: v for k, v in ERR.items() if k != "exception"}}}, "lacks the field 'exception'"),
+    ({"cases": {"visible": {"status": "passed"}}, "finished": False}, "has status 'passed'"),
+    ({"cases": {"visible": {"status": "ok", "data": [1]}}, "finished": False}, "not a JSON object"),
+    ({"cases": {"visible": {"status": "ok", "data": {}, "score": 3}}, "finished": False}, "not status and data"),
+    ({"cases": {"visible": {**ERR, "message": 5}}, "finished": True}, "'message' is int"),
+    ({"cases": {"visible": {k: v for k, v in ERR.items() if k != "exception"}}, "finished": True},
+     "lacks the field 'exception'"),
     ({"cases": {"visible": OK}, "finished": True}, "ran only 1 of 2 cases"),
     ({"cases": {}, "finished": "yes"}, "'finished' is not true or false"),
-    ({"cases": {}, "skipped": [1]}, "'skipped' is not a list of strings"),
-    ({"cases": {}, "score": 10}, "unknown keys 'score'"),
+    ({"cases": {}, "finished": False, "skipped": [1]}, "'skipped' is not a list of strings"),
+    ({"cases": {}, "finished": False, "score": 10}, "unknown keys 'score'"),
     ({"load_error": "oops"}, "load_error is not an object"),
     ({"load_error": {"message": "m", "cell_index": None, "grade_id": None, "lineno": None, "line": None},
       "cases": {}}, "a load error and probe results"),
@@ -113,10 +116,10 @@ def test_read_result_refuses_links_huge_files_and_non_json(tmp_path: Path) -> No
 
 
 @pytest.mark.parametrize("patch, says", [
-    ("json.dumps = lambda *a, **k: '{\"cases\": 5}'", "'cases' is a int"),
+    ("json.dumps = lambda *a, **k: '{\"cases\": 5, \"finished\": true}'", "'cases' is a int"),
     ("json.dumps = lambda *a, **k: 'not json at all'", "not JSON"),
-    ("json.dumps = lambda *a, **k: '{\"cases\": {\"visible\": {\"status\": \"ok\", \"data\": {}}, \"bonus\": 1}}'",
-     "cases that were not asked for"),
+    ("json.dumps = lambda *a, **k: '{\"cases\": {\"visible\": {\"status\": \"ok\", \"data\": {}}, \"bonus\": 1}, "
+     "\"finished\": true}'", "cases that were not asked for"),
 ])
 def test_a_child_that_writes_malformed_results_is_rejected(tmp_path: Path, patch: str, says: str) -> None:
     nb = _notebook(tmp_path, f"import json\n{patch}\n{SIG}    raise NotImplementedError\n")

@@ -164,7 +164,10 @@ def validate_result(payload: Any, cases: tuple[str, ...] | list[str]) -> dict[st
         if set(payload) != {"load_error"}:
             raise MalformedResult("the results hold a load error and probe results")
         return {"cases": {}, "finished": False, "skipped": [], "load_error": err}
-    recs = payload.get("cases", {})
+    missing = [k for k in ("cases", "finished") if k not in payload]
+    if missing:
+        raise MalformedResult(f"the results lack {' and '.join(map(repr, missing))}")
+    recs = payload["cases"]
     if not isinstance(recs, dict):
         raise MalformedResult(f"'cases' is a {type(recs).__name__}, not an object")
     strange = [c for c in recs if c not in cases]
