@@ -253,14 +253,25 @@ def test_salted_probes_are_new_and_reproducible() -> None:
 
 
 @pytest.mark.slow
-def test_the_solution_scores_full_marks_under_two_salts_and_the_release_zero(tmp_path: Path) -> None:
-    full = grade_notebook(SOLUTION_01, reference=SOLUTIONS, salt=7)
+@pytest.mark.parametrize("notebook", list(contract.NOTEBOOKS))
+def test_every_solution_passes_its_unit_exercises_under_a_salt(notebook: str) -> None:
+    if not (SOLUTIONS / f"{notebook}.ipynb").is_file():
+        pytest.skip(f"no solutions/{notebook}.ipynb")
+    unit = [ex.id for ex in contract.exercises(notebook) if "integration" not in ex.check]
+    result = grade_notebook(SOLUTIONS / f"{notebook}.ipynb", exercise_ids=unit, reference=SOLUTIONS, salt=7)
+    assert [(r.exercise.id, r.status) for r in result.results] == [(e, "passed") for e in unit], \
+        [r.summary for r in result.results]
+
+
+@pytest.mark.slow
+def test_the_solution_scores_full_marks_under_another_salt_and_the_release_zero(tmp_path: Path) -> None:
+    full = grade_notebook(SOLUTION_01, reference=SOLUTIONS, salt=SALT)
     assert [(r.exercise.id, r.status) for r in full.results] == [(ex.id, "passed") for ex in contract.exercises(
         "01_behavior_cloning")], [r.summary for r in full.results]
     assert full.score == full.max_score == 10
-    other = grade_notebook(solved_release(tmp_path / "01_behavior_cloning.ipynb"), exercise_ids=UNIT,
-                           reference=SOLUTIONS, salt=SALT)
-    assert [r.status for r in other.results] == ["passed", "passed"], [r.summary for r in other.results]
+    solved = grade_notebook(solved_release(tmp_path / "01_behavior_cloning.ipynb"), exercise_ids=UNIT,
+                            reference=SOLUTIONS, salt=SALT)
+    assert [r.status for r in solved.results] == ["passed", "passed"], [r.summary for r in solved.results]
     stub = grade_notebook(RELEASE_01, exercise_ids=UNIT, reference=SOLUTIONS, salt=SALT)
     assert stub.score == 0 and all(r.summary.startswith("not done: ") for r in stub.results)
 
