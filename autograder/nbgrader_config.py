@@ -41,13 +41,14 @@ c.ClearSolutions.text_stub = ("> \u270f\ufe0f **Your answer** (written, graded b
 # nbgrader sets NBGRADER_EXECUTION, and the notebooks then run their fast profile: a whole notebook takes
 # under a minute, its slowest cell about 5 s on a busy two-core laptop. The limit is per cell; a cell that
 # hits it is interrupted, shows the message below and scores 0, and the notebook's next cells still run.
-c.Execute.timeout = 120
+cell_timeout = 120  # seconds
+c.Execute.timeout = cell_timeout
 c.Execute.interrupt_on_timeout = True
 c.Execute.error_on_timeout = {
     "ename": "CellTimeoutError",
     "evalue": "",
-    "traceback": ["CellTimeoutError: this cell ran longer than 120 s (Execute.timeout in nbgrader_config.py) "
-                  "and was interrupted"],
+    "traceback": [f"CellTimeoutError: this cell ran longer than the grader's time limit per cell ({cell_timeout} s, "
+                  "Execute.timeout in nbgrader_config.py) and was interrupted: an endless loop?"],
 }
 c.Execute.startup_timeout = 120        # seconds for a kernel to start (torch imports slowly on a loaded machine)
 c.Execute.iopub_timeout = 30           # seconds to wait for a cell's last output after it finished

@@ -32,8 +32,9 @@ STUDENTS = ("solved", "untouched", "warns")
 WARNING_LINE = "[W1215 06:31:16.000000 4242 fake.cpp:1] Warning: a warning written by C code to fd 2"
 
 
-def _solved(dest: Path, cells: dict[str, str] | None = None) -> Path:
-    """The solved release without its experiment cells, with the source of ``cells`` (grade_id -> code) replaced."""
+def solved_without_experiments(dest: Path, cells: dict[str, str] | None = None) -> Path:
+    """The solved release without its experiment cells, with the source of ``cells`` (grade_id -> code) replaced
+    (the code cells nbgrader neither grades nor locks: autograde then runs only the exercises and their checks)."""
     nb = json.loads(solved_release(dest).read_text(encoding="utf-8"))
     nb["cells"] = [c for c in nb["cells"] if not (c["cell_type"] == "code" and not c["metadata"].get("nbgrader"))]
     for cell in nb["cells"]:
@@ -56,9 +57,9 @@ def build_autograded_01(root: Path) -> Path:
     """The course directory described above, at ``root / "course"``."""
     course = release.make_course_dir(root / "course", [SOLUTION_01])
     release.generate_assignment(course, ASSIGNMENT)
-    release.submit(course, ASSIGNMENT, "solved", _solved(root / "solved.ipynb"))
+    release.submit(course, ASSIGNMENT, "solved", solved_without_experiments(root / "solved.ipynb"))
     release.submit(course, ASSIGNMENT, "untouched", RELEASE_01)
-    release.submit(course, ASSIGNMENT, "warns", _solved(root / "warns.ipynb", {"mse_bc_loss": _noisy_loss()}))
+    release.submit(course, ASSIGNMENT, "warns", solved_without_experiments(root / "warns.ipynb", {"mse_bc_loss": _noisy_loss()}))
     release.autograde(course, ASSIGNMENT)
     release.run_nbgrader(["generate_feedback", ASSIGNMENT, "--force"], course)
     return course

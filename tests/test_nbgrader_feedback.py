@@ -5,6 +5,9 @@ nbgrader run of the kit use): traitlets silently ignores an option whose name is
 option is checked to be a configurable trait of an nbgrader class, loaded by nbgrader's own
 machinery, and taken by an instance of that class with the value written.
 
+A cell that runs forever is interrupted at the config's time limit, scores 0 with the config's
+message, and the cells after it still run and score.
+
 The feedback (``autograded_01``, see ``tests/nbgrader_course.py``): one HTML page per student with the
 total and each cell's score, the untouched release's page saying which exercises are not done yet,
 and a warning written to file descriptor 2 during a check costing no point (``IgnorePattern``).
@@ -23,7 +26,8 @@ import pytest
 
 from autograder import contract
 from autograder.grading import release
-from nbgrader_course import ASSIGNMENT, STUDENTS, WARNING_LINE, autograded_01, nbgrader_classes, unknown_options  # noqa: F401
+from nbgrader_course import (ASSIGNMENT, STUDENTS, WARNING_LINE, autograded_01, nbgrader_classes,  # noqa: F401
+                             solved_without_experiments, unknown_options)
 
 nbgrader = pytest.importorskip("nbgrader")
 
@@ -133,3 +137,33 @@ def test_feedback_per_student(autograded_01: Path) -> None:
     assert checks and all(o.get("name") != "stderr" for c in checks for o in c["outputs"])
     said = ["".join("".join(o.get("text", "")) for o in c["outputs"]) for c in checks]
     assert all("passed" in text for text in said) and "all hidden checks passed" in said[0], said
+
+
+@pytest.mark.slow
+@pytest.mark.requires_solutions
+@pytest.mark.requires_nbgrader
+def test_a_cell_that_runs_forever_costs_that_cell_only(tmp_path: Path) -> None:
+    """An endless loop in ``mse_bc_loss``: its two check cells hit the time limit (lowered to 10 s here,
+    from the command line, as an instructor can) and score 0 with the config's message; the kernel
+    survives the interrupt, so ``test_fit`` between them still gets its points."""
+    from wrong.build import SOLUTION_01, solution_sources
+
+    loss = solution_sources()["mse_bc_loss"]
+    endless = loss.replace('"""\n', '"""\n    while True:\n        pass\n', 1)
+    course = release.make_course_dir(tmp_path / "course", [SOLUTION_01])
+    release.generate_assignment(course, ASSIGNMENT)
+    release.submit(course, ASSIGNMENT, "loops", solved_without_experiments(tmp_path / "loops.ipynb", {"mse_bc_loss": endless}))
+    proc = subprocess.run([sys.executable, "-m", "nbgrader", "autograde", ASSIGNMENT, "--create", "--force",
+                           "--Execute.timeout=10"], cwd=course, env=release.nbgrader_env(), capture_output=True,
+                          text=True, timeout=600)
+    log = proc.stdout + proc.stderr
+    # nbgrader logs the timeouts as errors, and nothing else
+    assert proc.returncode == 0 and log.count("Timeout waiting for execute reply (10s)") == 2, log[-3000:]
+    assert [l for l in log.splitlines() if "ERROR]" in l and "Timeout waiting" not in l and "Interrupting kernel" not in l] == []
+    points = {gid: score for gid, (score, _) in release.cell_grades(course, ASSIGNMENT, "loops").items()}
+    assert (points["test_mse_bc_loss"], points["test_fit"], points["test_bc_integration"]) == (0, 4, 0), points
+    graded = json.loads((course / "autograded" / "loops" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb").read_text(encoding="utf-8"))
+    cells = {c["metadata"]["nbgrader"]["grade_id"]: c for c in graded["cells"] if c["metadata"].get("nbgrader", {}).get("grade_id")}
+    errors = [o for o in cells["test_mse_bc_loss"]["outputs"] if o["output_type"] == "error"]
+    assert errors and errors[-1]["ename"] == "CellTimeoutError", cells["test_mse_bc_loss"]["outputs"]
+    assert "Execute.timeout in nbgrader_config.py" in errors[-1]["traceback"][0]
