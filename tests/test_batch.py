@@ -130,7 +130,7 @@ def test_patterns_are_expanded_here_and_paths_kept(tmp_path: Path, monkeypatch) 
 def _row(path: str, exercise: str, sha: str = "s1", notebook: str = "01_behavior_cloning") -> dict[str, str]:
     return {"student": Path(path).parent.name, "path": path, "notebook": notebook, "exercise": exercise,
             "points": "0", "max_points": "3", "status": "failed", "summary": "failed: x", "sha256": sha,
-            "graded_at": "2026-01-01T00:00:00Z"}
+            "graded_at": "2026-01-01T00:00:00Z", "salt": ""}
 
 
 def test_grade_book_resume_rules(tmp_path: Path, monkeypatch) -> None:

@@ -43,9 +43,10 @@ from typing import Any, TextIO
 
 from autograder.grading.runner import GradingError, NotebookResult, StaleExpectedError, grade_notebook, ungradable
 
-# the columns of the grade book; ``exercise`` is empty on the one row of a file that names no assignment
+# the columns of the grade book; ``exercise`` is empty on the one row of a file that names no assignment;
+# ``salt`` is the probe salt of the instructor's path (``--reference``; regrade exactly with ``--salt``), else empty
 CSV_COLUMNS = ("student", "path", "notebook", "exercise", "points", "max_points", "status", "summary", "sha256",
-               "graded_at")
+               "graded_at", "salt")
 
 # Every worker and every child it starts: one torch thread, and OpenMP threads that sleep instead of
 # spinning (two busy-waiting torch processes on 2 cores ran 80x slower than one).
@@ -121,7 +122,9 @@ def csv_rows(result: NotebookResult, student: str, path: str, sha256: str) -> li
     """The grade-book rows of one submission: one per exercise, or one row (no exercise) for a file
     that names no assignment."""
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    base = {"student": student, "path": path, "notebook": result.notebook, "sha256": sha256, "graded_at": stamp}
+    salt = getattr(result, "salt", None)
+    base = {"student": student, "path": path, "notebook": result.notebook, "sha256": sha256, "graded_at": stamp,
+            "salt": str(salt) if salt else ""}
     if not result.results:
         summary = f"error: {result.error}" if result.error else "no exercise graded"
         return [{**base, "exercise": "", "points": "0", "max_points": "0", "status": "error", "summary": summary}]

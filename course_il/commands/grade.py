@@ -27,8 +27,9 @@ expanded here, so it works without a shell and on Windows; ** recurses), give
 --jobs N to grade N notebooks at a time in worker processes (a progress bar on
 stderr; each exercise still in its own sandboxed process), and --csv FILE for
 the grade book: one row per student and exercise (student, path, notebook,
-exercise, points, max_points, status, summary, sha256, graded_at; the student is
-the part of the path that differs between submissions, e.g. the folder name).
+exercise, points, max_points, status, summary, sha256, graded_at, salt (the
+probe salt of --reference); the student is the part of the path that differs
+between submissions, e.g. the folder name).
 Rows are appended as each submission finishes, so an interrupted batch (Ctrl-C,
 a killed process, a reboot) loses at most the submissions in flight: run the
 same command again and it grades only the submissions that FILE does not hold
