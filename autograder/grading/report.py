@@ -62,7 +62,8 @@ def format_result(result: NotebookResult) -> str:
 
 
 def gradescope_results(result: NotebookResult) -> dict[str, Any]:
-    """Gradescope's results.json of one submission: top-level ``score`` and ``tests``.
+    """Gradescope's results.json of one submission: top-level ``score``, ``execution_time`` (seconds of
+    grading) and ``tests``.
 
     Each test has ``name`` (the exercise id and its function names, e.g.
     ``01.fit (fit)``), ``score``, ``max_score``, ``status`` and ``output`` (the
@@ -84,8 +85,8 @@ def gradescope_results(result: NotebookResult) -> dict[str, Any]:
         output = f"{result.path.name} could not be graded: {result.error}"
     else:
         output = f"{result.path.name}: {result.score:g} / {result.max_score:g} points"
-    return {"score": result.score, "output": output, "visibility": "visible", "stdout_visibility": "hidden",
-            "tests": tests}
+    return {"score": result.score, "execution_time": int(round(result.seconds)), "output": output,
+            "visibility": "visible", "stdout_visibility": "hidden", "tests": tests}
 
 
 def write_gradescope(result: NotebookResult, path: str | Path) -> Path:
