@@ -226,7 +226,8 @@ def source(ex: contract.Exercise, case: Hostile) -> str:
     if case.name == "missing_function":
         return _HELPERS + head.replace(f"def {fn}(", f"def {fn}_renamed(", 1) + "\n    raise NotImplementedError\n"
     if case.name == "wrong_signature":
-        return _HELPERS + f"def {fn}(only_one):\n    return only_one\n"
+        # no call with the exercise's arguments fits: a keyword-only parameter the exercise never names
+        return _HELPERS + f"def {fn}(*, not_a_parameter_of_{fn}):\n    return not_a_parameter_of_{fn}\n"
     return (_HELPERS + f"{head}\n    _args = list(locals().values())\n    _ret = {returns!r}\n" + case.body)
 
 
