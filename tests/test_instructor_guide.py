@@ -3,13 +3,16 @@
 Every ```bash block of the guide carries a marker on the line above it:
 
 - ``<!-- run -->``: the blocks of a walkthrough (between ``<!-- walkthrough: NAME`` and
-  ``<!-- end walkthrough -->``; NAME is ``laptop`` or ``gradescope``) are run in order, each by
+  ``<!-- end walkthrough -->``; NAME is ``laptop``, ``gradescope`` or ``reference``) are run in order, each by
   ``bash -euo pipefail`` in the folder the previous one ended in, starting in a copy of the
   repository's top folder (``autograder/``, and ``solutions/`` and ``notebooks/`` of notebook 01
   only, to keep it short); each must succeed, print what the ``<!-- output -->`` block under it
   shows, and leave the files the guide names;
+- the ``reference`` walkthrough (``sudo .venv/bin/course-il grade --reference solutions/ ...``) runs
+  where the test runs as root (``sudo .venv/bin/`` dropped), on two submissions the test puts in
+  ``submissions/``: the sandbox must switch to an unprivileged user;
 - ``<!-- not run: reason -->``: shown, not run, and the reason says why: the install (the test runs
-  in the kit's installed venv), the formgrader (a web page), ``--reference`` (needs root),
+  in the kit's installed venv), the formgrader (a web page),
   JupyterHub's commands (they need a hub, its Unix users and a shared exchange folder: instead the
   nbgrader subcommands, config options and JupyterLab plugins they name are checked to exist).
 
@@ -231,3 +234,28 @@ def test_jupyterhub_commands_name_what_exists(tmp_path: Path) -> None:
     assert plugins and all(f'"{p}"' in shipped for p in plugins), plugins
     for ext in re.findall(r"server extension disable .*?(nbgrader\.server_extensions\.\w+)", code):
         __import__(ext)
+
+
+@pytest.mark.slow
+@pytest.mark.requires_solutions
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="course-il grade --reference runs student code as another user: it needs root")
+def test_reference_grading_command(tmp_path: Path) -> None:
+    from wrong.build import solved_release
+
+    clone = _clone(tmp_path / "course_il")
+    solved_release(clone / "submissions" / "alice" / f"{ASSIGNMENT}.ipynb")
+    (clone / "submissions" / "bob").mkdir()
+    shutil.copyfile(ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb", clone / "submissions" / "bob" / f"{ASSIGNMENT}.ipynb")
+    blocks = [b for b in guide_blocks(GUIDE.read_text(encoding="utf-8")) if b.walkthrough == "reference" and b.marker == "run"]
+    assert blocks and all("sudo .venv/bin/course-il grade --reference" in b.code for b in blocks)
+    cwd = clone
+    for block in blocks:
+        block.code = block.code.replace("sudo .venv/bin/course-il", "course-il")  # root already; the venv is on PATH
+        log, cwd = _run(block, cwd, _env())
+    with (clone / "grades.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    points: dict[str, float] = {}
+    for row in rows:
+        points[row["student"]] = points.get(row["student"], 0) + float(row["points"])
+    assert points == {"alice": 10, "bob": 0}, rows
