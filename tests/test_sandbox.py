@@ -156,7 +156,7 @@ def test_detached_processes_do_not_survive_the_exercise(tmp_path: Path, monkeypa
     nb = _notebook(tmp_path, DETACH.format(token=token))
     run = run_probes(nb, LOSS, CASES, timeout=30)
     assert run.status == "ok" and run.cases["visible"]["exception"] == "RuntimeError"
-    assert run.leftovers >= 2
+    assert run.leftovers >= 2 and run.leftover_note().startswith(f"note: your code left {run.leftovers} processes")
     time.sleep(0.2)
     assert _processes_with(token) == []
 

@@ -96,6 +96,14 @@ class ProbeRun:
     leftovers: int = 0
     """processes the child left behind (killed after it ended)"""
 
+    def leftover_note(self) -> str:
+        """A sentence for the feedback when the child left processes behind ("" when it left none)."""
+        if not self.leftovers:
+            return ""
+        n = self.leftovers
+        return (f"note: your code left {n} process{'es' if n > 1 else ''} running after the exercise "
+                f"({'they were' if n > 1 else 'it was'} killed): wait for the processes you start")
+
     def crash_description(self) -> str:
         """``exit code 1`` or ``signal SIGSEGV`` (for a negative return code)."""
         rc = self.returncode

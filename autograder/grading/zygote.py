@@ -100,7 +100,7 @@ def serve(fd: int) -> None:
     sock.sendall(READY)
     active: set[int] = set()
     while True:
-        ready, _, _ = select.select([sock], [], [], 1.0)
+        ready, _, _ = select.select([sock], [], [], 0.25)  # reaps ended supervisors soon
         ended = supervisor._reap()
         if ended:
             active.difference_update(ended)
