@@ -205,6 +205,13 @@ def test_each_child_starts_clean_from_one_zygote(tmp_path: Path) -> None:
     assert zygote.get(sandbox._child_env()) is z and z.alive()  # the same zygote served both
 
 
+def test_the_child_sees_the_graders_environment_of_now(tmp_path: Path, monkeypatch) -> None:
+    run_probes(RELEASE_01, LOSS, CASES, timeout=30)  # the zygote (if any) starts before the variable is set
+    monkeypatch.setenv("COURSE_IL_TEST_VARIABLE", "set later")
+    nb = _notebook(tmp_path, "import os\n" + SIG + "    raise ValueError(os.environ.get('COURSE_IL_TEST_VARIABLE'))\n")
+    assert run_probes(nb, LOSS, CASES, timeout=30).cases["visible"]["message"] == "set later"
+
+
 def test_a_fresh_interpreter_per_exercise_still_works(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv("COURSE_IL_GRADE_ZYGOTE", "0")
     nb = _notebook(tmp_path, "import os\n" + SIG + "    os._exit(3)\n")

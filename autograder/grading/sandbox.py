@@ -450,7 +450,8 @@ def run_probes(
         spec = {"notebook": str(nb_path), "exercise": exercise_id, "cases": list(cases), "salt": int(salt),
                 "result": str(result), "timeout": float(timeout), "memory_mb": int(memory_mb) if memory_mb else None,
                 "isolate": bool(isolate), "hide": hidden, "uid": uid, "gid": gid, "workdir": str(workdir),
-                "blank": str(blank), "pidns": _use_pid_namespace()}
+                "blank": str(blank), "pidns": _use_pid_namespace(),
+                "env": None if isolate else _child_env()}  # the grader's environment now, not the zygote's
         status_r, status_w = os.pipe()
         flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
         fout, ferr = os.open(out, flags, 0o600), os.open(err, flags, 0o600)

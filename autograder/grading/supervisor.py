@@ -414,6 +414,9 @@ def _worker(spec: dict[str, Any], fds: dict[str, int], setup_w: int) -> NoReturn
                 _isolate(spec)
             else:
                 os.chdir(spec["workdir"])
+                if spec.get("env") is not None:
+                    os.environ.clear()
+                    os.environ.update(spec["env"])
             if spec.get("memory_mb"):
                 mem = int(spec["memory_mb"]) * 1024 * 1024
                 resource.setrlimit(resource.RLIMIT_AS, (mem, mem))
