@@ -231,9 +231,9 @@ def test_isolation_without_root_says_what_to_do(tmp_path: Path, monkeypatch) -> 
 
 
 SPY = """\
-import json, os, subprocess, sys
+import json, os, socket, subprocess, sys
 def mse_bc_loss(policy, obs, act):
-    seen = {{"uid": os.getuid(), "euid": os.geteuid(), "groups": os.getgroups(), "cwd": os.getcwd(),
+    seen = {{"interfaces": sorted(name for _, name in socket.if_nameindex()), "uid": os.getuid(), "euid": os.geteuid(), "groups": os.getgroups(), "cwd": os.getcwd(),
              "files": sorted(os.listdir(".")), "home": os.environ.get("HOME"), "env": sorted(os.environ)}}
     for name, path in (("hidden_dir", {hidden_dir!r}), ("hidden_file", {hidden_file!r}), ("own_dir", {own_dir!r})):
         try:
@@ -279,6 +279,7 @@ def test_an_isolated_child_cannot_read_hidden_paths_or_write_the_repo(tmp_path: 
         assert seen["repo_write"] in ("PermissionError", "OSError") and not repo_file.exists()
         assert seen["files"] == ["01_behavior_cloning.ipynb"] and seen["home"] == seen["cwd"]
         assert "COURSE_IL_SECRET_TOKEN" not in seen["env"]
+        assert seen["interfaces"] == ["lo"]  # a network namespace of its own: no network
         assert run.status == "ok" and run.cases["visible"]["message"] == "spied"  # its results still came back
         assert run.leftovers >= 1 and _processes_with(token) == []
         assert (secret / "answers.txt").read_text() == "the answers"  # the host's view is untouched

@@ -30,9 +30,14 @@ How a child runs (``autograder.grading.supervisor``, ``autograder.grading.zygote
   copy of the notebook, with a scrubbed environment, the paths in ``hide`` and
   the submission's own folder covered by empty unreadable mounts (or, without
   mount namespaces, refused unless that uid cannot read them), and a results
-  directory only that uid may write. Keep a class's submissions in a folder the
-  grading uid cannot read (``chmod 700 submissions``), or a student's code can
-  read another student's notebook.
+  directory only that uid may write, without network (a network namespace of its
+  own). Keep a class's submissions in a folder the grading uid cannot read
+  (``chmod 700 submissions``), or a student's code can read another student's
+  notebook. The Python installation must be readable by that uid for anything
+  the zygote did not import already (a pyenv under ``/root`` is not). What stays
+  outside: the kernel (an exploit escapes any of this), CPU time of the machine
+  beyond the timeout; a container (Gradescope's, a JupyterHub grader pod) adds
+  the boundary this process machinery cannot.
 
 The child writes its probes' plain data as JSON; the parent reads at most
 ``RESULT_LIMIT`` bytes of it, never through a symbolic link, and

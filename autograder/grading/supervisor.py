@@ -23,7 +23,8 @@ fresh ``python -m autograder.grading.supervisor SPEC.json``) and never returns::
   file by an empty mode-000 file) and ``/proc`` shows only its own PID namespace;
   it drops to ``spec["uid"]``/``spec["gid"]`` with no supplementary groups and
   ``RLIMIT_NPROC``, works in an empty directory that holds only a copy of the
-  notebook, with a scrubbed environment (``HOME`` is that directory). Before any
+  notebook, with a scrubbed environment (``HOME`` is that directory), in a
+  network namespace of its own (no network) where the kernel allows one. Before any
   student code runs it checks, as that uid, that no hidden path is readable, and
   reports on a pipe of its own that the student's code never sees.
 
@@ -52,6 +53,8 @@ SWEEP_SECONDS = 5.0  # how long the sweep keeps killing what a fork loop keeps s
 
 _PR_SET_CHILD_SUBREAPER = 36
 _CLONE_NEWNS = 0x00020000
+_CLONE_NEWIPC = 0x08000000
+_CLONE_NEWNET = 0x40000000
 _CLONE_NEWPID = 0x20000000
 _MS_RDONLY, _MS_NOSUID, _MS_NODEV, _MS_NOEXEC = 1, 2, 4, 8
 _MS_BIND, _MS_REC, _MS_PRIVATE = 4096, 16384, 1 << 18
@@ -370,6 +373,10 @@ def _isolate(spec: dict[str, Any]) -> None:
     except OSError as exc:
         if hide:  # fall back on permissions: checked below, as the grading uid
             sys.stderr.write(f"note: no mount namespace ({exc}); relying on file permissions to hide {hide}\n")
+    try:  # no network (only a loopback that is down) and no System V IPC shared with other gradings
+        unshare(_CLONE_NEWNET | _CLONE_NEWIPC)
+    except OSError as exc:
+        sys.stderr.write(f"note: no network namespace ({exc}): the student's code keeps the network\n")
     if mounted:
         _hide(hide, spec["blank"])
         if spec.get("pidns"):
