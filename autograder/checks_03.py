@@ -404,7 +404,7 @@ def joint_tables(spec: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     dimensions are strongly correlated while each marginal stays broad.
     """
     c, n, d = spec["C"], spec["N"], spec["D"]
-    rng = np.random.default_rng(probe_seed(spec["seed"]))
+    rng = np.random.default_rng(spec["seed"])
     combos = np.array(list(itertools.product(range(n), repeat=d)))  # (N**D, D), row-major
     theta = rng.normal(0.0, 0.4, size=(c, n**d))
     for s in range(c):

@@ -774,17 +774,17 @@ def _run_sampler(fn: Callable[..., Any], mix: dict[str, Any], gen_seed: int, glo
     D = len(mix["means"][0])
     b, a = _f32(betas), _f32(ac)
     before = [obs.clone(), b.clone(), a.clone()]
-    gen = torch.Generator().manual_seed(probe_seed(gen_seed))
+    gen = torch.Generator().manual_seed(gen_seed)
     with _isolated_rng(global_seed):
         if kind == "ddpm":
             out = fn(model, obs, D, b, gen)
         else:
             out = fn(model, obs, D, a, n_steps, gen)
     rec = _sample_stats(out, obs, mix)
-    one_draw = torch.Generator().manual_seed(probe_seed(gen_seed))
+    one_draw = torch.Generator().manual_seed(gen_seed)
     torch.randn((obs.shape[0], D), generator=one_draw)
     rec["one_draw_only"] = bool(torch.equal(gen.get_state(), one_draw.get_state()))
-    rec["generator_used"] = not bool(torch.equal(gen.get_state(), torch.Generator().manual_seed(probe_seed(gen_seed)).get_state()))
+    rec["generator_used"] = not bool(torch.equal(gen.get_state(), torch.Generator().manual_seed(gen_seed).get_state()))
     rec["calls"] = [c["t"] for c in model.calls]
     rec["same_t"] = all(c["same_t"] for c in model.calls)
     rec["integer_t"] = all(c["integer"] for c in model.calls)

@@ -22,6 +22,7 @@ import contextlib
 import json
 import math
 import sys
+import threading
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -151,6 +152,13 @@ def round_floats(value: Any, digits: int = 9) -> Any:
 # ------------------------------------------------------------------ probe seeds
 
 _PROBE_SALT = 0
+_SALTED = threading.local()  # salted(): a salt for one thread's block (the grader judges in threads too)
+
+
+def _check_salt(salt: int) -> int:
+    if not isinstance(salt, int) or isinstance(salt, bool) or salt < 0:
+        raise ValueError(f"the probe salt must be an integer >= 0, got {salt!r}")
+    return salt
 
 
 def set_probe_salt(salt: int) -> None:
@@ -162,34 +170,36 @@ def set_probe_salt(salt: int) -> None:
     the same salt are computed from the solution notebooks.
     """
     global _PROBE_SALT
-    if not isinstance(salt, int) or isinstance(salt, bool) or salt < 0:
-        raise ValueError(f"the probe salt must be an integer >= 0, got {salt!r}")
-    _PROBE_SALT = salt
+    _PROBE_SALT = _check_salt(salt)
 
 
 def probe_salt() -> int:
-    """The salt ``set_probe_salt`` set (0 unless the reference path set one)."""
-    return _PROBE_SALT
+    """The salt in force: that of an enclosing ``salted`` block of this thread, else the one
+    ``set_probe_salt`` set (0 unless the reference path set one)."""
+    stack = getattr(_SALTED, "stack", None)
+    return stack[-1] if stack else _PROBE_SALT
 
 
 @contextlib.contextmanager
 def salted(salt: int):
-    """Set the probe salt for a block and restore the one before: the grader judges salted probe data
-    under the salt its child used (judges that rebuild a case from its seed call ``probe_seed`` too)."""
-    before = _PROBE_SALT
-    set_probe_salt(salt)
+    """Use the probe salt ``salt`` in this thread for a block: the grader judges salted probe data under
+    the salt its child used (judges that rebuild a case from its seed call ``probe_seed`` too), while
+    other threads keep theirs."""
+    stack = _SALTED.__dict__.setdefault("stack", [])
+    stack.append(_check_salt(salt))
     try:
         yield
     finally:
-        set_probe_salt(before)
+        stack.pop()
 
 
 def probe_seed(seed: int) -> int:
     """The seed a probe uses for its stored case seed ``seed``: ``seed`` itself without a salt, else a
     fresh seed in [0, 2**31) mixed from both (the same pair always gives the same seed)."""
-    if _PROBE_SALT == 0:
+    salt = probe_salt()
+    if salt == 0:
         return int(seed)
-    return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, _PROBE_SALT]).generate_state(1)[0] >> 1)
+    return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, salt]).generate_state(1)[0] >> 1)
 
 
 # ------------------------------------------------------------------ expected data

@@ -29,7 +29,17 @@ on the stored seeds:
   and ``03.ar_sample`` (chi-square tests, ``ALPHA_TOTAL = 1e-3`` per case): under
   a salt the reference's own draws are fresh too, so a correct sampler, the
   solution included, is rejected with at most that documented probability per
-  case (measured on the solutions: no rejection in 30 salts);
+  case (measured on the solutions: no rejection in 300 salts x 2 cases);
+* ``03.ar_sample`` also asks for the argmax at temperature 1e-3, which a known
+  joint model drawn afresh can defeat with nearly tied logits (12 false
+  rejections in 600 cases when the model was salted): the known joint models
+  (``joint_tables``) keep their stored seeds, the generators, global seeds and
+  the log-prob cases' order are salted;
+* ``04.ddpm_sample`` / ``04.ddim_sample`` estimate the mixture's weights from
+  the samples with tolerances set on the stored generator seeds (1 false
+  rejection in 600 cases each with fresh ones): the samplers' generator seeds
+  stay the stored ones, their inputs (``obs``) are salted, so stored samples
+  still fail (0 false rejections in 600 cases);
 * the integration checks train a policy on a budget calibrated on the stored
   training seeds (data, initialisation, minibatches), which stay the stored
   ones in every path: with fresh training seeds notebook 02's mixture collapsed
@@ -47,7 +57,10 @@ checks) or against closed forms rebuilt from the salted seeds reject forged data
 unless the forger computed the right answers, which is the work. Checks judged by
 properties of the child's data alone, the integration checks (a success rate
 against a threshold) and ``06.dagger`` / ``06.hg_dagger`` (the event log of the
-check's world), accept data forged to have those properties.
+check's world), accept data forged to have those properties. Probes without
+random inputs (``04.cosine_beta_schedule``: a schedule for fixed T) give the
+same data under every salt, so a copy of the stored data passes them; so do
+tables precomputed for the stored known joint models of notebook 03.
 """
 
 from __future__ import annotations
