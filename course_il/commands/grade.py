@@ -95,10 +95,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "expected data: the probes' inputs are drawn from a fresh salt the submission cannot "
                              "know, the reference outputs for it are computed from DIR in a process that runs no "
                              "student code, and the student's code runs as an unprivileged user in an empty folder "
-                             "that cannot read DIR, the reference outputs or autograder/expected, so stored or "
-                             "forged results score 0 ('rejected: ...' or 'failed: ...'). Run it as root or in a "
-                             "container (Gradescope, JupyterHub) so the sandbox can switch to that user; the network "
-                             "stays open and a kernel exploit is out of its reach")
+                             "that cannot read DIR, the reference outputs or autograder/expected: replayed or forged "
+                             "results fail the checks judged against those outputs ('rejected: ...' or "
+                             "'failed: ...'). Needs root on Linux or a container where you are root (Gradescope, a "
+                             "JupyterHub grader pod) to switch to that user. Outside the guarantee: checks judged by "
+                             "thresholds alone (the integration checks), the network, a kernel exploit "
+                             "(autograder/grading/reference.py)")
     parser.add_argument("--salt", type=int, default=None, metavar="N",
                         help="with --reference: the probe salt (>= 1) instead of a fresh one, to regrade exactly "
                              "as a report said (the report prints the salt it used)")
