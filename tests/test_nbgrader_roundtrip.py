@@ -6,6 +6,10 @@ gets every auto-graded point; the untouched release gets none; no errors. The
 manually graded written answers are left to the instructor: nbgrader scores an
 unchanged answer placeholder as 0 and leaves a changed one ungraded.
 
+The solved and untouched submissions are those of the session's shared course
+directory (``autograded_01``, tests/nbgrader_course.py), autograded once for
+this test and the feedback tests.
+
 A notebook with one broken cell loses the exercises that cell defines and no
 other, in nbgrader (which runs every cell and keeps going) and in
 ``course-il grade`` (which loads, per exercise, only what it needs): the corpus
@@ -23,6 +27,7 @@ import pytest
 
 from autograder import contract
 from autograder.grading import grade_notebook, release
+from nbgrader_course import autograded_01  # noqa: F401  (a session fixture)
 from wrong.build import RELEASE_01, SOLUTION_01, solution_sources, solved_release
 
 pytestmark = [pytest.mark.requires_solutions, pytest.mark.requires_nbgrader]  # the reference notebook is the corpus's base
@@ -74,10 +79,10 @@ def _corpus(tmp: Path) -> dict[str, tuple[Path, dict[str, float]]]:
 
 
 @pytest.mark.slow
-def test_nbgrader_round_trip_and_partly_broken_notebooks(tmp_path: Path) -> None:
+def test_nbgrader_round_trip_and_partly_broken_notebooks(tmp_path: Path, autograded_01: Path) -> None:
     t0 = time.perf_counter()
-    course = release.make_course_dir(tmp_path / "course", [SOLUTION_01])
-    released = release.generate_assignment(course, ASSIGNMENT) / f"{ASSIGNMENT}.ipynb"
+    shared = autograded_01
+    released = shared / "release" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb"
     # nbgrader's own release and the committed one agree except for the named stubs
     ours = json.loads(RELEASE_01.read_text())
     theirs = json.loads(released.read_text())
@@ -86,17 +91,10 @@ def test_nbgrader_round_trip_and_partly_broken_notebooks(tmp_path: Path) -> None
                          for c in nb["cells"] if c.get("metadata", {}).get("nbgrader", {}).get("locked")]
     assert locked(ours) == locked(theirs)
 
-    corpus = _corpus(tmp_path / "corpus")
-    release.submit(course, ASSIGNMENT, "solved", solved_release(tmp_path / "solved.ipynb"))
-    release.submit(course, ASSIGNMENT, "untouched", RELEASE_01)
-    for name, (path, _) in corpus.items():
-        release.submit(course, ASSIGNMENT, name, path)
-    release.autograde(course, ASSIGNMENT)
-    rows = {r["student_id"]: r for r in release.export_grades(course)}
+    rows = {r["student_id"]: r for r in release.export_grades(shared)}
     auto = contract.total_points(ASSIGNMENT)
-
-    solved = release.cell_grades(course, ASSIGNMENT, "solved")
-    untouched = release.cell_grades(course, ASSIGNMENT, "untouched")
+    solved = release.cell_grades(shared, ASSIGNMENT, "solved")
+    untouched = release.cell_grades(shared, ASSIGNMENT, "untouched")
     for ex in contract.exercises(ASSIGNMENT):
         assert solved[ex.grade_id] == (ex.points, ex.points), ex.grade_id
         assert untouched[ex.grade_id] == (0.0, ex.points), ex.grade_id
@@ -105,21 +103,27 @@ def test_nbgrader_round_trip_and_partly_broken_notebooks(tmp_path: Path) -> None
     assert float(rows["solved"]["max_score"]) == pytest.approx(auto + 4)  # + two written answers of 2 points
 
     # the executed solution has no error and nothing on stderr in any test cell
-    graded = json.loads((course / "autograded" / "solved" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb").read_text())
+    graded = json.loads((shared / "autograded" / "solved" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb").read_text())
     for cell in graded["cells"]:
         if cell.get("metadata", {}).get("nbgrader", {}).get("grade") and cell["cell_type"] == "code":
             kinds = [(o["output_type"], o.get("name")) for o in cell["outputs"]]
             assert ("error", None) not in kinds and ("stream", "stderr") not in kinds, cell["metadata"]["nbgrader"]
             assert any("passed" in "".join(o.get("text", "")) for o in cell["outputs"]), cell["metadata"]["nbgrader"]
     # the untouched release: each check cell says in one line that its exercise is not done yet
-    graded = json.loads((course / "autograded" / "untouched" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb").read_text())
+    graded = json.loads((shared / "autograded" / "untouched" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb").read_text())
     for cell in graded["cells"]:
         if cell.get("metadata", {}).get("nbgrader", {}).get("grade") and cell["cell_type"] == "code":
             errors = [o for o in cell["outputs"] if o["output_type"] == "error"]
             assert len(errors) == 1 and errors[0]["ename"] == "ExerciseNotDone", cell["metadata"]["nbgrader"]
             assert len(errors[0]["traceback"]) == 1 and "not implemented yet" in errors[0]["traceback"][0]
 
-    # partly broken notebooks: the same points per exercise from both front ends
+    # partly broken notebooks, autograded in a course of their own: the same points per exercise from both front ends
+    course = release.make_course_dir(tmp_path / "course", [SOLUTION_01])
+    release.generate_assignment(course, ASSIGNMENT)
+    corpus = _corpus(tmp_path / "corpus")
+    for name, (path, _) in corpus.items():
+        release.submit(course, ASSIGNMENT, name, path)
+    release.autograde(course, ASSIGNMENT)
     by_cell = {ex.grade_id: ex for ex in contract.exercises(ASSIGNMENT)}
     for name, (path, want) in corpus.items():
         nbgrader_points = {gid: score for gid, (score, _) in release.cell_grades(course, ASSIGNMENT, name).items()
