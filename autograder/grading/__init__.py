@@ -12,9 +12,13 @@ reads the defaults) does not import torch or nbgrader.
 from __future__ import annotations
 
 import importlib
+import sys
 from typing import Any
 
 DEFAULT_TIMEOUT = 60.0  # wall-clock seconds per exercise
+# Python's -P (3.11+): the grader's helper processes do not put the working directory on sys.path, so a
+# folder that holds another autograder/ or course_il/ (a course directory, a student's copy) is not imported.
+SAFE_PATH: tuple[str, ...] = ("-P",) if sys.version_info >= (3, 11) else ()
 DEFAULT_MEMORY_MB = 3072  # address space per exercise; torch alone maps ~650 MB
 
 _LAZY = {
@@ -35,7 +39,7 @@ _LAZY = {
     "write_gradescope": "autograder.grading.report",
 }
 
-__all__ = ["DEFAULT_MEMORY_MB", "DEFAULT_TIMEOUT", *_LAZY]
+__all__ = ["DEFAULT_MEMORY_MB", "DEFAULT_TIMEOUT", "SAFE_PATH", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:

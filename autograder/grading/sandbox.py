@@ -66,7 +66,7 @@ from typing import Any
 
 import autograder.core
 import course_il
-from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, SAFE_PATH
 
 _TAIL = 3000  # characters of the child's stdout/stderr kept for a crash report
 RESULT_LIMIT = 20 * 1024 * 1024  # bytes of results JSON the parent reads at most
@@ -478,7 +478,7 @@ def run_probes(
             if not submitted:  # a fresh interpreter supervises this one exercise
                 spec_file = root / "spec.json"
                 spec_file.write_text(json.dumps({**spec, "fds": {"status": status_w, "stdout": fout, "stderr": ferr}}))
-                proc = subprocess.Popen([sys.executable, "-m", "autograder.grading.supervisor", str(spec_file)],
+                proc = subprocess.Popen([sys.executable, *SAFE_PATH, "-m", "autograder.grading.supervisor", str(spec_file)],
                                         env=_child_env(), stdin=subprocess.DEVNULL, stdout=ferr, stderr=ferr,
                                         pass_fds=(status_w, fout, ferr))
         finally:

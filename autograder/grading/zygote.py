@@ -37,6 +37,8 @@ import threading
 import time
 from typing import Any
 
+from autograder.grading import SAFE_PATH
+
 # what the workers would import anyway (torch._dynamo: an optimizer's first step, about a second);
 # the checks modules come from the contract, and every module of PRELOAD_PACKAGES
 PRELOAD = (
@@ -151,7 +153,7 @@ class Zygote:
         self._log = tempfile.TemporaryFile()
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-m", "autograder.grading.zygote", str(theirs.fileno())],
+                [sys.executable, *SAFE_PATH, "-m", "autograder.grading.zygote", str(theirs.fileno())],
                 pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,
                 start_new_session=True,  # a Ctrl-C in the terminal reaches the grader, which then closes the socket
             )
