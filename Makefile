@@ -20,7 +20,7 @@ export OMP_WAIT_POLICY ?= PASSIVE
 export MPLBACKEND ?= Agg
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test bench notebooks install clean
+.PHONY: demo test test-all bench notebooks install clean
 
 install: $(STAMP)
 
@@ -40,6 +40,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
+
+# make test plus the full corpus matrices (every hostile case on every exercise: about 10 more minutes)
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -q --exhaustive tests
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

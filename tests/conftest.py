@@ -15,6 +15,10 @@ Module-level code must not read ``solutions/`` (it runs before any skip): read
 it inside the tests or fixtures. ``have_solutions()`` answers the same
 question in code.
 
+``exhaustive``: the full matrix of a corpus (every hostile case on every
+exercise) beyond the part ``make test`` runs; skipped unless pytest gets
+``--exhaustive`` (``make test-all``).
+
 ``requires_nbgrader``: a test that runs nbgrader (``course-il assign``, the
 autograde round trip) is skipped where nbgrader, the instructor extra
 (``pip install 'course_il[instructor]'``), is not installed.
@@ -44,7 +48,14 @@ def skip_reason(notebook: str | None = None) -> str:
             "(a student copy; the test runs in the instructor's repository)")
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--exhaustive", action="store_true", default=False,
+                     help="also run the tests marked exhaustive (full corpus matrices; make test-all)")
+
+
 def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "exhaustive: the rest of a corpus matrix; run only with --exhaustive (make test-all)")
     config.addinivalue_line(
         "markers", "requires_nbgrader: runs nbgrader (the instructor extra); skipped where it is not installed")
     config.addinivalue_line(
@@ -56,7 +67,10 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     nbgrader = importlib.util.find_spec("nbgrader") is not None
+    exhaustive = config.getoption("--exhaustive")
     for item in items:
+        if not exhaustive and item.get_closest_marker("exhaustive"):
+            item.add_marker(pytest.mark.skip(reason="part of the full matrix: run with --exhaustive (make test-all)"))
         if not nbgrader and item.get_closest_marker("requires_nbgrader"):
             item.add_marker(pytest.mark.skip(reason="needs nbgrader, the instructor extra: "
                                                     "pip install 'course_il[instructor]'"))

@@ -7,7 +7,7 @@ notebook; on its other unit exercises, the cases whose outcome goes through the 
 (errors, wrong values, patched libraries; not those that only test the process machinery: timeouts,
 crashes, exits, memory, floods, leftover processes and threads); an integration exercise (its probe collects demonstrations or trains before it calls the
 student's functions, seconds per case) runs the ``raises`` case. The rest of the full case x exercise
-matrix is marked ``slow``. A few cases also go through ``course-il grade``. The cheating cases are
+matrix is marked ``exhaustive`` (``make test-all``). A few cases also go through ``course-il grade``. The cheating cases are
 recorded as ``xfail``: self-grading cannot stop them; the ``--reference`` path does.
 """
 
@@ -49,11 +49,11 @@ def _matrix() -> list:
     for ex in exercises():
         for case in CASES:
             if is_heavy(ex):  # its probe collects demos or trains before the first call: one case in `make test`
-                slow = case.name != "raises"
+                full_only = case.name != "raises"
             else:  # the process machinery is the same for every exercise: the first of each notebook
-                slow = (case.time_bound or case.per_process) and not _first_of_notebook(ex)
+                full_only = (case.time_bound or case.per_process) and not _first_of_notebook(ex)
             params.append(pytest.param(ex, case, id=f"{ex.id}-{case.name}",
-                                       marks=[pytest.mark.slow] if slow else []))
+                                       marks=[pytest.mark.exhaustive] if full_only else []))
     return params
 
 
