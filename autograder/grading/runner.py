@@ -17,8 +17,10 @@ Two paths, two guarantees:
   solution notebooks in a process that runs no student code
   (``autograder.grading.reference``), and the student's children run isolated
   (an unprivileged uid in an empty folder that cannot read the solutions, the
-  reference outputs or the stored expected data) where the sandbox offers it.
-  Stored or forged data then fail the judges. ``NotebookResult.salt`` records
+  reference outputs or the stored expected data); a machine that cannot
+  isolate (not root, not Linux) stops the grading before anything runs.
+  Replayed or forged data then fail the judges that compare with the reference
+  outputs (what stays outside: ``autograder.grading.reference``). ``NotebookResult.salt`` records
   the salt, so a regrade with the same salt reproduces every verdict.
 
 Who is at fault decides the outcome: an ``AssertionError`` from a judge is the
