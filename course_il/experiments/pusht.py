@@ -290,7 +290,7 @@ def _bar_figure(ctx: Context, rates: dict, r) -> Any:
     names = list(rates)
     for i, h in enumerate(names):
         p = rates[h]
-        ax.bar(i, p["mean"], color="tab:grey" if h != "diffusion" else "tab:purple", alpha=0.8)
+        ax.bar(i, p["mean"], color="tab:purple" if h.startswith("diffusion") else "tab:grey", alpha=0.8)
         ax.errorbar(i, p["mean"], yerr=[[p["mean"] - p["ci95"][0]], [p["ci95"][1] - p["mean"]]], color="black",
                     capsize=4)
         ax.scatter([i] * len(p["per_seed"]), [s["mean"] for s in p["per_seed"]], color="black", s=10, zorder=3)
