@@ -121,13 +121,12 @@ class ChunkedAgent:
         if not callable(step_fn):
             raise TypeError("ChunkedAgent needs step_fn=receding_horizon_step (notebook 07)")
         self.policy, self.step_fn = policy, step_fn
-        out = act_dim
-        if out is None:
+        if act_dim is None:
             size = getattr(policy, "act_dim", None) or getattr(policy, "out_dim", None)
             if size is None or int(size) % int(pred_horizon):
                 raise ValueError("ChunkedAgent cannot tell the size of one action from the policy: pass act_dim")
-            out = int(size) // int(pred_horizon)
-        self.act_dim = int(out)
+            act_dim = int(size) // int(pred_horizon)
+        self.act_dim = int(act_dim)
         self.obs_horizon, self.pred_horizon, self.action_horizon = int(obs_horizon), int(pred_horizon), int(action_horizon)
         self.act_kwargs = act_kwargs
         self.name = name
