@@ -99,7 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "results fail the checks judged against those outputs ('rejected: ...' or "
                              "'failed: ...'). Needs root on Linux or a container where you are root (Gradescope, a "
                              "JupyterHub grader pod) to switch to that user. Outside the guarantee: checks judged by "
-                             "thresholds alone (the integration checks), the network, a kernel exploit "
+                             "thresholds alone (the integration checks), a kernel exploit "
                              "(autograder/grading/reference.py)")
     parser.add_argument("--salt", type=int, default=None, metavar="N",
                         help="with --reference: the probe salt (>= 1) instead of a fresh one, to regrade exactly "
