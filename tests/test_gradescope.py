@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import stat
 import subprocess
@@ -197,7 +198,8 @@ def test_run_autograder_grades_a_correct_and_a_wrong_submission(autograder_root:
     assert [(t["name"], t["score"], t["status"]) for t in doc["tests"]] == [
         ("01.mse_bc_loss (mse_bc_loss)", 3.0, "passed"), ("01.fit (fit)", 4.0, "passed"),
         ("01.bc_integration (mse_bc_loss + fit)", 3.0, "passed")], doc
-    assert doc["score"] == 10.0 and doc["output"] == f"{NB}: 10 / 10 points"
+    assert doc["score"] == 10.0 and re.fullmatch(
+        rf"{NB}: 10 / 10 points \(probe salt (\d+): regrade exactly with --salt \1\)", doc["output"]), doc["output"]
     assert doc["stdout_visibility"] == "hidden" and doc["execution_time"] < gradescope.RUN_BUDGET_SECONDS
     log = (autograder_root / "results" / "results.json").parent
     assert not (log / "results.json.partial").exists()

@@ -402,13 +402,16 @@ def _probe_data(source: str | None = None) -> dict:
 
 
 @pytest.mark.requires_solutions
-def test_expected_data_without_a_part_the_judge_needs_are_stale(tmp_path: Path, monkeypatch, fake_probes) -> None:
+def test_expected_data_without_a_part_are_that_exercises_rejection(tmp_path: Path, monkeypatch, fake_probes) -> None:
+    # a part the child wrote and the stored data lack: stale data or forged ones look the same here, so the
+    # exercise is charged (never the whole grading) and the message tells the instructor what to run
     data = _probe_data()
     fake_probes(lambda ex, case: {"status": "ok", "data": data[case]})
     _stale_expected(tmp_path, monkeypatch, lambda checks: checks["mse_bc_loss"]["visible"].pop("one_action_dim"))
-    with pytest.raises(StaleExpectedError, match=r"is stale: check 'mse_bc_loss', case 'visible' has no expected data "
-                                                  r"for one_action_dim.*run `course-il assign`"):
-        grade_notebook(RELEASE_01, exercise_ids=["01.mse_bc_loss"])
+    r = grade_notebook(RELEASE_01, exercise_ids=["01.mse_bc_loss"]).results[0]
+    assert (r.status, r.score) == ("rejected", 0.0)
+    assert r.summary == "rejected: keys the probe never writes: 'one_action_dim'"
+    assert "run `course-il assign`" in r.message
 
 
 @pytest.mark.requires_solutions

@@ -23,6 +23,10 @@ DEFAULT_MEMORY_MB = 3072  # address space per exercise; torch alone maps ~650 MB
 
 _LAZY = {
     "GRADER_ERROR": "autograder.grading.runner",
+    "REJECTED": "autograder.grading.runner",
+    "ReferenceFailed": "autograder.grading.runner",
+    "draw_salt": "autograder.grading.runner",
+    "reference_outputs": "autograder.grading.reference",
     "ExerciseResult": "autograder.grading.runner",
     "GradingError": "autograder.grading.runner",
     "NotebookResult": "autograder.grading.runner",

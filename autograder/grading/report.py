@@ -45,7 +45,8 @@ def format_result(result: NotebookResult) -> str:
     """
     from course_il.evaluate import format_table
 
-    title = f"{result.path}  ({result.notebook or 'not graded'})"
+    salt = getattr(result, "salt", None)
+    title = f"{result.path}  ({result.notebook or 'not graded'}{f', probe salt {salt}' if salt else ''})"
     if result.error is not None and not result.results:
         return "\n".join([title, f"could not be graded: {result.error}", "total  0 points"])
     table = format_table(score_rows(result), ["exercise", "points", "score", "status"], formats=_FORMATS)
@@ -85,6 +86,8 @@ def gradescope_results(result: NotebookResult) -> dict[str, Any]:
         output = f"{result.path.name} could not be graded: {result.error}"
     else:
         output = f"{result.path.name}: {result.score:g} / {result.max_score:g} points"
+        if getattr(result, "salt", None):
+            output += f" (probe salt {result.salt}: regrade exactly with --salt {result.salt})"
     return {"score": result.score, "execution_time": int(round(result.seconds)), "output": output,
             "visibility": "visible", "stdout_visibility": "hidden", "tests": tests}
 
