@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import Check, allclose, close, fail, plain, probe_seed, run_in_process, type_name
+from autograder.core import Check, allclose, close, fail, integration_demos, plain, probe_seed, run_in_process, type_name
 from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
@@ -562,6 +562,11 @@ SUCCESS_MIN = 0.8          # success rate the trained policy must reach
 ACTION_ERROR_MAX = 0.05    # mean |pi(s) - a| over the demonstrations after training
 
 
+def warm() -> None:
+    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks)."""
+    integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
+
+
 def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Trains an ``MLPPolicy`` with the student's ``fit`` and ``mse_bc_loss`` on one-demonstrator
     ObstacleAvoid demos (seeded, fixed budget) and evaluates it on seeded episodes."""
@@ -571,13 +576,11 @@ def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any
 
 
 def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], cfg: dict[str, Any]) -> dict[str, Any]:
-    from course_il.data import collect_demos
     from course_il.evaluate import evaluate
-    from course_il.experts import mixes
     from course_il.policies import TorchAgent, policy_for_env
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
+    demos = integration_demos(ENV_ID, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
     policy = policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"], seed=cfg["seed"])  # seeds its own init: the global RNG is still fresh
     t_fit = time.perf_counter()
     losses = _as_floats(fit(policy, mse_bc_loss, demos, cfg["n_steps"], batch_size=cfg["batch_size"],

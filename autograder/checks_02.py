@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import Check, fail, plain, probe_seed, run_in_process, type_name
+from autograder.core import Check, fail, integration_demos, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "02_gaussian_mixtures"
 LOG_2PI = math.log(2 * math.pi)
@@ -673,6 +673,11 @@ near 0 % (3 % for training seed 3 of the full recipe), so a student's correct co
 its minibatches and initialisation are the check's, but its float rounding is its own."""
 
 
+def warm() -> None:
+    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks)."""
+    integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
+
+
 def probe_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable[..., Any],
                           hidden: bool = False) -> dict[str, Any]:
     """Trains a ``GMMPolicy`` with the student's two functions (the kit's ``train_loop``) on many-demonstrator
@@ -682,15 +687,13 @@ def probe_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable
 
 
 def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dict[str, Any]:
-    from course_il.data import collect_demos
     from course_il.evaluate import evaluate
-    from course_il.experts import mixes
     from course_il.policies import TorchAgent
     from course_il.policies.gmm import gmm_policy_for_env
     from course_il.train import train_loop
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
+    demos = integration_demos(ENV_ID, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
     policy = gmm_policy_for_env(ENV_ID, cfg["n_components"], cfg["hidden"], cfg["depth"], log_prob_fn=gmm_log_prob,
                                 sample_fn=gmm_sample, seed=cfg["seed"])
     # PyTorch's default initialisation and a low sampling temperature: at this small budget that measured

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import Check, allclose, fail, plain, probe_seed, run_in_process, type_name
+from autograder.core import Check, allclose, fail, integration_demos, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "03_autoregressive"
 ALPHA_TOTAL = 1e-3
@@ -898,6 +898,11 @@ INTEGRATION: dict[str, Any] = {
 SUCCESS_MIN = 0.8
 
 
+def warm() -> None:
+    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks)."""
+    integration_demos(INTEGRATION["env_id"], INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
+
+
 def probe_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[..., Any],
                          ar_log_prob: Callable[..., Any], ar_sample: Callable[..., Any],
                          hidden: bool = False) -> dict[str, Any]:
@@ -908,15 +913,13 @@ def probe_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[
 
 
 def _probe_ar_integration(discretize, undiscretize, ar_log_prob, ar_sample, cfg: dict[str, Any]) -> dict[str, Any]:
-    from course_il.data import collect_demos
     from course_il.evaluate import evaluate
-    from course_il.experts import mixes
     from course_il.policies.autoregressive import AutoregressivePolicy, binned_agent, nll_loss
     from course_il.train import train_loop
 
     t0 = time.perf_counter()
     env_id = cfg["env_id"]
-    demos = collect_demos(env_id, mixes(env_id)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
+    demos = integration_demos(env_id, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
     policy = AutoregressivePolicy.for_env(env_id, n_bins=cfg["n_bins"], hidden=cfg["hidden"], depth=cfg["depth"],
                                           seed=cfg["seed"], order=cfg["order"], discretize_fn=discretize,
                                           undiscretize_fn=undiscretize,

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import Check, allclose, close, fail, plain, probe_seed, run_in_process, type_name
+from autograder.core import Check, allclose, close, fail, integration_demos, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "04_diffusion"
 
@@ -1004,6 +1004,11 @@ SUCCESS_MIN = 0.4          # the reference: 80 % (seed 0); MSE behavior cloning 
 SIDE_SHARE = (0.2, 0.8)    # share of forks passed on the left: both ways round
 
 
+def warm() -> None:
+    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks)."""
+    integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
+
+
 def probe_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
                                 ddpm_sample: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Trains the kit's ``DiffusionPolicy`` with the student's schedule, loss and DDPM sampler on
@@ -1014,15 +1019,13 @@ def probe_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffus
 
 def _probe_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
                        ddpm_sample: Callable[..., Any], cfg: dict[str, Any]) -> dict[str, Any]:
-    from course_il.data import collect_demos
     from course_il.evaluate import evaluate
-    from course_il.experts import mixes
     from course_il.policies import TorchAgent
     from course_il.policies.diffusion import DiffusionPolicy, EpsNet, diffusion_bc_loss
     from course_il.train import train_loop
 
     t0 = time.perf_counter()
-    demos = collect_demos(ENV_ID, mixes(ENV_ID)[cfg["mix"]], cfg["n_demos"], seed=cfg["seed"], progress=False)
+    demos = integration_demos(ENV_ID, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
     obs_dim, act_dim = demos.obs.shape[1], demos.act.shape[1]
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg["seed"])

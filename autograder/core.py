@@ -19,6 +19,8 @@ properties, and never holds the answer code itself.
 from __future__ import annotations
 
 import contextlib
+import copy
+import functools
 import json
 import math
 import sys
@@ -200,6 +202,29 @@ def probe_seed(seed: int) -> int:
     if salt == 0:
         return int(seed)
     return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, salt]).generate_state(1)[0] >> 1)
+
+
+# ------------------------------------------------------------------ demonstrations of the integration probes
+
+
+@functools.lru_cache(maxsize=16)
+def _collected_demos(env_id: str, mix: str, n_demos: int, seed: int):
+    from course_il.data import collect_demos
+    from course_il.experts import mixes
+
+    return collect_demos(env_id, mixes(env_id)[mix], n_demos, seed=seed, progress=False)
+
+
+def integration_demos(env_id: str, mix: str, n_demos: int, seed: int):
+    """The expert demonstrations an integration probe trains on: a fresh copy of a dataset collected
+    once per process (``collect_demos``, same arguments, same data).
+
+    Collecting them is a good part of an integration probe and does not depend on the student's
+    code, so the grader's zygote calls each checks module's ``warm()`` once, before it forks the
+    exercises' children, and every child starts with them in memory. The copy keeps a student's fit
+    that changes its dataset in place from changing the next call's (a notebook runs its checks in
+    one kernel)."""
+    return copy.deepcopy(_collected_demos(str(env_id), str(mix), int(n_demos), int(seed)))
 
 
 # ------------------------------------------------------------------ expected data

@@ -14,6 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from autograder.grading import sandbox, supervisor, zygote
@@ -299,3 +300,31 @@ def test_an_isolated_solution_still_passes(tmp_path: Path) -> None:
     nb = solved_release(tmp_path / "01_behavior_cloning.ipynb")
     run = run_probes(nb, LOSS, CASES, timeout=60, isolate=True, hide=(ROOT / "solutions",))
     assert run.status == "ok" and [r["status"] for r in run.cases.values()] == ["ok", "ok"]
+
+
+def test_integration_demos_are_collected_once_and_copied_per_call() -> None:
+    from autograder.core import _collected_demos, integration_demos
+    from course_il.data import collect_demos
+    from course_il.experts import mixes
+
+    env_id = "course_il/ObstacleAvoid-v0"
+    first = integration_demos(env_id, "one", 3, 5)
+    first.obs[:] = 0.0  # a fit that normalises its dataset in place
+    second = integration_demos(env_id, "one", 3, 5)
+    fresh = collect_demos(env_id, mixes(env_id)["one"], 3, seed=5, progress=False)
+    assert second is not first and _collected_demos.cache_info().hits >= 1
+    assert np.array_equal(np.asarray(second.obs), np.asarray(fresh.obs))
+    assert np.array_equal(np.asarray(second.act), np.asarray(fresh.act))
+
+
+def test_zygote_warms_each_checks_module_once(monkeypatch) -> None:
+    from autograder.grading import zygote
+
+    calls: list[str] = []
+    import autograder.checks_01 as checks_01
+
+    monkeypatch.setattr(checks_01, "warm", lambda: calls.append("01"))
+    warmed: set[str] = set()
+    for exercise in ("01.mse_bc_loss", "01.bc_integration", "01.fit", "no.such_exercise"):
+        zygote._warm(exercise, warmed)
+    assert calls == ["01"] and warmed == {"autograder.checks_01"}

@@ -90,6 +90,31 @@ def preload() -> list[str]:
     return failed
 
 
+def _warm(exercise_id: Any, warmed: set[str]) -> None:
+    """Before the first child of a checks module: its ``warm()`` (the integration probe's expert
+    demonstrations, ``autograder.core.integration_demos``), so every child starts with them in memory.
+    Trusted code of the kit, no student code; a failure only leaves the child to do the work itself."""
+    try:
+        from autograder import contract
+
+        module = contract.get(str(exercise_id)).module()
+    except Exception:
+        return
+    if module.__name__ in warmed:
+        return
+    warmed.add(module.__name__)
+    warm = getattr(module, "warm", None)
+    if callable(warm):
+        try:
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                warm()
+        except Exception:
+            pass
+
+
 def serve(fd: int) -> None:
     """The zygote's loop on the socket ``fd`` (inherited from the grader)."""
     from autograder.grading import supervisor
@@ -101,6 +126,7 @@ def serve(fd: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the grader decides when to stop (it closes the socket)
     sock.sendall(READY)
     active: set[int] = set()
+    warmed: set[str] = set()
     while True:
         ready, _, _ = select.select([sock], [], [], 0.25)  # reaps ended supervisors soon
         ended = supervisor._reap()
@@ -125,6 +151,7 @@ def serve(fd: int) -> None:
                 os.close(fd_)
             continue
         spec = json.loads(msg)
+        _warm(spec.get("exercise"), warmed)
         pid = os.fork()
         if pid == 0:
             sock.close()
