@@ -103,7 +103,7 @@ def wait_for(condition, seconds: float) -> bool:
 
 def grade_process(pattern: Path, csv_path: Path, *extra: str, cwd: Path, jobs: int = 2) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "course_il", "grade", str(pattern), "--jobs", str(jobs), "--csv", str(csv_path),
-           "--exercise", EXERCISE, *extra]
+           "--exercise", EXERCISE, "--timeout", "600", *extra]  # a held exercise must not time out on a slow machine
     return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # its own process group, as a terminal's job
 
