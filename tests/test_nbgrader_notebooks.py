@@ -42,6 +42,8 @@ def test_nbgrader_round_trip(name: str, tmp_path: Path) -> None:
     assert got == points
     got = {gid: s for gid, (s, _) in release.cell_grades(course, name, "untouched").items() if gid in points}
     assert got == {gid: 0 for gid in points}
-    # the sandboxed grader gives the same points
-    assert grade_notebook(solved).score == sum(points.values())
+    # the sandboxed grader gives the same points (a generous timeout: 04's integration check trains for about
+    # 30 s alone, and a loaded machine must not turn that into a timeout here)
+    result = grade_notebook(solved, timeout=180)
+    assert result.score == sum(points.values()), [(r.exercise.id, r.summary) for r in result.results]
     assert grade_notebook(untouched).score == 0
