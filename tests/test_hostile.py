@@ -133,6 +133,8 @@ def test_a_hostile_submission_costs_only_its_exercise(ex: contract.Exercise, cas
     assert re.search(case.says, f"{r.summary}\n{r.message}", re.IGNORECASE), shown
     if case.time_bound:
         assert r.summary == f"timeout after {timeout:g}s"
+    if case.name == "leaves_a_child_process":  # the feedback says so, beside the verdict
+        assert "running after the exercise" in r.message and "killed" in r.message, shown
     assert elapsed < timeout + SLACK, f"{ex.id} took {elapsed:.1f} s with a timeout of {timeout:g} s"
     assert (n.status, n.score) == ("passed", float(other.points)), f"neighbour {other.id}: {n.summary}\n{n.message[:800]}"
     assert _stray(known) == set() and _leftovers() == []

@@ -35,7 +35,6 @@ outputs that cannot be computed stop the grading as well (``ReferenceFailed``).
 
 from __future__ import annotations
 
-import inspect
 import secrets
 import time
 import traceback
@@ -193,6 +192,8 @@ def _verdict(ex: contract.Exercise, run: ProbeRun, timeout: float, memory_mb: in
     points = float(ex.points)
 
     def result(status: str, summary: str, message: str = "") -> ExerciseResult:
+        note = run.leftover_note()  # processes the student's code left running (killed): said, whatever the verdict
+        message = f"{message}\n{note}" if note and message else (note or message)
         return ExerciseResult(ex, points if status == "passed" else 0.0, status, summary, message, run.seconds)
 
     def rejected(case: str | None, problem: str) -> ExerciseResult:
@@ -206,7 +207,7 @@ def _verdict(ex: contract.Exercise, run: ProbeRun, timeout: float, memory_mb: in
                       "(patching json, the checks or the results file); the exercise scores 0." + stale)
 
     if run.status == REJECTED:
-        return rejected(None, _text(getattr(run, "rejected", None)) or "malformed results")
+        return rejected(None, _text(run.rejected) or "malformed results")
     if run.status == "load_error":
         msg = _text(run.load_error.get("message") if isinstance(run.load_error, dict) else run.load_error)
         return result("error", f"error: {_first_line(msg)}", msg)
@@ -299,14 +300,10 @@ def hidden_paths(reference: str | Path) -> tuple[Path, ...]:
 
 
 def _isolation(hide: tuple[Path, ...]) -> dict[str, Any]:
-    """``isolate=True, hide=...`` for ``run_probes`` where the sandbox offers them, else nothing;
-    ``ReferenceFailed`` when it offers them but cannot isolate on this machine."""
-    params = inspect.signature(run_probes).parameters
-    if "isolate" not in params or "hide" not in params:
-        return {}
+    """``isolate=True, hide=...`` for ``run_probes``; ``ReferenceFailed`` when this machine cannot isolate."""
     from autograder.grading import sandbox
 
-    problem = getattr(sandbox, "isolation_problem", lambda: None)()
+    problem = sandbox.isolation_problem()
     if problem:
         raise ReferenceFailed(f"the instructor's path (--reference) runs the student's code as an unprivileged "
                               f"user, which {problem}: run it as root on Linux or in a container where you are root "
