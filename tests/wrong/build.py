@@ -40,6 +40,17 @@ def solution_sources(source: Path = SOLUTION_01) -> dict[str, str]:
     return out
 
 
+def apply_edits(name: str, cell: str, reference: str, edits: tuple[tuple[str, str], ...]) -> str:
+    """The source of wrong answer ``name``: the reference source of ``cell`` with each ``(old, new)`` edit
+    applied in turn; ``KeyError`` when an edit no longer finds its text (the solution changed)."""
+    src = reference
+    for old, new in edits:
+        if old not in src:
+            raise KeyError(f"wrong answer {name}: {old!r} is not in the reference cell {cell!r}")
+        src = src.replace(old, new)
+    return src
+
+
 def solved_release(dest: Path) -> Path:
     """The student release with the solutions pasted into its exercise cells: a perfect submission."""
     return replace_cells(RELEASE_01, dest, solution_sources())

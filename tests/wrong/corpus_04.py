@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-from wrong.build import solution_sources
+from wrong.build import apply_edits, solution_sources
 
 ROOT = Path(__file__).resolve().parents[2]
 SOLUTION_04 = ROOT / "solutions" / "04_diffusion.ipynb"
@@ -30,12 +30,7 @@ class Wrong:
 
     @property
     def source(self) -> str:
-        src = _reference(self.cell)
-        for old, new in self.edits:
-            if old not in src:
-                raise KeyError(f"wrong answer {self.name}: {old!r} is not in the reference cell {self.cell!r}")
-            src = src.replace(old, new)
-        return src
+        return apply_edits(self.name, self.cell, _reference(self.cell), self.edits)
 
 
 @cache
