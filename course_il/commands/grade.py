@@ -8,9 +8,10 @@ from pathlib import Path
 
 HELP = "grade notebooks (a table of exercises, points and feedback; --json / --json-dir for Gradescope)"
 DESCRIPTION = """\
-Grade one or more notebooks. Each exercise runs in its own fresh Python process
-with a time limit and a memory limit, so a crash, an endless loop or a memory
-blow-up costs that exercise only. Prints a table (exercise, points, score,
+Grade one or more notebooks. Each exercise runs in its own process (on Linux
+forked from one that imported torch and the kit once) with a time limit and a
+memory limit, and nothing it starts outlives it, so a crash, an endless loop or
+a memory blow-up costs that exercise only. Prints a table (exercise, points, score,
 status) and a total per notebook, then the full feedback for every exercise
 that did not pass.
 
