@@ -245,9 +245,11 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
     pattern = subs / "*" / NB
     proc = grade_process(pattern, book, cwd=tmp_path)
     try:
-        # aaron holds one worker; once the other has written three submissions, kill the batch outright
+        # aaron holds one worker (once its exercise runs); once the other has written three submissions as
+        # well, kill the batch outright. Either may come first: a loaded machine can start aaron's child late.
         assert wait_for(lambda: book.exists() and len(read_csv(book)) >= 3, 90), proc.communicate(timeout=5)
-        assert holders(marker)
+        assert wait_for(lambda: holders(marker), 90), (
+            f"aaron's exercise never ran; rows so far: {[r['student'] for r in read_csv(book)]}")
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
