@@ -3,11 +3,13 @@
 - :func:`plot_trajectories`: the env's map (``env.unwrapped.draw(ax)``) with
   trajectories overlaid, coloured by mode (or style, or success).
 - :func:`figure_for`: a figure of map panels sized to the map (no empty bands).
+- :func:`draw_map`: the env's map alone, without the hairlines antialiasing leaves between its shapes.
 - :func:`frames_of`: the rendered frames of one seeded episode.
 - :func:`save_gif` / :func:`save_png`: write frames with Pillow.
 """
 
 from course_il.viz.media import frames_of, save_gif, save_png
-from course_il.viz.plots import color_map, figure_for, map_aspect, plot_trajectories
+from course_il.viz.plots import color_map, draw_map, figure_for, map_aspect, plot_trajectories
 
-__all__ = ["color_map", "figure_for", "frames_of", "map_aspect", "plot_trajectories", "save_gif", "save_png"]
+__all__ = ["color_map", "draw_map", "figure_for", "frames_of", "map_aspect", "plot_trajectories", "save_gif",
+           "save_png"]

@@ -38,13 +38,13 @@ def plot_action_field(env_or_id: gym.Env | str, policy, demos=None, ax=None, nx:
     import torch
     from matplotlib.lines import Line2D
 
-    from course_il.viz.plots import below_axis, color_map
+    from course_il.viz.plots import below_axis, color_map, draw_map
 
     env = _env(env_or_id)
     if not hasattr(env, "pos_to_obs"):
         raise ValueError(f"{type(env).__name__} has no pos_to_obs(): an action field needs positions as observations")
     ax = ax if ax is not None else plt.gca()
-    env.draw(ax)
+    draw_map(env, ax)
     handles = []
     if demos is not None:
         styles = [str(s) for s in (demos.metadata.get("styles") or ["demos"] * demos.n_episodes)]

@@ -76,6 +76,31 @@ def color_map(keys: Sequence[str], order: Sequence[str] = (), palette: Sequence[
     return {k: assigned[k] for k in slots if k in present}
 
 
+def draw_map(env: gym.Env, ax: Any) -> Any:
+    """``env.unwrapped.draw(ax)``, with the seams between its filled shapes closed; returns ``ax``.
+
+    A map draws its walls as several edgeless shapes side by side (ObstacleAvoid: the end wall
+    as a rectangle up to x = 0, the side walls as a band from x = 0). Antialiasing paints each
+    shape's boundary pixels half covered, so two shapes that meet leave a thin light line where
+    they meet. Stroking each opaque, edgeless, unhatched shape with its own colour (0.6 pt)
+    covers those pixels; shapes with transparency or hatching are left as drawn.
+    """
+    from matplotlib.colors import to_rgba_array
+
+    before = {id(a) for a in [*ax.patches, *ax.collections]}
+    env.unwrapped.draw(ax)
+    for artist in [a for a in [*ax.patches, *ax.collections] if id(a) not in before]:  # the map's own shapes
+        if artist.get_hatch() or not hasattr(artist, "get_facecolor"):
+            continue
+        faces = to_rgba_array(artist.get_facecolor())
+        filled = getattr(artist, "get_fill", lambda: True)() and len(faces) > 0
+        opaque = np.all(faces[:, 3] == 1.0) and artist.get_alpha() in (None, 1.0)
+        if filled and opaque and np.all(np.atleast_1d(artist.get_linewidth()) == 0):
+            artist.set_edgecolor(faces if len(faces) > 1 else faces[0])
+            artist.set_linewidth(0.6)
+    return ax
+
+
 def map_aspect(env: gym.Env) -> tuple[float, bool]:
     """Width / height of the env's map as ``env.unwrapped.draw`` lays it out,
     and whether ``draw`` fixed the aspect (drawn to scale) or left it free.
@@ -120,7 +145,7 @@ def plot_trajectories(
         import matplotlib.pyplot as plt
 
         _, ax = plt.subplots(figsize=(6, 4.5))
-    env.unwrapped.draw(ax)
+    draw_map(env, ax)
 
     keys = [_key(t, color_by) for t in trajectories]
     if color_by == "end_reason":
@@ -190,4 +215,5 @@ def figure_for(env: gym.Env | str, rows: int = 1, width: float = 10.0, extra: fl
     return fig, axes[:, 0] if rows > 1 else axes[0, 0]
 
 
-__all__ = ["END_COLORS", "END_PALETTE", "MODE_COLORS", "PALETTE", "below_axis", "color_map", "figure_for", "map_aspect", "plot_trajectories"]
+__all__ = ["END_COLORS", "END_PALETTE", "MODE_COLORS", "PALETTE", "below_axis", "color_map", "draw_map", "figure_for",
+           "map_aspect", "plot_trajectories"]
