@@ -315,6 +315,20 @@ def _drive(step_fn: Callable[..., Any], B: int, starts: tuple[int, ...], n_steps
         rec = _record(action)
         if rec["type"] != "torch.Tensor" or tuple(rec["shape"]) != (len(live), D):
             return {"bad_action": rec, "at_step": s, "B": len(live), "actions": actions}
+        # the state comes back in next step, stacked with new episodes' rows: it must keep its shapes
+        bad = {}
+        for part, value, want in (("history", history, (len(live), To, O)), ("plan", plan, (len(live), Tp, D)),
+                                  ("k", k, (len(live),))):
+            if part == "k" and not isinstance(value, torch.Tensor):  # the executor only reads int(k[row])
+                try:
+                    value = torch.as_tensor(value)
+                except (TypeError, ValueError, RuntimeError):
+                    pass
+            shape = tuple(value.shape) if isinstance(value, torch.Tensor) else None
+            if shape != want:
+                bad[part] = {"got": type_name(value) if shape is None else f"shape {shape}", "want": list(want)}
+        if bad:
+            return {"bad_state": bad, "at_step": s, "B": len(live), "actions": actions}
         try:
             for row, b in enumerate(live):
                 state[b] = (torch.as_tensor(history)[row].detach().clone(), torch.as_tensor(plan)[row].detach().clone(),
@@ -368,6 +382,18 @@ def _calls_match(got: list, ref: list, To: int, O: int, how: str) -> bool:
     return True
 
 
+def _rows_by_step(calls: list, per_step: list[int]) -> list[list]:
+    """The histories handed to chunk_fn at each step, its calls of the step one after another (the steps
+    whose calls were all recorded)."""
+    out, i = [], 0
+    for n in per_step:
+        if i + n > len(calls):
+            break
+        out.append([row for call in calls[i:i + n] for row in call])
+        i += n
+    return out
+
+
 def judge_receding_horizon_step(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """The actions of the scripted batch equal the reference's: replan every Ta steps, from the updated history."""
     if expected is None:
@@ -396,6 +422,12 @@ def judge_receding_horizon_step(data: dict[str, Any], expected: dict[str, Any] |
                  expected=f"torch.Tensor of shape ({rec['B']}, {D})",
                  got=f"{r['type']} of shape {tuple(r.get('shape', ()))}",
                  hint="one action per live episode: plan[torch.arange(B), k]")
+        if "bad_state" in rec:
+            part, r = next(iter(rec["bad_state"].items()))
+            fail(f"{what}: the {part} returned at step {rec['at_step']} is not a tensor of the shape it came in",
+                 expected=f"torch.Tensor of shape {tuple(r['want'])}", got=r["got"],
+                 hint="return history (B, To, O), plan (B, Tp, D) and k (B,) as they were passed in; only "
+                      "what goes to chunk_fn is flattened (history[replan].reshape(n, -1))")
         if rec["actions"] == ref["actions"]:
             continue
         if _calls_match(rec["calls"], ref["calls"], To, O, "newest_first"):
@@ -457,10 +489,13 @@ def judge_receding_horizon_step(data: dict[str, Any], expected: dict[str, Any] |
                 fail(f"receding_horizon_step ({name} case): chunk_fn is called at the wrong steps",
                      expected=f"calls per step {ref['calls_per_step']}", got=f"{rec['calls_per_step']}",
                      hint="call chunk_fn only when some episode replans, with the histories of those episodes")
-            continue  # one call per replanning episode: slower, but the same plans
-        # the histories handed to the planner: a zero padding at an episode's start shows only here
-        for got_call, ref_call in zip(rec["calls"], ref["calls"]):
-            g, r = np.asarray(got_call), np.asarray(ref_call)
+            # else one call per replanning episode: slower, but the same plans from the same histories
+        # the histories handed to the planner, step by step: a zero padding at an episode's start shows only here
+        for g_rows, r_rows in zip(_rows_by_step(rec["calls"], rec["calls_per_step"]),
+                                  _rows_by_step(ref["calls"], ref["calls_per_step"])):
+            if not g_rows and not r_rows:
+                continue
+            g, r = np.asarray(g_rows, dtype=np.float64), np.asarray(r_rows, dtype=np.float64)
             if g.shape != r.shape:
                 fail(f"receding_horizon_step ({name} case): chunk_fn gets the wrong number of histories",
                      expected=f"shape {r.shape}", got=f"shape {g.shape}",

@@ -110,3 +110,16 @@ def test_the_probes_take_their_seeds_through_probe_seed() -> None:
         core.set_probe_salt(0)
     assert [r["lengths"] for r in salted.values()] != [r["lengths"] for r in plain_data.values()]
     assert all("actions" in r for r in steps.values())
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+def test_histories_are_checked_when_each_episode_plans_in_a_call_of_its_own(case: str, tmp_path: Path) -> None:
+    """One chunk_fn call per replanning episode is accepted (the same plans); its histories are still compared."""
+    loops = RIGHT["receding_horizon_step_loops"]["receding_horizon_step"]
+    zero_padded = loops.replace("history[b] = obs[b].expand_as(history[b])",
+                                "history[b] = torch.cat([torch.zeros_like(history[b, 1:]), obs[b:b + 1]])")
+    assert zero_padded != loops
+    ex = load(replace_cells(SOLUTION_07, tmp_path / f"{NOTEBOOK}.ipynb", {"receding_horizon_step": zero_padded}),
+              ["receding_horizon_step"])
+    with pytest.raises(AssertionError, match="padded with zeros"):
+        _judge("receding_horizon_step", ex.receding_horizon_step, case)

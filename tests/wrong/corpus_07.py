@@ -97,6 +97,8 @@ CORPUS: tuple[Wrong, ...] = (
        ("chunk_fn(history[replan].reshape(n, -1))", "chunk_fn(history[replan].transpose(1, 2).reshape(n, -1))")),
     _w("history_not_flattened", _R, "flatten", ("chunk_fn(history[replan].reshape(n, -1))", "chunk_fn(history[replan])")),
     _w("counter_not_advanced", _R, "never advances", ("return action, history, plan, k + 1", "return action, history, plan, k")),
+    _w("returns_the_history_flattened", _R, "the history returned at step 0 is not a tensor of the shape it came in",
+       ("return action, history, plan, k + 1", "return action, history.reshape(B, -1), plan, k + 1")),
     _w("skips_the_first_action", _R, "skips each plan's first action",
        ("action = plan[torch.arange(B), k]", "action = plan[torch.arange(B), (k + 1).clamp(max=plan.shape[1] - 1)]")),
 )
