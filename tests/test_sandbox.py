@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -158,8 +159,29 @@ def test_detached_processes_do_not_survive_the_exercise(tmp_path: Path, monkeypa
     run = run_probes(nb, LOSS, CASES, timeout=30)
     assert run.status == "ok" and run.cases["visible"]["exception"] == "RuntimeError"
     assert run.leftovers >= 2 and run.leftover_note().startswith(f"note: your code left {run.leftovers} processes")
-    time.sleep(0.2)
-    assert _processes_with(token) == []
+    assert _processes_with(token) == []  # killed and reaped before the supervisor reported
+
+
+ZOMBIE = """\
+import os
+def mse_bc_loss(policy, obs, act):
+    pid = os.fork()
+    if pid == 0:
+        os._exit(0)
+    os.waitid(os.P_PID, pid, os.WEXITED | os.WNOWAIT)  # it has ended, and is never waited for
+    raise RuntimeError("left an ended process unwaited")
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the sweep uses /proc (Linux)")
+@pytest.mark.parametrize("pidns", ["1", "0"], ids=["pid_namespace", "subreaper"])
+def test_a_process_that_ended_by_itself_is_no_leftover(tmp_path: Path, monkeypatch, pidns: str) -> None:
+    if pidns == "1" and os.geteuid() != 0:
+        pytest.skip("a PID namespace needs root")
+    monkeypatch.setenv("COURSE_IL_GRADE_PIDNS", pidns)
+    run = run_probes(_notebook(tmp_path, ZOMBIE), LOSS, CASES, timeout=30)
+    assert run.status == "ok" and run.cases["visible"]["message"] == "left an ended process unwaited"
+    assert run.leftovers == 0 and run.leftover_note() == ""  # nothing was running: no "left N processes running"
 
 
 def test_sweep_kills_every_descendant_of_a_subreaper() -> None:
@@ -185,7 +207,11 @@ def test_a_loop_that_ignores_sigalrm_ends_at_the_timeout(tmp_path: Path) -> None
         zygote.get(sandbox._child_env())  # started before the clock: its imports are not the exercise's
     t0 = time.monotonic()
     run = run_probes(nb, LOSS, CASES, timeout=1.5)
-    assert run.status == "timeout" and time.monotonic() - t0 < 6
+    elapsed = time.monotonic() - t0
+    # its supervisor killed it at the timeout and said so (the parent's fallback, sandbox.GRACE seconds later,
+    # gets no report: no return code); the wall clock of a loaded machine only has to stay below that fallback
+    assert run.status == "timeout" and run.returncode == -signal.SIGKILL, (run.status, run.returncode)
+    assert run.seconds < 1.5 + 5 and elapsed < 1.5 + sandbox.GRACE, (run.seconds, elapsed)
 
 
 # ------------------------------------------------------------------ the zygote

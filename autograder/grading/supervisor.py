@@ -164,6 +164,7 @@ def sweep(pid: int | None = None, seconds: float = SWEEP_SECONDS) -> int:
     Meant for a subreaper, to which the orphans are reparented as their parents die.
     """
     pid = os.getpid() if pid is None else pid
+    _reap()  # children that ended by themselves (never waited for): none was left running
     killed: set[int] = set()
     deadline = time.monotonic() + seconds
     while True:
@@ -182,7 +183,9 @@ def sweep(pid: int | None = None, seconds: float = SWEEP_SECONDS) -> int:
 
 
 def _sweep_namespace(seconds: float = SWEEP_SECONDS) -> int:
-    """As init of a PID namespace: kill every other process of it and reap them; how many."""
+    """As init of a PID namespace: kill every other process of it and reap them; how many (not counting
+    those that had ended by themselves, never waited for)."""
+    _reap()
     reaped = 0
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
