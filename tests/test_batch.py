@@ -11,6 +11,7 @@ import argparse
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -302,3 +303,20 @@ def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> 
     assert "Traceback" not in err
     assert wait_for(lambda: not holders(marker), 10), f"processes {holders(marker)} outlived the batch"
     assert [r["student"] for r in read_csv(book)] == ["bob"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0 or not shutil.which("unshare"),
+                    reason="needs root on Linux and unshare(1) for a PID namespace")
+def test_a_batch_that_is_pid_1_of_its_container_still_grades(tmp_path: Path) -> None:
+    """``docker run IMAGE course-il grade ... --jobs N`` makes the batch pid 1: its workers' parent is pid 1
+    from the start, which is no sign that the batch died."""
+    subs = submissions(tmp_path / "submissions", [], ["bob"])
+    book = tmp_path / "grades.csv"
+    cmd = ["unshare", "--pid", "--fork", "--mount-proc", sys.executable, "-m", "course_il", "grade",
+           str(subs / "*" / NB), "--jobs", "1", "--csv", str(book), "--exercise", EXERCISE]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    if proc.returncode != 0 and "unshare failed" in proc.stderr:
+        pytest.skip(f"no PID namespace here: {proc.stderr.strip()}")
+    rows = read_csv(book)
+    assert [(r["student"], r["status"]) for r in rows] == [("bob", "error")], (rows, proc.stderr[-2000:])
+    assert rows[0]["summary"].startswith("not done: "), rows[0]["summary"]

@@ -261,18 +261,20 @@ def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def _worker_main(conn, options: dict[str, Any]) -> None:
+def _worker_main(conn, options: dict[str, Any], batch_pid: int | None = None) -> None:
     """A worker: grade the files the batch sends, one at a time, until it sends None or goes away.
 
     SIGTERM (from the batch on Ctrl-C, or when the batch dies) raises KeyboardInterrupt, so the
     sandbox's cleanup kills the exercise child in flight before the worker exits. SIGINT is the
-    batch's to handle (a Ctrl-C in the terminal reaches the whole process group).
+    batch's to handle (a Ctrl-C in the terminal reaches the whole process group). ``batch_pid``: the
+    batch's pid (a worker whose parent is another process now was orphaned before it could ask for
+    SIGTERM on the batch's death; pid 1 is no sign of that: the batch is pid 1 in a container).
     """
     os.environ.update(WORKER_ENV)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _raise_interrupt)
     _set_pdeathsig()
-    if os.getppid() == 1:  # the batch died before the line above
+    if batch_pid is not None and os.getppid() != batch_pid:  # the batch died before the line above
         return
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
@@ -305,7 +307,7 @@ def _death(exitcode: int | None) -> str:
 class _Worker:
     def __init__(self, ctx, options: dict[str, Any]) -> None:
         self.conn, theirs = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(theirs, options), daemon=True,
+        self.process = ctx.Process(target=_worker_main, args=(theirs, options, os.getpid()), daemon=True,
                                    name="course-il-grade-worker")
         saved = {k: os.environ.get(k) for k in WORKER_ENV}
         os.environ.update(WORKER_ENV)  # the spawned interpreter starts with them, before any import
