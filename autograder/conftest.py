@@ -22,7 +22,8 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group.addoption("--submission", action="append", default=None, metavar="PATH", type=Path,
                     help="a notebook to grade, or a folder of NN_name.ipynb notebooks (may be repeated)")
     group.addoption("--grade-timeout", type=float, default=None, metavar="S",
-                    help="wall-clock seconds per exercise (default: course-il grade's)")
+                    help="wall-clock seconds for every exercise (default: each exercise's own, as in "
+                         "course-il grade; course-il grade --list shows them)")
     group.addoption("--grade-memory-mb", type=int, default=None, metavar="N",
                     help="memory limit per exercise in MB, 0 for none (default: course-il grade's)")
 
@@ -71,13 +72,13 @@ def submissions(request: pytest.FixtureRequest):
     return pick
 
 
-def grading_limits(timeout: float | None, memory_mb: int | None) -> tuple[float, int | None]:
-    """``(timeout, memory_mb)`` for the runner from the options: None is course-il grade's default,
-    and a memory limit of 0 means no limit (None), as in ``course-il grade --memory-mb 0``."""
-    from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+def grading_limits(timeout: float | None, memory_mb: int | None) -> tuple[float | None, int | None]:
+    """``(timeout, memory_mb)`` for the runner from the options, as ``course-il grade`` takes them: a
+    timeout of None gives each exercise its own (``Exercise.timeout``), and a memory limit of None is the
+    default, 0 no limit (None), as in ``course-il grade --memory-mb 0``."""
+    from autograder.grading import DEFAULT_MEMORY_MB
 
-    timeout = DEFAULT_TIMEOUT if timeout is None else timeout
-    if timeout <= 0:
+    if timeout is not None and timeout <= 0:
         raise pytest.UsageError(f"--grade-timeout must be > 0 seconds, got {timeout:g}")
     if memory_mb is not None and memory_mb < 0:
         raise pytest.UsageError(f"--grade-memory-mb must be >= 0 (0: no limit), got {memory_mb}")

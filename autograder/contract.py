@@ -15,6 +15,16 @@ from dataclasses import dataclass
 from types import ModuleType
 
 from autograder.core import Check
+from autograder.grading import DEFAULT_TIMEOUT
+
+TIMEOUT_FACTOR = 2.5
+"""an exercise's timeout is at least this many times its ``measured`` seconds (themselves measured under load
+4-5, about 1.7 times the time at load 3 forked from the zygote: 2.5 x that is over 4 x the time on a quiet machine)"""
+GRADESCOPE_FLOOR = 2.0
+"""the Gradescope bundle never lowers a timeout below this many times ``measured``"""
+MEASURED_UNIT = 6.0
+"""``measured`` of an exercise that trains nothing: under half a second forked from the grader's zygote, 1.3-5.7 s
+in a fresh interpreter under load 4-5 (``COURSE_IL_GRADE_ZYGOTE=0``: torch imported inside the timeout)"""
 
 
 @dataclass(frozen=True)
@@ -25,6 +35,13 @@ class Exercise:
     of its nbgrader assignment), ``functions`` (what the student writes, in the
     order the check takes them), ``points``, ``grade_id`` (of the nbgrader test
     cell), ``checks`` (module) and ``check`` (key into its ``CHECKS``).
+
+    ``timeout``: the wall-clock seconds ``course-il grade`` gives it when no
+    ``--timeout`` is given. ``measured``: the seconds the solution's grading of this
+    exercise took in a fresh interpreter (``COURSE_IL_GRADE_ZYGOTE=0``, so the torch import,
+    loading the notebook and the integration checks' demonstrations count) on a shared
+    two-core machine at load 4-5, rounded up (2026-12-15; docs/exercises.md says how to
+    measure again after changing what a check does).
     """
 
     id: str
@@ -34,6 +51,8 @@ class Exercise:
     grade_id: str
     checks: str
     check: str
+    timeout: float = DEFAULT_TIMEOUT
+    measured: float = MEASURED_UNIT
 
     @property
     def function(self) -> str:
@@ -59,7 +78,7 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("01.fit", "01_behavior_cloning", ("fit",), 4, "test_fit",
                  "autograder.checks_01", "fit"),
         Exercise("01.bc_integration", "01_behavior_cloning", ("mse_bc_loss", "fit"), 3, "test_bc_integration",
-                 "autograder.checks_01", "bc_integration"),
+                 "autograder.checks_01", "bc_integration", measured=7.0),
     ),
     "02_gaussian_mixtures": (
         Exercise("02.gmm_log_prob", "02_gaussian_mixtures", ("gmm_log_prob",), 4, "test_gmm_log_prob",
@@ -67,7 +86,7 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("02.gmm_sample", "02_gaussian_mixtures", ("gmm_sample",), 3, "test_gmm_sample",
                  "autograder.checks_02", "gmm_sample"),
         Exercise("02.gmm_integration", "02_gaussian_mixtures", ("gmm_log_prob", "gmm_sample"), 3,
-                 "test_gmm_integration", "autograder.checks_02", "gmm_integration"),
+                 "test_gmm_integration", "autograder.checks_02", "gmm_integration", measured=13.0),
     ),
     "03_autoregressive": (
         Exercise("03.discretize", "03_autoregressive", ("discretize", "undiscretize"), 3, "test_discretize",
@@ -77,18 +96,22 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
         Exercise("03.ar_sample", "03_autoregressive", ("ar_sample",), 4, "test_ar_sample",
                  "autograder.checks_03", "ar_sample"),
         Exercise("03.ar_integration", "03_autoregressive", ("discretize", "undiscretize", "ar_log_prob", "ar_sample"),
-                 3, "test_ar_integration", "autograder.checks_03", "ar_integration"),
+                 3, "test_ar_integration", "autograder.checks_03", "ar_integration", measured=12.0),
     ),
     "04_diffusion": tuple(
-        Exercise(f"04.{check}", "04_diffusion", functions, points, f"test_{check}", "autograder.checks_04", check)
-        for check, functions, points in (
-            ("cosine_beta_schedule", ("cosine_beta_schedule",), 2),
-            ("q_sample", ("q_sample",), 2),
-            ("diffusion_loss", ("diffusion_loss",), 3),
-            ("ddpm_step", ("ddpm_step",), 3),
-            ("ddpm_sample", ("ddpm_sample",), 3),
-            ("ddim_sample", ("ddim_sample",), 3),
-            ("diffusion_integration", ("cosine_beta_schedule", "diffusion_loss", "ddpm_sample"), 4),
+        Exercise(f"04.{check}", "04_diffusion", functions, points, f"test_{check}", "autograder.checks_04", check,
+                 **limits)
+        for check, functions, points, limits in (
+            ("cosine_beta_schedule", ("cosine_beta_schedule",), 2, {}),
+            ("q_sample", ("q_sample",), 2, {}),
+            ("diffusion_loss", ("diffusion_loss",), 3, {}),
+            ("ddpm_step", ("ddpm_step",), 3, {}),
+            ("ddpm_sample", ("ddpm_sample",), 3, {}),
+            ("ddim_sample", ("ddim_sample",), 3, {}),
+            # trains a diffusion policy: 27 s at load 3 from the zygote, 47 s in a fresh interpreter at load 5 (it
+            # once timed out at 60 s, a correct solution); as long as an nbgrader test cell may run
+            ("diffusion_integration", ("cosine_beta_schedule", "diffusion_loss", "ddpm_sample"), 4,
+             {"timeout": 120.0, "measured": 47.0}),
         )
     ),
     "05_covariate_shift": (

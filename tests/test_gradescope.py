@@ -143,20 +143,90 @@ def test_the_bundle_holds_setup_run_autograder_the_wheel_and_only_its_reference(
     assert "--reference \"$ROOT/reference\"" in run and "--timeout 60 " in run
 
 
-def test_the_timeout_keeps_a_run_inside_gradescopes_ten_minutes(tmp_path: Path, capsys) -> None:
+def test_the_timeouts_keep_a_run_inside_gradescopes_ten_minutes(tmp_path: Path, capsys) -> None:
     from autograder import contract
 
-    for notebook in contract.NOTEBOOKS:
-        n = len(contract.exercises(notebook))
-        worst = gradescope.worst_case_seconds(n, gradescope.default_timeout(n))
+    for notebook in contract.NOTEBOOKS:  # every exercise timing out, the reference outputs and start-up still fit
+        timeouts, note = gradescope.bundle_timeouts(notebook)
+        group = contract.exercises(notebook)
+        assert list(timeouts) == [ex.id for ex in group]
+        worst = gradescope.worst_case_seconds(timeouts)
+        assert worst == sum(timeouts.values()) + gradescope.REFERENCE_ALLOWANCE_SECONDS + gradescope.STARTUP_SECONDS
         assert worst <= gradescope.RUN_BUDGET_SECONDS < gradescope.GRADESCOPE_LIMIT_SECONDS, notebook
+        for ex in group:  # never more than the exercise's own, never below twice a correct solution's time
+            assert contract.GRADESCOPE_FLOOR * ex.measured <= timeouts[ex.id] <= ex.timeout, (ex.id, timeouts)
+        own = {ex.id: ex.timeout for ex in group}
+        fits = gradescope.worst_case_seconds(own) <= gradescope.RUN_BUDGET_SECONDS
+        if fits:
+            assert timeouts == own and note.startswith("each exercise's own timeout"), notebook
+        else:
+            assert "lowered to" in note, notebook
+        assert fits or notebook == "04_diffusion", f"{notebook}'s own timeouts no longer fit the budget"
+    # 04 (seven exercises, one training for half a minute) is the one lowered; its training keeps the most time
+    timeouts, note = gradescope.bundle_timeouts("04_diffusion")
+    assert max(timeouts, key=timeouts.get) == "04.diffusion_integration"
+    assert timeouts["04.diffusion_integration"] >= 90 and min(timeouts.values()) >= 40, timeouts
+    # the reference outputs of 04 took 71 s at load 5 (once 127 s): the allowance covers that
+    assert gradescope.REFERENCE_ALLOWANCE_SECONDS >= 130
+    # one --timeout for every exercise: refused when a run could pass the budget
     assert main(["gradescope-bundle", "01_behavior_cloning", "-o", str(tmp_path / "b.zip"), "--timeout", "200",
                  "--wheel", str(tmp_path / "none.whl")]) == 2
-    assert "could take 720 s" in capsys.readouterr().err and not (tmp_path / "b.zip").exists()
+    err = capsys.readouterr().err
+    assert "could take 780 s" in err and "give --timeout 120 or less" in err and not (tmp_path / "b.zip").exists()
+    assert gradescope.bundle_timeouts("01_behavior_cloning", 45)[0] == dict.fromkeys(
+        (ex.id for ex in contract.exercises("01_behavior_cloning")), 45.0)
     assert main(["gradescope-bundle", "99_nope", "-o", str(tmp_path / "b.zip")]) == 2
     assert "no assignment '99_nope'" in capsys.readouterr().err
     assert gradescope.assignment_of(RELEASE_01) == "01_behavior_cloning"
     assert gradescope.assignment_of("01_behavior_cloning.ipynb") == "01_behavior_cloning"
+
+
+def test_fit_timeouts_lowers_in_proportion_and_holds_the_floors() -> None:
+    own = {"a": 60.0, "b": 60.0, "c": 120.0}
+    assert gradescope.fit_timeouts(own, dict.fromkeys(own, 1.0), budget=240) == (own, [])
+    assert gradescope.fit_timeouts(own, dict.fromkeys(own, 1.0), budget=120) == ({"a": 30.0, "b": 30.0, "c": 60.0}, [])
+    # c's floor (70 s) is above half its own: held there, a and b share the rest
+    timeouts, held = gradescope.fit_timeouts(own, {"a": 1.0, "b": 1.0, "c": 69.5}, budget=120)
+    assert timeouts == {"a": 25.0, "b": 25.0, "c": 70.0} and held == ["c"]
+    assert sum(timeouts.values()) <= 120
+    with pytest.raises(gradescope.BundleError, match="even at their floors the time limits take 130 s"):
+        gradescope.fit_timeouts(own, {"a": 30.0, "b": 30.0, "c": 70.0}, budget=120)
+
+
+@pytest.mark.requires_solutions("04_diffusion")
+def test_the_04_bundle_says_which_timeouts_it_chose_and_passes_them(tmp_path: Path) -> None:
+    wheel = tmp_path / "course_il-0-py3-none-any.whl"
+    with zipfile.ZipFile(wheel, "w") as zf:
+        zf.writestr("course_il/__init__.py", "")
+    bundle = gradescope.write_bundle("04", tmp_path / "04.zip", wheel=wheel)
+    timeouts, note = gradescope.bundle_timeouts("04_diffusion")
+    assert bundle.timeouts == timeouts and bundle.note == note and bundle.timeout == max(timeouts.values())
+    assert bundle.worst_case_seconds == gradescope.worst_case_seconds(timeouts) <= gradescope.RUN_BUDGET_SECONDS
+    with zipfile.ZipFile(bundle.path) as zf:
+        run = zf.read("run_autograder").decode()
+    header = " ".join(line.lstrip("# ") for line in run.splitlines()[1:7])
+    assert f"Chosen: {note}." in header and "lowered to" in header
+    assert "04.diffusion_integration " + f"{timeouts['04.diffusion_integration']:g}" in header
+    for ex, seconds in timeouts.items():  # each exercise's timeout reaches course-il grade
+        assert f"--timeout {ex}={seconds:g}" in run
+
+
+def test_run_autograder_passes_each_exercises_timeout_to_the_grader(tmp_path: Path) -> None:
+    # the bundle's command line: python -m autograder.grading.gradescope run --timeout ID=S ...
+    (tmp_path / "submission").mkdir()
+    replace_cells(SOLUTION_01, tmp_path / "submission" / NB,
+                  {"mse_bc_loss": "import time\ndef mse_bc_loss(policy, obs, act):\n    while True:\n"
+                                  "        time.sleep(0.1)\n"})
+    proc = subprocess.run([sys.executable, "-m", "autograder.grading.gradescope", "run", "--root", str(tmp_path),
+                           "--notebook", "01_behavior_cloning", "--timeout", "01.mse_bc_loss=2", "--timeout",
+                           "01.bc_integration=2.5", "--memory-mb", "3072"],
+                          env=env_for(tmp_path), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "--timeout 01.mse_bc_loss=2 --timeout 01.bc_integration=2.5" in proc.stdout  # the grader's command
+    doc = valid_results(tmp_path / "results" / "results.json")
+    loss, fit, integration = doc["tests"]
+    assert "did not finish within 2 s" in loss["output"] and "did not finish within 2.5 s" in integration["output"]
+    assert fit["status"] == "passed"  # its own timeout (60 s)
 
 
 def test_setup_puts_the_reference_where_only_root_reads_it(autograder_root: Path) -> None:

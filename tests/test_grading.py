@@ -59,7 +59,8 @@ def test_list_prints_the_contract(capsys) -> None:
     out = capsys.readouterr().out
     assert "01.mse_bc_loss" in out and "01_behavior_cloning" in out and "mse_bc_loss + fit" in out
     row = next(line for line in out.splitlines() if line.startswith("01.fit"))
-    assert row.split()[:4] == ["01.fit", "01_behavior_cloning", "fit", "4"]
+    assert row.split()[:5] == ["01.fit", "01_behavior_cloning", "fit", "4", "60"]  # points, then the timeout
+    assert "timeout (s)" in out.splitlines()[0]
     assert "10 points" in out
 
 
@@ -456,10 +457,11 @@ def test_name_error_record_says_the_other_cells_do_not_run(tmp_path: Path) -> No
 
 def test_pytest_front_end_limits_match_the_cli() -> None:
     from autograder.conftest import grading_limits
-    from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
+    from autograder.grading import DEFAULT_MEMORY_MB
 
-    assert grading_limits(None, None) == (DEFAULT_TIMEOUT, DEFAULT_MEMORY_MB)
-    assert grading_limits(None, 0) == (DEFAULT_TIMEOUT, None)  # 0: no limit, as --memory-mb 0
+    # no --grade-timeout: each exercise's own timeout, as course-il grade without --timeout
+    assert grading_limits(None, None) == (None, DEFAULT_MEMORY_MB)
+    assert grading_limits(None, 0) == (None, None)  # 0: no limit, as --memory-mb 0
     assert grading_limits(5.0, 512) == (5.0, 512)
     with pytest.raises(pytest.UsageError, match="--grade-timeout must be > 0"):
         grading_limits(0.0, None)

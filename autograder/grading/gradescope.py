@@ -21,16 +21,21 @@ path is below ``AUTOGRADER_ROOT`` (default ``/autograder``) and the venv is
 ``AUTOGRADER_VENV`` (default ``$AUTOGRADER_ROOT/venv``), so a test can run the
 bundle in a temporary folder against an existing venv.
 
-Time: Gradescope stops a run at 10 minutes. The bundle's per-exercise timeout
-is chosen so that every exercise timing out still fits (``worst_case_seconds``),
-and ``run_autograder`` stops the grading at ``RUN_BUDGET_SECONDS`` and reports
-it, so a submission never reaches Gradescope's limit.
+Time: Gradescope stops a run at 10 minutes. Each exercise keeps its own timeout
+(``Exercise.timeout``) when the sum of them, the reference outputs and start-up
+(``worst_case_seconds``: every exercise timing out) fits ``RUN_BUDGET_SECONDS``;
+otherwise ``bundle_timeouts`` lowers them in proportion, never below
+``GRADESCOPE_FLOOR`` times what a correct solution was measured to take
+(``Exercise.measured``), and ``run_autograder`` says in its header what was chosen.
+``run_autograder`` also stops the grading at ``RUN_BUDGET_SECONDS`` and reports it,
+so a submission never reaches Gradescope's limit.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import signal
@@ -39,14 +44,20 @@ import sys
 import tempfile
 import time
 import zipfile
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 GRADESCOPE_LIMIT_SECONDS = 600.0  # Gradescope ends a run after 10 minutes
 RUN_BUDGET_SECONDS = 540.0  # run_autograder stops the grading here and still writes its results.json
-REFERENCE_ALLOWANCE_SECONDS = 90.0  # reference outputs of one notebook (the solution's probes) and start-up
-EXERCISE_BUDGET_SECONDS = RUN_BUDGET_SECONDS - REFERENCE_ALLOWANCE_SECONDS - 30.0  # 420 s for the exercises
+REFERENCE_ALLOWANCE_SECONDS = 150.0
+"""the reference outputs of one notebook (the solution's probes, in a fresh interpreter). Measured on a shared
+two-core machine: 3-12 s for notebooks 01-03 and 05-07; 04 (its integration check trains) 71 s at load 5, 41 s at
+load 4.5, once 127 s"""
+STARTUP_SECONDS = 30.0
+"""Python and the zygote starting, each checks module's warm() (its integration demonstrations): 2-9 s at load 3"""
+EXERCISE_BUDGET_SECONDS = RUN_BUDGET_SECONDS - REFERENCE_ALLOWANCE_SECONDS - STARTUP_SECONDS  # 360 s for the exercises
 DEFAULT_TORCH_SPEC = "torch==2.13.0"  # as the Makefile's TORCH_SPEC
 DEFAULT_TORCH_INDEX = "https://download.pytorch.org/whl/cpu"  # Gradescope has no GPU: the CPU build
 ROOT = Path(__file__).resolve().parents[2]  # the checkout (pyproject.toml, solutions/) when there is one
@@ -61,12 +72,17 @@ class BundleError(Exception):
 
 @dataclass
 class Bundle:
+    """A written bundle: ``timeouts`` per exercise id (``timeout`` is the largest), ``worst_case_seconds``
+    of a run whose every exercise times out, and ``note``: how the timeouts were chosen."""
+
     path: Path
     notebook: str
     exercises: int
     timeout: float
     worst_case_seconds: float
     wheel: str
+    timeouts: dict[str, float] = field(default_factory=dict)
+    note: str = ""
 
 
 def assignment_of(name: str | Path) -> str:
@@ -92,16 +108,70 @@ def assignment_of(name: str | Path) -> str:
                       "(or its number, or a release notebook file)")
 
 
-def worst_case_seconds(exercises: int, timeout: float) -> float:
-    """A run's bound when every exercise times out: the exercises, the reference outputs, start-up."""
-    return exercises * timeout + REFERENCE_ALLOWANCE_SECONDS + 30.0
+def worst_case_seconds(timeouts: Iterable[float] | Mapping[str, float]) -> float:
+    """A run's bound when every exercise times out: the sum of their timeouts, the reference outputs,
+    start-up."""
+    values = timeouts.values() if isinstance(timeouts, Mapping) else timeouts
+    return float(sum(values)) + REFERENCE_ALLOWANCE_SECONDS + STARTUP_SECONDS
 
 
-def default_timeout(exercises: int) -> float:
-    """The grader's per-exercise timeout, lowered so that every exercise timing out fits the budget."""
-    from autograder.grading import DEFAULT_TIMEOUT
+def fit_timeouts(own: Mapping[str, float], floors: Mapping[str, float],
+                 budget: float = EXERCISE_BUDGET_SECONDS) -> tuple[dict[str, float], list[str]]:
+    """``own`` unchanged when its sum fits ``budget``; else each lowered by one factor, in whole seconds, and
+    those the factor would take below their floor held at it (the factor found again for the rest). Returns
+    the timeouts and the keys held at their floor; ``BundleError`` when the floors alone do not fit."""
+    if sum(own.values()) <= budget:
+        return {k: float(v) for k, v in own.items()}, []
+    low = {k: float(math.ceil(floors[k])) for k in own}
+    if sum(low.values()) > budget:
+        raise BundleError(f"even at their floors the time limits take {sum(low.values()):.0f} s, beyond the "
+                          f"{budget:.0f} s the exercises may use")
+    held: dict[str, float] = {}
+    while True:
+        free = [k for k in own if k not in held]
+        factor = (budget - sum(held.values())) / sum(own[k] for k in free)
+        below = [k for k in free if math.floor(own[k] * factor) < low[k]]
+        if not below:
+            scaled = {**held, **{k: float(math.floor(own[k] * factor)) for k in free}}
+            return {k: scaled[k] for k in own}, [k for k in own if k in held]
+        held.update({k: low[k] for k in below})
 
-    return float(min(DEFAULT_TIMEOUT, EXERCISE_BUDGET_SECONDS // max(1, exercises)))
+
+def bundle_timeouts(notebook: str, timeout: float | None = None) -> tuple[dict[str, float], str]:
+    """The timeout of each exercise of ``notebook`` in its bundle, and a sentence that says how they were chosen.
+
+    ``timeout`` given: that for every exercise (``BundleError`` if a run could then pass the budget).
+    Otherwise each exercise's own (``Exercise.timeout``), lowered in proportion when their sum does not fit
+    ``EXERCISE_BUDGET_SECONDS`` (``fit_timeouts``), never below ``GRADESCOPE_FLOOR`` times its ``measured``.
+    """
+    from autograder import contract
+
+    group = contract.exercises(notebook)
+    if timeout is not None:
+        if not timeout > 0:
+            raise BundleError(f"the timeout must be > 0 seconds, got {timeout:g}")
+        timeouts = {ex.id: float(timeout) for ex in group}
+        worst = worst_case_seconds(timeouts)
+        if worst > RUN_BUDGET_SECONDS:
+            raise BundleError(f"{len(group)} exercises x {timeout:g} s could take {worst:.0f} s, beyond the "
+                              f"{RUN_BUDGET_SECONDS:.0f} s a run may use (Gradescope stops at "
+                              f"{GRADESCOPE_LIMIT_SECONDS:.0f} s): give --timeout "
+                              f"{EXERCISE_BUDGET_SECONDS // len(group):g} or less, or none for each exercise's own")
+        return timeouts, f"--timeout {timeout:g}, for every exercise"
+    own = {ex.id: float(ex.timeout) for ex in group}
+    floors = {ex.id: contract.GRADESCOPE_FLOOR * ex.measured for ex in group}
+    try:
+        timeouts, held = fit_timeouts(own, floors)
+    except BundleError as exc:
+        raise BundleError(f"{notebook} does not fit Gradescope's time: {exc} (the floor of an exercise is "
+                          f"{contract.GRADESCOPE_FLOOR:g} x the time a correct solution was measured to take)") from None
+    if timeouts == own:
+        return timeouts, "each exercise's own timeout (course-il grade --list)"
+    share = sum(timeouts[k] for k in own if k not in held) / sum(own[k] for k in own if k not in held)
+    return timeouts, (f"each exercise's own timeout (course-il grade --list) lowered to {share:.0%} of it, so that "
+                      f"every exercise timing out still fits {RUN_BUDGET_SECONDS:.0f} s"
+                      + (f"; {', '.join(held)} held at {contract.GRADESCOPE_FLOOR:g} x the time a correct solution "
+                         "was measured to take" if held else ""))
 
 
 def build_wheel(dest: Path, source: Path = ROOT) -> Path:
@@ -168,8 +238,10 @@ echo "course_il autograder for {notebook} installed in $VENV"
 RUN_AUTOGRADER = """\
 #!/usr/bin/env bash
 # Gradescope runs this as root, in /autograder, for every submission; it writes results/results.json.
-# {notebook}: {exercises} exercises, {timeout:g} s each at most; worst case about {worst:.0f} s (Gradescope stops at 600 s,
-# the grading is stopped at {budget:.0f} s and reported).
+# {notebook}: {exercises} exercises; time limit per exercise (s): {limits}.
+# Chosen: {note}.
+# Worst case (every exercise at its limit, {reference:.0f} s for the reference outputs, {startup:.0f} s start-up) about
+# {worst:.0f} s; Gradescope stops at 600 s, the grading is stopped at {budget:.0f} s and reported.
 ROOT="${{AUTOGRADER_ROOT:-/autograder}}"
 VENV="${{AUTOGRADER_VENV:-$ROOT/venv}}"
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE MPLBACKEND=Agg
@@ -179,8 +251,19 @@ if [ ! -x "$VENV/bin/python" ]; then
     exit 0
 fi
 exec "$VENV/bin/python" -m autograder.grading.gradescope run --root "$ROOT" --notebook {notebook} \\
-    --timeout {timeout:g} --memory-mb {memory_mb} --reference "$ROOT/reference"
+    {timeout_args} --memory-mb {memory_mb} --reference "$ROOT/reference"
 """
+
+
+def timeout_args(timeouts: Mapping[str, float] | float) -> list[str]:
+    """``course-il grade``'s ``--timeout`` options for these timeouts: one ``--timeout S`` when they are all
+    the same, else ``--timeout ID=S`` per exercise."""
+    if not isinstance(timeouts, Mapping):
+        return ["--timeout", f"{float(timeouts):g}"]
+    values = set(timeouts.values())
+    if len(values) == 1:
+        return ["--timeout", f"{values.pop():g}"]
+    return [arg for ex, seconds in timeouts.items() for arg in ("--timeout", f"{ex}={seconds:g}")]
 
 
 def write_bundle(notebook: str | Path, out: str | Path, *, timeout: float | None = None, memory_mb: int | None = None,
@@ -189,22 +272,16 @@ def write_bundle(notebook: str | Path, out: str | Path, *, timeout: float | None
     """Write the autograder zip of one assignment to ``out``.
 
     ``solutions`` holds the reference notebook (default: ``solutions/`` of the checkout); ``wheel`` the kit's
-    wheel (default: built from the checkout). ``timeout`` defaults to ``default_timeout``; one that lets the
-    run exceed the budget is refused.
+    wheel (default: built from the checkout). ``timeout`` None gives each exercise its own timeout, lowered to fit
+    the budget where needed (``bundle_timeouts``); seconds give every exercise that, refused when a run could
+    then exceed the budget.
     """
-    from autograder import contract
     from autograder.grading import DEFAULT_MEMORY_MB
 
     stem = assignment_of(notebook)
-    exercises = len(contract.exercises(stem))
-    timeout = default_timeout(exercises) if timeout is None else float(timeout)
-    if timeout <= 0:
-        raise BundleError(f"the timeout must be > 0 seconds, got {timeout:g}")
-    worst = worst_case_seconds(exercises, timeout)
-    if worst > RUN_BUDGET_SECONDS:
-        raise BundleError(f"{exercises} exercises x {timeout:g} s could take {worst:.0f} s, beyond the "
-                          f"{RUN_BUDGET_SECONDS:.0f} s a run may use (Gradescope stops at "
-                          f"{GRADESCOPE_LIMIT_SECONDS:.0f} s): give --timeout {default_timeout(exercises):g} or less")
+    timeouts, note = bundle_timeouts(stem, None if timeout is None else float(timeout))
+    exercises = len(timeouts)
+    worst = worst_case_seconds(timeouts)
     memory_mb = DEFAULT_MEMORY_MB if memory_mb is None else int(memory_mb)
     solutions = Path(solutions) if solutions is not None else ROOT / "solutions"
     reference = solutions / f"{stem}.ipynb"
@@ -219,8 +296,10 @@ def write_bundle(notebook: str | Path, out: str | Path, *, timeout: float | None
         files = {
             "setup.sh": SETUP_SH.format(torch_spec=torch_spec, torch_index=torch_index, wheel=wheel_path.name,
                                         notebook=stem),
-            "run_autograder": RUN_AUTOGRADER.format(notebook=stem, exercises=exercises, timeout=timeout, worst=worst,
-                                                    budget=RUN_BUDGET_SECONDS, memory_mb=memory_mb),
+            "run_autograder": RUN_AUTOGRADER.format(
+                notebook=stem, exercises=exercises, note=note, worst=worst, budget=RUN_BUDGET_SECONDS,
+                limits=", ".join(f"{ex} {s:g}" for ex, s in timeouts.items()), reference=REFERENCE_ALLOWANCE_SECONDS,
+                startup=STARTUP_SECONDS, timeout_args=" ".join(timeout_args(timeouts)), memory_mb=memory_mb),
         }
         out.parent.mkdir(parents=True, exist_ok=True)
         partial = out.with_name(out.name + ".partial")
@@ -233,7 +312,7 @@ def write_bundle(notebook: str | Path, out: str | Path, *, timeout: float | None
             zf.write(wheel_path, wheel_path.name)
             zf.write(reference, f"reference/{stem}.ipynb")
         os.replace(partial, out)
-    return Bundle(out, stem, exercises, timeout, worst, wheel_path.name)
+    return Bundle(out, stem, exercises, max(timeouts.values()), worst, wheel_path.name, timeouts, note)
 
 
 # ------------------------------------------------------------------ run_autograder
@@ -277,9 +356,11 @@ def _grade_supports_reference(python: str) -> bool:
     return "--reference" in proc.stdout
 
 
-def run(root: Path, notebook: str, *, timeout: float, memory_mb: int, reference: Path | None,
+def run(root: Path, notebook: str, *, timeout: float | Mapping[str, float], memory_mb: int, reference: Path | None,
         budget: float = RUN_BUDGET_SECONDS, python: str = sys.executable) -> dict[str, Any]:
-    """Grade the submission below ``root`` and write ``root/results/results.json``; return what was written."""
+    """Grade the submission below ``root`` and write ``root/results/results.json``; return what was written.
+
+    ``timeout``: seconds for every exercise, or ``{exercise id: seconds}`` (the others keep their own)."""
     t0 = time.monotonic()
     results = root / "results" / "results.json"
     try:
@@ -297,7 +378,8 @@ def run(root: Path, notebook: str, *, timeout: float, memory_mb: int, reference:
     return doc
 
 
-def _grade_submission(root: Path, notebook: str, *, timeout: float, memory_mb: int, reference: Path | None,
+def _grade_submission(root: Path, notebook: str, *, timeout: float | Mapping[str, float], memory_mb: int,
+                      reference: Path | None,
                       budget: float, python: str, t0: float) -> dict[str, Any]:
     from autograder.grading.runner import GradingError, identify
 
@@ -312,7 +394,7 @@ def _grade_submission(root: Path, notebook: str, *, timeout: float, memory_mb: i
     if found != notebook:
         return failure(f"{chosen.name} is the notebook of {found}, but this assignment is {notebook}: "
                        f"submit {notebook}.ipynb.")
-    cmd = [python, "-m", "course_il", "grade", str(chosen), "--timeout", f"{timeout:g}", "--memory-mb", str(memory_mb)]
+    cmd = [python, "-m", "course_il", "grade", str(chosen), *timeout_args(timeout), "--memory-mb", str(memory_mb)]
     if reference is not None and _grade_supports_reference(python):
         cmd += ["--reference", str(reference)]
     elif reference is not None:  # a kit older than the instructor's path: graded against the stored data
@@ -357,12 +439,19 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("run", help="grade ROOT/submission, write ROOT/results/results.json")
     p.add_argument("--root", type=Path, default=Path(os.environ.get("AUTOGRADER_ROOT", "/autograder")))
     p.add_argument("--notebook", required=True)
-    p.add_argument("--timeout", type=float, required=True)
+    p.add_argument("--timeout", action="append", required=True, metavar="S|ID=S",
+                   help="as course-il grade --timeout: S for every exercise, ID=S for one (repeated)")
     p.add_argument("--memory-mb", type=int, required=True)
     p.add_argument("--reference", type=Path, default=None)
     p.add_argument("--budget", type=float, default=RUN_BUDGET_SECONDS)
     args = parser.parse_args(argv)
-    doc = run(args.root, args.notebook, timeout=args.timeout, memory_mb=args.memory_mb, reference=args.reference,
+    from course_il.commands.grade import parse_timeouts
+
+    try:
+        timeout = parse_timeouts(args.timeout)
+    except ValueError as exc:
+        parser.error(str(exc))
+    doc = run(args.root, args.notebook, timeout=timeout, memory_mb=args.memory_mb, reference=args.reference,
               budget=args.budget)
     print(f"results.json: {doc['score']:g} points, {len(doc.get('tests', []))} tests, {doc['execution_time']} s",
           flush=True)

@@ -39,14 +39,15 @@ import secrets
 import time
 import traceback
 from dataclasses import dataclass, field
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Union
 
 import autograder.core
 from autograder import contract
 from autograder.core import ExpectedDataError, expected_for, salted, schema_problem
 from course_il.exercises import ExerciseLoadError, exercise_cells, read_notebook
-from autograder.grading.sandbox import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, ProbeRun, run_probes
+from autograder.grading.sandbox import DEFAULT_MEMORY_MB, ProbeRun, run_probes
 
 
 GRADER_ERROR = "grader error"  # the status of an exercise whose judge crashed: a bug in the grader
@@ -55,6 +56,37 @@ REJECTED = "rejected"  # the status of an exercise whose child returned data tha
 
 class GradingError(Exception):
     """A file cannot be graded (no such file, not a notebook, unknown assignment)."""
+
+
+Timeouts = Union[float, Mapping[str, float], None]
+"""``grade_notebook``'s ``timeout``: None (each exercise's own ``Exercise.timeout``), seconds for every
+exercise, or a mapping from exercise id to seconds (the others keep their own)."""
+
+
+def timeout_for(ex: contract.Exercise, timeout: Timeouts = None) -> float:
+    """The wall-clock seconds that apply to ``ex``: its own timeout unless ``timeout`` overrides it."""
+    if timeout is None:
+        return float(ex.timeout)
+    if isinstance(timeout, Mapping):
+        return float(timeout.get(ex.id, ex.timeout))
+    return float(timeout)
+
+
+def check_timeouts(timeout: Timeouts) -> None:
+    """``ValueError`` unless ``timeout`` is a valid ``grade_notebook`` timeout (seconds > 0, known ids)."""
+    if timeout is None:
+        return
+    if isinstance(timeout, Mapping):
+        known = {ex.id for ex in contract.exercises()}
+        unknown = sorted(set(timeout) - known)
+        if unknown:
+            raise ValueError(f"a timeout for unknown exercise(s) {', '.join(unknown)}; see course-il grade --list")
+        values = list(timeout.values())
+    else:
+        values = [timeout]
+    for value in values:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise ValueError(f"a timeout must be > 0 seconds, got {value!r}")
 
 
 class StaleExpectedError(GradingError):
@@ -319,7 +351,7 @@ def isolation_options(reference: str | Path) -> dict[str, Any]:
 
 def grade_notebook(
     path: str | Path,
-    timeout: float = DEFAULT_TIMEOUT,
+    timeout: Timeouts = None,
     memory_mb: int | None = DEFAULT_MEMORY_MB,
     exercise_ids: list[str] | None = None,
     *,
@@ -328,6 +360,9 @@ def grade_notebook(
 ) -> NotebookResult:
     """Grade every exercise of one notebook file, each in its own sandboxed process.
 
+    ``timeout`` None gives each exercise its own wall-clock limit (``Exercise.timeout``,
+    ``course-il grade --list``); seconds override it for every exercise, a mapping
+    ``{exercise id: seconds}`` for those it names (``timeout_for``).
     ``exercise_ids`` restricts grading to some exercises (e.g. ``["01.fit"]``);
     ``memory_mb`` None (or 0) means no memory limit. ``reference`` (a solutions
     folder) takes the instructor's path: probes salted with ``salt`` (default: a
@@ -339,6 +374,7 @@ def grade_notebook(
     that) when the reference outputs cannot be computed.
     """
     path = Path(path)
+    check_timeouts(timeout)
     if reference is None and salt not in (None, 0):
         raise ValueError("a probe salt needs the reference path (reference=solutions/): the stored expected data "
                          "are those of salt 0")
@@ -366,8 +402,9 @@ def grade_notebook(
                          isolated=bool(extra.get("isolate")))
     t0 = time.perf_counter()
     for ex in selected:
-        run = run_probes(path, ex.id, ex.cases, timeout=timeout, memory_mb=memory_mb or None, **extra)
-        out.results.append(_verdict(ex, run, timeout, memory_mb, refs[ex.check] if refs is not None else None,
+        seconds = timeout_for(ex, timeout)
+        run = run_probes(path, ex.id, ex.cases, timeout=seconds, memory_mb=memory_mb or None, **extra)
+        out.results.append(_verdict(ex, run, seconds, memory_mb, refs[ex.check] if refs is not None else None,
                                     used_salt))
         failed = {r.message for r in out.results}
         out.skipped += [m for m in run.skipped if isinstance(m, str) and m not in out.skipped and m not in failed]

@@ -11,7 +11,10 @@ DESCRIPTION = """\
 Grade one or more notebooks. Each exercise runs in its own process (on Linux
 forked from one that imported torch and the kit once) with a time limit and a
 memory limit, and nothing it starts outlives it, so a crash, an endless loop or
-a memory blow-up costs that exercise only. Prints a table (exercise, points, score,
+a memory blow-up costs that exercise only. The time limit is the exercise's
+own (--list shows it: 60 s for most, more for the integration checks that train
+a policy), generous enough for a correct solution on a machine several times
+slower than a laptop; --timeout S overrides it for every exercise. Prints a table (exercise, points, score,
 status) and a total per notebook, then the full feedback for every exercise
 that did not pass.
 
@@ -71,8 +74,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT
 
     parser.add_argument("notebooks", nargs="*", type=Path, metavar="NOTEBOOK", help="notebook files (.ipynb) to grade")
-    parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
-                        help=f"wall-clock seconds per exercise (default {DEFAULT_TIMEOUT:g})")
+    parser.add_argument("--timeout", action="append", default=None, metavar="S",
+                        help="wall-clock seconds per exercise: S overrides every exercise's own time limit, ID=S "
+                             "(e.g. 04.diffusion_integration=300) that exercise's only; may be repeated (default: "
+                             f"each exercise's own, shown by --list: {DEFAULT_TIMEOUT:g} s, more for the "
+                             "integration checks that train longer)")
     parser.add_argument("--memory-mb", type=int, default=DEFAULT_MEMORY_MB, metavar="N",
                         help=f"address-space limit per exercise in MB, 0 for none (default {DEFAULT_MEMORY_MB})")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE",
@@ -105,20 +111,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--salt", type=int, default=None, metavar="N",
                         help="with --reference: the probe salt (>= 1) instead of a fresh one, to regrade exactly "
                              "as a report said (the report prints the salt it used)")
-    parser.add_argument("--list", action="store_true", help="print the exercise contract (id, notebook, function, points)")
+    parser.add_argument("--list", action="store_true",
+                        help="print the exercise contract (id, notebook, function, points, timeout)")
 
 
 def contract_table(notebook: str | None = None) -> str:
-    """The exercise contract as a table: id, notebook, function, points, nbgrader test cell, and the
-    auto-graded points per notebook."""
+    """The exercise contract as a table: id, notebook, function, points, timeout (the exercise's own
+    wall-clock seconds, which ``--timeout`` overrides), nbgrader test cell, and the auto-graded points per
+    notebook."""
     from autograder import contract
     from course_il.evaluate import format_table
 
     rows = [{"id": ex.id, "notebook": ex.notebook, "function": ex.function, "points": float(ex.points),
-             "nbgrader cell": ex.grade_id} for ex in contract.exercises(notebook)]
-    table = format_table(rows, ["id", "notebook", "function", "points", "nbgrader cell"], formats={"points": "g"})
+             "timeout (s)": float(ex.timeout), "nbgrader cell": ex.grade_id} for ex in contract.exercises(notebook)]
+    table = format_table(rows, ["id", "notebook", "function", "points", "timeout (s)", "nbgrader cell"],
+                         formats={"points": "g", "timeout (s)": "g"})
     totals = [f"{nb}: {contract.total_points(nb):g} points auto-graded" for nb in ([notebook] if notebook else contract.NOTEBOOKS)]
     return "\n".join([table, *totals])
+
+
+def parse_timeouts(values: list[str] | None) -> float | dict[str, float] | None:
+    """``--timeout`` as ``grade_notebook`` takes it: None (each exercise's own), seconds for every exercise
+    (``S``), or ``{id: seconds}`` (``ID=S``; with a plain ``S`` too, every exercise is in it). ``ValueError``
+    with the option's problem."""
+    from autograder import contract
+
+    if not values:
+        return None
+    every: float | None = None
+    each: dict[str, float] = {}
+    known = [ex.id for ex in contract.exercises()]
+    for value in values:
+        name, sep, text = str(value).rpartition("=")
+        try:
+            seconds = float(text)
+        except ValueError:
+            raise ValueError(f"--timeout {value}: give seconds (--timeout 120) or an exercise and its seconds "
+                             "(--timeout 04.diffusion_integration=300)") from None
+        if not seconds > 0 or seconds == float("inf"):
+            raise ValueError(f"--timeout must be > 0 seconds, got {text}")
+        if not sep:
+            every = seconds
+        elif name not in known:
+            raise ValueError(f"--timeout {value}: unknown exercise {name}; see course-il grade --list")
+        else:
+            each[name] = seconds
+    if not each:
+        return every
+    return {**({ex: every for ex in known} if every is not None else {}), **each}
 
 
 def resolve_notebook(path: Path, cwd: Path | None = None) -> tuple[Path, str | None]:
@@ -168,8 +208,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.notebooks:
         return _usage("give one or more notebook files, e.g. notebooks/01_behavior_cloning.ipynb "
                       "(or --list for the exercises)")
-    if args.timeout <= 0:
-        return _usage(f"--timeout must be > 0 seconds, got {args.timeout:g}")
+    try:
+        timeout = parse_timeouts(args.timeout)
+    except ValueError as exc:
+        return _usage(str(exc))
     if args.memory_mb < 0:
         return _usage(f"--memory-mb must be >= 0 (0: no limit), got {args.memory_mb}")
     if args.exercise:
@@ -206,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
             return _usage(str(exc))
     students = student_names(resolved)
     # grade_notebook's keyword arguments, the same for every file (and every worker)
-    options = {"timeout": args.timeout, "memory_mb": args.memory_mb or None, "exercise_ids": args.exercise}
+    options = {"timeout": timeout, "memory_mb": args.memory_mb or None, "exercise_ids": args.exercise}
     if args.salt is not None and args.reference is None:
         return _usage("--salt goes with --reference DIR (the stored expected data are those of the unsalted probes)")
     if args.reference is not None:  # one salt for the whole batch, so each reference output is computed once
