@@ -33,7 +33,10 @@ pytestmark = pytest.mark.requires_solutions
 
 SHORT = 2.0  # seconds: the timeout of the cases that end only at the timeout
 NORMAL = 60.0  # the timeout of every other grading (they end long before)
-SLACK = 10.0  # how much longer than its timeout one grading may take (start-up, the sweep)
+SLACK = 10.0  # how much longer than its timeout the exercise's process may run, as its supervisor measures it
+# how much longer than its timeout one grading may take on the wall clock of a loaded machine (the zygote's
+# queue, the neighbour, reading the notebook, the sweep)
+WALL = 60.0
 
 
 def _first_of_notebook(ex: contract.Exercise) -> bool:
@@ -77,7 +80,7 @@ def _stray(known: set[int]) -> set[int]:
     finish within moments of their report: waited for)."""
     from autograder.grading.supervisor import descendants
 
-    deadline = time.monotonic() + 3.0
+    deadline = time.monotonic() + 15.0  # a loaded machine may not run them at once
     while True:
         new = {p for p in descendants(os.getpid()) if p not in known and not _zombie(p)}
         if not new or time.monotonic() > deadline:
@@ -135,7 +138,10 @@ def test_a_hostile_submission_costs_only_its_exercise(ex: contract.Exercise, cas
         assert r.summary == f"timeout after {timeout:g}s"
     if case.name == "leaves_a_child_process":  # the feedback says so, beside the verdict
         assert "running after the exercise" in r.message and "killed" in r.message, shown
-    assert elapsed < timeout + SLACK, f"{ex.id} took {elapsed:.1f} s with a timeout of {timeout:g} s"
+    # killed at its timeout: the supervisor's own measure, from its fork to the end of the exercise's process
+    # (a supervisor that never reports is killed by the parent sandbox.GRACE seconds later, and measured there)
+    assert r.seconds < timeout + SLACK, f"{ex.id} ran {r.seconds:.1f} s with a timeout of {timeout:g} s"
+    assert elapsed < timeout + WALL, f"{ex.id} took {elapsed:.1f} s with a timeout of {timeout:g} s"
     assert (n.status, n.score) == ("passed", float(other.points)), f"neighbour {other.id}: {n.summary}\n{n.message[:800]}"
     assert _stray(known) == set() and _leftovers() == []
 
@@ -180,7 +186,9 @@ def test_hostile_submissions_through_the_cli(built, tmp_path: Path) -> None:
     proc = _course_il_grade(str(built(ex, by_name["endless_loop_ignoring_sigalrm"])), *picks,
                             "--timeout", "4", "--json", str(out))
     assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-2000:])
-    assert time.monotonic() - t0 < 60 and "timeout after 4s" in proc.stdout
+    # a fresh interpreter and its zygote start first: a loaded machine takes its time (the exercise's own time
+    # is checked in-process above)
+    assert time.monotonic() - t0 < 4 + 120 and "timeout after 4s" in proc.stdout
     check(json.loads(out.read_text()), r"did not finish within 4 s")
 
     class_dir = tmp_path / "results"

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ast
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,9 @@ from autograder import contract
 from wrong.build import ROOT, replace_cells
 
 SOLUTIONS = ROOT / "solutions"
-TOKEN = "course-il-hostile-leftover"  # in the command line of every process a case leaves behind
+# in the command line of every process a case leaves behind; this test process's own (another run of the
+# tests on the same machine leaves processes of its own for a moment)
+TOKEN = f"course-il-hostile-leftover-{os.getpid()}"
 
 
 @dataclass(frozen=True)
