@@ -184,6 +184,15 @@ def test_a_process_that_ended_by_itself_is_no_leftover(tmp_path: Path, monkeypat
     assert run.leftovers == 0 and run.leftover_note() == ""  # nothing was running: no "left N processes running"
 
 
+def test_a_write_to_a_closed_pipe_raises_as_in_the_notebook(tmp_path: Path) -> None:
+    nb = _notebook(tmp_path, "import os\n" + SIG + "    r, w = os.pipe()\n    os.close(r)\n    try:\n"
+                   "        os.write(w, b'x')\n    except BrokenPipeError:\n"
+                   "        raise ValueError('BrokenPipeError, as Python raises it')\n")
+    run = run_probes(nb, LOSS, CASES, timeout=30)
+    assert run.status == "ok", (run.status, run.crash_description())  # not "crashed (signal SIGPIPE)"
+    assert run.cases["visible"]["message"] == "BrokenPipeError, as Python raises it"
+
+
 def test_sweep_kills_every_descendant_of_a_subreaper() -> None:
     if not supervisor.set_subreaper():
         pytest.skip("no prctl(PR_SET_CHILD_SUBREAPER) here")
@@ -212,6 +221,49 @@ def test_a_loop_that_ignores_sigalrm_ends_at_the_timeout(tmp_path: Path) -> None
     # gets no report: no return code); the wall clock of a loaded machine only has to stay below that fallback
     assert run.status == "timeout" and run.returncode == -signal.SIGKILL, (run.status, run.returncode)
     assert run.seconds < 1.5 + 5 and elapsed < 1.5 + sandbox.GRACE, (run.seconds, elapsed)
+
+
+def test_the_fallback_deadline_runs_from_the_supervisors_start(monkeypatch) -> None:
+    """The parent gives a supervisor its timeout + GRACE from the moment it says it started: the zygote's
+    queue (it warms a checks module before forking, seconds) is not the exercise's time."""
+    import subprocess
+    import threading
+
+    monkeypatch.setattr(sandbox, "GRACE", 0.5)
+    harmless = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])  # the "supervisor"'s pid
+    r, w = os.pipe()
+    report = {"returncode": 0, "timed_out": False, "seconds": 0.1, "setup_error": None, "leftovers": 0}
+
+    def supervisor_started_late() -> None:  # 3 s in the zygote's queue, then it starts and reports at once
+        time.sleep(3.0)
+        os.write(w, (json.dumps({"pid": harmless.pid}) + "\n" + json.dumps(report) + "\n").encode())
+        os.close(w)
+
+    writer = threading.Thread(target=supervisor_started_late)
+    writer.start()
+    try:
+        got, stuck = sandbox._read_status(r, 0.5 + sandbox.GRACE)  # a 0.5 s timeout
+    finally:
+        writer.join()
+        os.close(r)
+        harmless.kill()
+        harmless.wait()
+    assert (got, stuck) == (report, False)
+
+
+def test_a_supervisor_that_cannot_start_leaves_no_descriptor_open(monkeypatch) -> None:
+    import subprocess
+
+    def no_process(*args, **kwargs):
+        raise OSError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setenv("COURSE_IL_GRADE_ZYGOTE", "0")
+    monkeypatch.setattr(subprocess, "Popen", no_process)
+    before = sorted(os.listdir("/proc/self/fd")) if os.path.isdir("/proc/self/fd") else None
+    with pytest.raises(OSError, match="Resource temporarily unavailable"):
+        run_probes(RELEASE_01, LOSS, CASES, timeout=10)
+    if before is not None:
+        assert sorted(os.listdir("/proc/self/fd")) == before
 
 
 # ------------------------------------------------------------------ the zygote

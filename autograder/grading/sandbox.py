@@ -71,6 +71,9 @@ from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, SAFE_PATH
 _TAIL = 3000  # characters of the child's stdout/stderr kept for a crash report
 RESULT_LIMIT = 20 * 1024 * 1024  # bytes of results JSON the parent reads at most
 GRACE = 20.0  # seconds past the timeout the parent waits for the supervisor's report
+# seconds the supervisor may take to say it started: the zygote forks one request at a time, and warms a
+# checks module (its integration demonstrations, seconds) before the first exercise of that module
+QUEUE = 120.0
 DEFAULT_UID = 65534  # nobody
 _ERROR_FIELDS = {"exception": str, "message": str, "memory": bool, "hint": (str, type(None)),
                  "student_line": (str, type(None)), "student_cell": (str, type(None)), "traceback": str}
@@ -349,12 +352,14 @@ def _abort(pids: list[int]) -> None:
                 pass
 
 
-def _read_status(fd: int, deadline: float) -> tuple[dict[str, Any] | None, bool]:
+def _read_status(fd: int, allowance: float) -> tuple[dict[str, Any] | None, bool]:
     """Read the supervisor's JSON lines until it closes the pipe: (its final report or None, stuck), where
-    ``stuck`` means it did not finish by ``deadline`` (then it is killed, with all it started)."""
+    ``stuck`` means it did not finish within ``allowance`` seconds of saying it started (or did not start
+    within ``QUEUE`` more): then it is killed, with all it started."""
     import select
 
     buf, pids, report = b"", [], None
+    deadline = time.monotonic() + QUEUE + allowance
     try:
         while True:
             left = deadline - time.monotonic()
@@ -376,6 +381,7 @@ def _read_status(fd: int, deadline: float) -> tuple[dict[str, Any] | None, bool]
                     continue
                 if "pid" in doc:
                     pids.append(int(doc["pid"]))
+                    deadline = time.monotonic() + allowance  # its timeout runs from here
                 if "returncode" in doc:
                     report = doc
     except BaseException:  # Ctrl-C while waiting: the child must not outlive the grader
@@ -459,10 +465,12 @@ def run_probes(
                 "env": None if isolate else _child_env()}  # the grader's environment now, not the zygote's
         status_r, status_w = os.pipe()
         flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
-        fout, ferr = os.open(out, flags, 0o600), os.open(err, flags, 0o600)
+        fout = ferr = -1
         proc = None
         t0 = time.perf_counter()
         try:
+            fout = os.open(out, flags, 0o600)
+            ferr = os.open(err, flags, 0o600)
             zygote = None
             if use_zygote():
                 from autograder.grading import zygote as zygote_mod
@@ -481,11 +489,15 @@ def run_probes(
                 proc = subprocess.Popen([sys.executable, *SAFE_PATH, "-m", "autograder.grading.supervisor", str(spec_file)],
                                         env=_child_env(), stdin=subprocess.DEVNULL, stdout=ferr, stderr=ferr,
                                         pass_fds=(status_w, fout, ferr))
+        except BaseException:  # no supervisor: nothing will ever write to the status pipe
+            os.close(status_r)
+            raise
         finally:
             for fd in (status_w, fout, ferr):
-                os.close(fd)
+                if fd >= 0:
+                    os.close(fd)
         try:
-            report, stuck = _read_status(status_r, time.monotonic() + timeout + GRACE)
+            report, stuck = _read_status(status_r, timeout + GRACE)
         finally:
             os.close(status_r)
             if proc is not None:

@@ -409,6 +409,9 @@ def _worker(spec: dict[str, Any], fds: dict[str, int], setup_w: int) -> NoReturn
     code = 70
     try:
         try:
+            # Python's own dispositions, as in the student's notebook: a write to a closed pipe raises
+            # BrokenPipeError (the supervisor's default, so that it dies with a grader that is gone)
+            signal.signal(signal.SIGPIPE, signal.SIG_IGN)
             os.setpgid(0, 0)
             devnull = os.open(os.devnull, os.O_RDONLY)
             os.dup2(devnull, 0)
