@@ -166,6 +166,10 @@ def test_the_timeouts_keep_a_run_inside_gradescopes_ten_minutes(tmp_path: Path, 
     timeouts, note = gradescope.bundle_timeouts("04_diffusion")
     assert max(timeouts, key=timeouts.get) == "04.diffusion_integration"
     assert timeouts["04.diffusion_integration"] >= 90 and min(timeouts.values()) >= 40, timeouts
+    guide = " ".join((ROOT / "docs" / "instructors.md").read_text(encoding="utf-8").split())
+    assert (f"to {timeouts['04.cosine_beta_schedule']:g} s, and {timeouts['04.diffusion_integration']:g} s for its "
+            "diffusion training") in guide, "docs/instructors.md states 04's bundle timeouts"
+    assert f"{gradescope.REFERENCE_ALLOWANCE_SECONDS:.0f} s for the reference outputs" in guide
     # the reference outputs of 04 took 71 s at load 5 (once 127 s): the allowance covers that
     assert gradescope.REFERENCE_ALLOWANCE_SECONDS >= 130
     # one --timeout for every exercise: refused when a run could pass the budget
