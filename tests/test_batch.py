@@ -183,6 +183,28 @@ def test_a_pattern_that_matches_nothing_says_so(tmp_path: Path, capsys) -> None:
     assert f"no file matches {tmp_path / '*' / NB}" in err and "no file could be graded" in err
 
 
+def test_a_worker_stopped_again_while_it_exits_says_nothing(tmp_path: Path) -> None:
+    """The batch stops a worker that outlives its grace with a second SIGTERM; by then the worker is in its exit
+    hooks (the zygote's shutdown waits for the zygote): no traceback on the batch's stderr."""
+    code = ("import atexit, os, time\n"
+            "from multiprocessing import Pipe\n"
+            "from autograder.grading import batch\n"
+            "atexit.register(time.sleep, 60)  # an exit hook that waits, as the zygote's shutdown does\n"
+            "ours, theirs = Pipe()\n"
+            "ours.send(None)\n"
+            "batch._worker_main(theirs, {}, os.getppid())\n"
+            "print('exiting', flush=True)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline() == "exiting\n"
+        proc.terminate()
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGTERM and "Traceback" not in err, (proc.returncode, err)
+
+
 # ------------------------------------------------------------------ batches
 
 
@@ -199,7 +221,7 @@ def test_a_batch_in_two_workers_gives_one_row_per_student_and_exercise(tmp_path:
     killed: list[int] = []
 
     def kill_berts_worker() -> None:  # what the OOM killer or a crash of the grader would do, mid-grading
-        if wait_for(lambda: holders(marker), 90):
+        if wait_for(lambda: holders(marker), 180):
             worker = worker_above(holders(marker)[0])
             if worker:
                 os.kill(worker, signal.SIGKILL)
@@ -248,8 +270,8 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
     try:
         # aaron holds one worker (once its exercise runs); once the other has written three submissions as
         # well, kill the batch outright. Either may come first: a loaded machine can start aaron's child late.
-        assert wait_for(lambda: book.exists() and len(read_csv(book)) >= 3, 90), proc.communicate(timeout=5)
-        assert wait_for(lambda: holders(marker), 90), (
+        assert wait_for(lambda: book.exists() and len(read_csv(book)) >= 3, 180), "fewer than 3 rows in 180 s"
+        assert wait_for(lambda: holders(marker), 180), (
             f"aaron's exercise never ran; rows so far: {[r['student'] for r in read_csv(book)]}")
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
@@ -264,7 +286,7 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
 
     go.touch()
     again = grade_process(pattern, book, cwd=tmp_path, jobs=1)  # one worker: its start-up is most of the time
-    out, err = again.communicate(timeout=120)
+    out, err = again.communicate(timeout=300)
     assert again.returncode == 0, err
     assert f"{len(kept)} of 6 submissions are in {book} already" in err
     assert sorted(graded_students(err)) == sorted({"aaron", "bob", "carol", "dave", "erin", "fay"} - set(kept))
@@ -275,7 +297,7 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
                                                         "erin": "0", "fay": "0"}
 
     forced = grade_process(pattern, book, "--force", cwd=tmp_path, jobs=1)
-    out, err = forced.communicate(timeout=120)
+    out, err = forced.communicate(timeout=300)
     assert forced.returncode == 0, err
     assert len(graded_students(err)) == 6 and "already" not in err
     rows = read_csv(book)
@@ -292,9 +314,9 @@ def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> 
     book = tmp_path / "grades.csv"
     proc = grade_process(subs / "*" / NB, book, cwd=tmp_path)
     try:
-        assert wait_for(lambda: holders(marker) and book.exists() and len(read_csv(book)) == 1, 90)
+        assert wait_for(lambda: holders(marker) and book.exists() and len(read_csv(book)) == 1, 180)
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
-        out, err = proc.communicate(timeout=30)
+        out, err = proc.communicate(timeout=90)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -291,6 +291,10 @@ def _worker_main(conn, options: dict[str, Any], batch_pid: int | None = None) ->
                 conn.send(("stale", index, str(exc)))
     except (KeyboardInterrupt, EOFError, BrokenPipeError):
         return
+    finally:
+        # exiting (the zygote's shutdown waits for it): the batch's second SIGTERM, after its grace, ends the
+        # worker quietly instead of a KeyboardInterrupt traceback from an exit hook on the batch's stderr
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _death(exitcode: int | None) -> str:
