@@ -142,6 +142,9 @@ def _diagnose_rows(got: np.ndarray, ok: np.ndarray, ref: np.ndarray, lengths: li
                  hint=f"clamp the index to the episode instead of filling with zeros: {pad_with} is repeated")
         fail(f"{call}: some {what} entries are not values of the input", expected="rows of the input, unchanged",
              got="other values (scaled, summed, zeros in the middle?)", hint=layout_hint)
+    if np.array_equal(got, ref):  # the right rows, values a rounding away from the input's
+        fail(f"{call}: the {what} are not exactly the input's values", expected="rows of the input, unchanged",
+             got="values that differ from them by less than 1e-6", hint=layout_hint)
     if np.array_equal(got, ref[:, ::-1]) and steps > 1:
         fail(f"{call}: the {what} are in reverse order", expected="oldest first" if past else "the action at t first",
              got="newest first" if past else "the last action of the chunk first",
@@ -479,7 +482,11 @@ def judge_receding_horizon_step(data: dict[str, Any], expected: dict[str, Any] |
             fail(f"{what}: it plans from the history before the newest observation is shifted in",
                  expected="a plan from the history ending at the current step", got="one ending a step earlier",
                  hint="update the history with obs first, then call chunk_fn on it")
-        b, g, w = next((b, g, w) for b, g, w in known if g != w)
+        wrong = next(((b, g, w) for b, g, w in known if g != w), None)
+        if wrong is None:  # the right entries of the right plans, values a rounding away from the plan's
+            fail(f"{what}: the actions are not exactly the plan's values", expected="plan[k] as chunk_fn returned it",
+                 got="values that differ from it by less than 1e-3", hint="pick the action by indexing, without arithmetic")
+        b, g, w = wrong
         fail(f"{what}: episode {b} executes the wrong action", expected=f"action {w[2]} of the plan made at its step {w[1]}",
              got=f"action {g[2]} of the plan made at its step {g[1]}", hint=rule)
     for name, rec in data.items():

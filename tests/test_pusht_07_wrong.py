@@ -123,3 +123,22 @@ def test_histories_are_checked_when_each_episode_plans_in_a_call_of_its_own(case
               ["receding_horizon_step"])
     with pytest.raises(AssertionError, match="padded with zeros"):
         _judge("receding_horizon_step", ex.receding_horizon_step, case)
+
+
+def test_values_a_rounding_away_fail_with_a_message_not_a_grader_error() -> None:
+    """The right rows and actions, carried through arithmetic that moves them by a rounding error: an
+    AssertionError that says so (a StopIteration in the judge used to be a grader error)."""
+    ex = load(SOLUTION_07, list(UNIT_CHECKS))
+
+    def nudged_step(obs, history, plan, k, chunk_fn, action_horizon):
+        action, history, plan, k = ex.receding_horizon_step(obs, history, plan, k, chunk_fn, action_horizon)
+        return action.double() + 1e-6, history, plan, k
+
+    def nudged_chunks(obs, act, episode_starts, obs_horizon, pred_horizon):
+        x, y = ex.chunk_demos(obs, act, episode_starts, obs_horizon, pred_horizon)
+        return x.double() * (1 + 1e-11), y
+
+    with pytest.raises(AssertionError, match="not exactly the plan's values"):
+        _judge("receding_horizon_step", nudged_step, "visible")
+    with pytest.raises(AssertionError, match="not exactly the input's values"):
+        _judge("chunk_demos", nudged_chunks, "visible")
