@@ -208,9 +208,14 @@ def test_the_04_bundle_says_which_timeouts_it_chose_and_passes_them(tmp_path: Pa
     assert bundle.worst_case_seconds == gradescope.worst_case_seconds(timeouts) <= gradescope.RUN_BUDGET_SECONDS
     with zipfile.ZipFile(bundle.path) as zf:
         run = zf.read("run_autograder").decode()
-    header = " ".join(line.lstrip("# ") for line in run.splitlines()[1:7])
-    assert f"Chosen: {note}." in header and "lowered to" in header
-    assert "04.diffusion_integration " + f"{timeouts['04.diffusion_integration']:g}" in header
+        setup = zf.read("setup.sh").decode()
+    for script in (run, setup):  # both say, in their header, what was chosen
+        header = " ".join(line[2:] for line in script.splitlines() if line.startswith("# "))
+        assert f"Chosen: {note}." in header and "lowered to" in header, header
+        for ex, seconds in timeouts.items():
+            assert re.search(rf"{re.escape(ex)} {seconds:g}[,.]", header), (ex, header)
+        assert f"about {bundle.worst_case_seconds:.0f} s" in header
+    assert "04.diffusion_integration held at" in note
     for ex, seconds in timeouts.items():  # each exercise's timeout reaches course-il grade
         assert f"--timeout {ex}={seconds:g}" in run
 

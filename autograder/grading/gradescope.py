@@ -168,10 +168,24 @@ def bundle_timeouts(notebook: str, timeout: float | None = None) -> tuple[dict[s
     if timeouts == own:
         return timeouts, "each exercise's own timeout (course-il grade --list)"
     share = sum(timeouts[k] for k in own if k not in held) / sum(own[k] for k in own if k not in held)
+    measured = {ex.id: ex.measured for ex in group}
     return timeouts, (f"each exercise's own timeout (course-il grade --list) lowered to {share:.0%} of it, so that "
                       f"every exercise timing out still fits {RUN_BUDGET_SECONDS:.0f} s"
-                      + (f"; {', '.join(held)} held at {contract.GRADESCOPE_FLOOR:g} x the time a correct solution "
-                         "was measured to take" if held else ""))
+                      + "".join(f"; {k} held at {timeouts[k]:g} s, {contract.GRADESCOPE_FLOOR:g} x the "
+                                f"{measured[k]:g} s a correct solution took" for k in held))
+
+
+def time_comment(notebook: str, timeouts: Mapping[str, float], note: str) -> str:
+    """The bundle scripts' comment on time: each exercise's timeout, how they were chosen, the worst case."""
+    import textwrap
+
+    text = (f"Time: {notebook} has {len(timeouts)} exercises, with these time limits (s): "
+            + ", ".join(f"{ex} {seconds:g}" for ex, seconds in timeouts.items())
+            + f". Chosen: {note}. Worst case (every exercise at its limit, {REFERENCE_ALLOWANCE_SECONDS:.0f} s for "
+            f"the reference outputs, {STARTUP_SECONDS:.0f} s start-up): about {worst_case_seconds(timeouts):.0f} s; "
+            f"run_autograder stops the grading at {RUN_BUDGET_SECONDS:.0f} s and reports it, Gradescope stops a run at "
+            f"{GRADESCOPE_LIMIT_SECONDS:.0f} s.")
+    return "\n".join("# " + line for line in textwrap.wrap(text, 110, break_on_hyphens=False))
 
 
 def build_wheel(dest: Path, source: Path = ROOT) -> Path:
@@ -207,6 +221,7 @@ SETUP_SH = """\
 # run; then the reference (the solution notebook) goes where only root can read it.
 #   TORCH_SPEC   pip requirement for torch (default {torch_spec}, as the kit's Makefile)
 #   TORCH_INDEX  pip index for torch (default {torch_index}; empty: PyPI)
+{time_comment}
 set -euo pipefail
 ROOT="${{AUTOGRADER_ROOT:-/autograder}}"
 SOURCE="$ROOT/source"
@@ -238,10 +253,7 @@ echo "course_il autograder for {notebook} installed in $VENV"
 RUN_AUTOGRADER = """\
 #!/usr/bin/env bash
 # Gradescope runs this as root, in /autograder, for every submission; it writes results/results.json.
-# {notebook}: {exercises} exercises; time limit per exercise (s): {limits}.
-# Chosen: {note}.
-# Worst case (every exercise at its limit, {reference:.0f} s for the reference outputs, {startup:.0f} s start-up) about
-# {worst:.0f} s; Gradescope stops at 600 s, the grading is stopped at {budget:.0f} s and reported.
+{time_comment}
 ROOT="${{AUTOGRADER_ROOT:-/autograder}}"
 VENV="${{AUTOGRADER_VENV:-$ROOT/venv}}"
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OMP_WAIT_POLICY=PASSIVE MPLBACKEND=Agg
@@ -282,6 +294,7 @@ def write_bundle(notebook: str | Path, out: str | Path, *, timeout: float | None
     timeouts, note = bundle_timeouts(stem, None if timeout is None else float(timeout))
     exercises = len(timeouts)
     worst = worst_case_seconds(timeouts)
+    comment = time_comment(stem, timeouts, note)
     memory_mb = DEFAULT_MEMORY_MB if memory_mb is None else int(memory_mb)
     solutions = Path(solutions) if solutions is not None else ROOT / "solutions"
     reference = solutions / f"{stem}.ipynb"
@@ -295,11 +308,9 @@ def write_bundle(notebook: str | Path, out: str | Path, *, timeout: float | None
             raise BundleError(f"{wheel_path} is not a wheel file")
         files = {
             "setup.sh": SETUP_SH.format(torch_spec=torch_spec, torch_index=torch_index, wheel=wheel_path.name,
-                                        notebook=stem),
-            "run_autograder": RUN_AUTOGRADER.format(
-                notebook=stem, exercises=exercises, note=note, worst=worst, budget=RUN_BUDGET_SECONDS,
-                limits=", ".join(f"{ex} {s:g}" for ex, s in timeouts.items()), reference=REFERENCE_ALLOWANCE_SECONDS,
-                startup=STARTUP_SECONDS, timeout_args=" ".join(timeout_args(timeouts)), memory_mb=memory_mb),
+                                        notebook=stem, time_comment=comment),
+            "run_autograder": RUN_AUTOGRADER.format(notebook=stem, time_comment=comment,
+                                                    timeout_args=" ".join(timeout_args(timeouts)), memory_mb=memory_mb),
         }
         out.parent.mkdir(parents=True, exist_ok=True)
         partial = out.with_name(out.name + ".partial")
