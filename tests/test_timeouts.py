@@ -161,11 +161,19 @@ def test_parse_timeouts() -> None:
     assert set(both) == {ex.id for ex in contract.exercises()}
 
 
-def test_the_help_says_timeout_overrides_each_exercises_own(capsys) -> None:
-    parser = argparse.ArgumentParser()
+def test_the_help_and_the_guides_say_which_exercises_get_longer(capsys) -> None:
+    parser = argparse.ArgumentParser(description=grade_cmd.DESCRIPTION)
     grade_cmd.add_arguments(parser)
     text = " ".join(parser.format_help().split())
     assert "S overrides every exercise's own time limit" in text and "ID=S" in text and "--list" in text
+    assert f"{DEFAULT_TIMEOUT:g} s for most" in text
+    docs = {name: " ".join((ROOT / "docs" / name).read_text(encoding="utf-8").split())
+            for name in ("exercises.md", "instructors.md")}
+    for ex in contract.exercises():
+        if ex.timeout != DEFAULT_TIMEOUT:  # named with its timeout in the help and both guides
+            assert f"{ex.timeout:g} s for {ex.id}" in text, ex.id
+            for name, doc in docs.items():
+                assert f"{ex.timeout:g} s for `{ex.id}`" in doc, (name, ex.id)
 
 
 # ------------------------------------------------------------------ in a real child: an exercise that never returns

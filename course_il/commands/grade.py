@@ -11,12 +11,13 @@ DESCRIPTION = """\
 Grade one or more notebooks. Each exercise runs in its own process (on Linux
 forked from one that imported torch and the kit once) with a time limit and a
 memory limit, and nothing it starts outlives it, so a crash, an endless loop or
-a memory blow-up costs that exercise only. The time limit is the exercise's
-own (--list shows it: 60 s for most, more for the integration checks that train
-a policy), generous enough for a correct solution on a machine several times
-slower than a laptop; --timeout S overrides it for every exercise. Prints a table (exercise, points, score,
-status) and a total per notebook, then the full feedback for every exercise
-that did not pass.
+a memory blow-up costs that exercise only. The time limit is the exercise's own
+(--list shows it: 60 s for most, 120 s for 04.diffusion_integration, which
+trains a policy), enough for a correct solution on a machine several times
+slower than a laptop; --timeout S gives every exercise S seconds instead,
+--timeout ID=S one exercise. Prints a table (exercise, points, score, status)
+and a total per notebook, then the full feedback for every exercise that did
+not pass.
 
 A file that cannot be graded (missing, not a notebook, not one of the
 assignments) scores 0 with its error, and the others are still graded.
