@@ -223,26 +223,25 @@ def test_a_loop_that_ignores_sigalrm_ends_at_the_timeout(tmp_path: Path) -> None
     assert run.seconds < 1.5 + 5 and elapsed < 1.5 + sandbox.GRACE, (run.seconds, elapsed)
 
 
-def test_the_fallback_deadline_runs_from_the_supervisors_start(monkeypatch) -> None:
+def test_the_fallback_deadline_runs_from_the_supervisors_start() -> None:
     """The parent gives a supervisor its timeout + GRACE from the moment it says it started: the zygote's
     queue (it warms a checks module before forking, seconds) is not the exercise's time."""
     import subprocess
     import threading
 
-    monkeypatch.setattr(sandbox, "GRACE", 0.5)
     harmless = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])  # the "supervisor"'s pid
     r, w = os.pipe()
     report = {"returncode": 0, "timed_out": False, "seconds": 0.1, "setup_error": None, "leftovers": 0}
 
-    def supervisor_started_late() -> None:  # 3 s in the zygote's queue, then it starts and reports at once
-        time.sleep(3.0)
+    def supervisor_started_late() -> None:  # 5 s in the zygote's queue, then it starts and reports at once
+        time.sleep(5.0)
         os.write(w, (json.dumps({"pid": harmless.pid}) + "\n" + json.dumps(report) + "\n").encode())
         os.close(w)
 
     writer = threading.Thread(target=supervisor_started_late)
     writer.start()
     try:
-        got, stuck = sandbox._read_status(r, 0.5 + sandbox.GRACE)  # a 0.5 s timeout
+        got, stuck = sandbox._read_status(r, 2.0)  # timeout + GRACE of 2 s in all
     finally:
         writer.join()
         os.close(r)
