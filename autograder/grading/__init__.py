@@ -15,7 +15,7 @@ import importlib
 import sys
 from typing import Any
 
-DEFAULT_TIMEOUT = 60.0  # wall-clock seconds per exercise
+DEFAULT_TIMEOUT = 60.0  # wall-clock seconds of an exercise whose contract entry gives no other (Exercise.timeout)
 # Python's -P (3.11+): the grader's helper processes do not put the working directory on sys.path, so a
 # folder that holds another autograder/ or course_il/ (a course directory, a student's copy) is not imported.
 SAFE_PATH: tuple[str, ...] = ("-P",) if sys.version_info >= (3, 11) else ()
