@@ -289,7 +289,10 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
     out, err = again.communicate(timeout=300)
     assert again.returncode == 0, err
     assert f"{len(kept)} of 6 submissions are in {book} already" in err
-    assert sorted(graded_students(err)) == sorted({"aaron", "bob", "carol", "dave", "erin", "fay"} - set(kept))
+    left = sorted({"aaron", "bob", "carol", "dave", "erin", "fay"} - set(kept))
+    # the progress bar (and its per-submission lines) shows only for two or more; the other worker may have
+    # finished all five others before the kill, leaving aaron alone
+    assert sorted(graded_students(err)) == (left if len(left) > 1 else []), err
     rows = read_csv(book)
     assert rows[: len(first)] == first  # the finished ones untouched (their graded_at too)
     assert sorted(r["student"] for r in rows) == ["aaron", "bob", "carol", "dave", "erin", "fay"]
