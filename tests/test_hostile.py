@@ -112,7 +112,7 @@ def _known() -> set[int]:
     from autograder.grading import sandbox, supervisor, zygote
 
     if sandbox.use_zygote():
-        zygote.get(sandbox._child_env())
+        zygote.get(sandbox._helper_env())
     return set(supervisor.descendants(os.getpid()))
 
 

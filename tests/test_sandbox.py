@@ -213,7 +213,7 @@ def test_a_loop_that_ignores_sigalrm_ends_at_the_timeout(tmp_path: Path) -> None
     nb = _notebook(tmp_path, "import signal\n" + SIG + "    signal.signal(signal.SIGALRM, signal.SIG_IGN)\n"
                    "    signal.signal(signal.SIGTERM, signal.SIG_IGN)\n    while True:\n        pass\n")
     if sandbox.use_zygote():
-        zygote.get(sandbox._child_env())  # started before the clock: its imports are not the exercise's
+        zygote.get(sandbox._helper_env())  # started before the clock: its imports are not the exercise's
     t0 = time.monotonic()
     run = run_probes(nb, LOSS, CASES, timeout=1.5)
     elapsed = time.monotonic() - t0
@@ -274,13 +274,13 @@ def test_each_child_starts_clean_from_one_zygote(tmp_path: Path) -> None:
                         "json.loads = None\n" + SIG + "    raise ValueError(str(torch.zeros))\n")
     first = run_probes(patched, LOSS, CASES, timeout=30)
     assert first.cases["visible"]["message"] == "None"
-    z = zygote.get(sandbox._child_env())
+    z = zygote.get(sandbox._helper_env())
     probe = _notebook(tmp_path / "b", "import torch, numpy, json\n" + SIG +
                       "    raise ValueError(f'{torch.zeros is None} {numpy.mean is None} {json.loads is None} '\n"
                       "                     f'{torch.get_num_threads()}')\n")
     second = run_probes(probe, LOSS, CASES, timeout=30)
     assert second.cases["visible"]["message"] == "False False False 1"  # nothing leaked, one torch thread
-    assert zygote.get(sandbox._child_env()) is z and z.alive()  # the same zygote served both
+    assert zygote.get(sandbox._helper_env()) is z and z.alive()  # the same zygote served both
 
 
 def test_the_child_sees_the_graders_environment_of_now(tmp_path: Path, monkeypatch) -> None:
@@ -366,6 +366,32 @@ def test_an_isolated_child_cannot_read_hidden_paths_or_write_the_repo(tmp_path: 
 
         shutil.rmtree(secret, ignore_errors=True)
         shutil.rmtree(other, ignore_errors=True)
+
+
+MEMORY_SPY = """\
+import ctypes
+def mse_bc_loss(policy, obs, act):
+    # the strings of a process's initial environment stay on its stack, whatever os.environ says later
+    for line in open("/proc/self/maps"):
+        if line.rstrip().endswith("[stack]"):
+            lo, hi = (int(x, 16) for x in line.split()[0].split("-"))
+    wanted = ("COURSE_IL_GRADER_" + "TOKEN=" + {value!r}).encode()
+    raise ValueError("found" if wanted in ctypes.string_at(lo, hi - lo) else "not found")
+"""
+
+
+@linux_root
+@pytest.mark.skipif(not sandbox.use_zygote(), reason="no zygote here (COURSE_IL_GRADE_ZYGOTE=0 or not Linux)")
+def test_an_isolated_child_finds_no_token_of_the_graders_environment_in_its_memory(tmp_path: Path,
+                                                                                  monkeypatch) -> None:
+    value = f"not-for-students-{os.getpid()}"
+    zygote.shutdown()  # the next zygote starts from a grader's environment that holds a token
+    monkeypatch.setenv("COURSE_IL_GRADER_TOKEN", value)
+    try:
+        run = run_probes(_notebook(tmp_path, MEMORY_SPY.format(value=value)), LOSS, CASES, timeout=30, isolate=True)
+    finally:
+        zygote.shutdown()  # no later test's child starts from it
+    assert run.status == "ok" and run.cases["visible"]["message"] == "not found", (run.status, run.cases)
 
 
 @linux_root

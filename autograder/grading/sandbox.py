@@ -259,6 +259,20 @@ def _child_env() -> dict[str, str]:
     return env
 
 
+# What the grader's helper processes (the zygote, a fresh supervisor) keep of its environment: all but the
+# variables whose names say they hold a secret. A child forked from one holds that process's initial
+# environment in memory (its strings stay on the stack whatever os.environ says later), and an isolated child
+# must not find the grader's tokens there; a child that is not isolated gets the grader's whole environment in
+# its spec. (Everything else stays: what tunes torch, BLAS and OpenMP must be the same as for `course-il assign`.)
+_SECRET_WORDS = ("TOKEN", "SECRET", "PASSWORD", "PASSWD", "CREDENTIAL", "API_KEY", "ACCESS_KEY", "PRIVATE_KEY",
+                 "AUTH", "COOKIE", "SESSION")
+
+
+def _helper_env() -> dict[str, str]:
+    """``_child_env()`` without the variables whose names say they hold a secret (``*_TOKEN``, ``*_SECRET*``, ...)."""
+    return {k: v for k, v in _child_env().items() if not any(word in k.upper() for word in _SECRET_WORDS)}
+
+
 def use_zygote() -> bool:
     """Fork exercise children from the zygote? ``COURSE_IL_GRADE_ZYGOTE=0/1`` decides; default: on Linux."""
     choice = os.environ.get("COURSE_IL_GRADE_ZYGOTE", "").strip()
@@ -475,7 +489,7 @@ def run_probes(
             if use_zygote():
                 from autograder.grading import zygote as zygote_mod
 
-                zygote = zygote_mod.get(_child_env())
+                zygote = zygote_mod.get(_helper_env())
             submitted = False
             if zygote is not None:
                 try:
@@ -487,7 +501,7 @@ def run_probes(
                 spec_file = root / "spec.json"
                 spec_file.write_text(json.dumps({**spec, "fds": {"status": status_w, "stdout": fout, "stderr": ferr}}))
                 proc = subprocess.Popen([sys.executable, *SAFE_PATH, "-m", "autograder.grading.supervisor", str(spec_file)],
-                                        env=_child_env(), stdin=subprocess.DEVNULL, stdout=ferr, stderr=ferr,
+                                        env=_helper_env(), stdin=subprocess.DEVNULL, stdout=ferr, stderr=ferr,
                                         pass_fds=(status_w, fout, ferr))
         except BaseException:  # no supervisor: nothing will ever write to the status pipe
             os.close(status_r)
