@@ -25,9 +25,10 @@ assignment.
 Students' code runs as an unprivileged user that cannot read the reference
 (the --reference path of course-il grade). A submission with no notebook,
 several notebooks or another assignment's notebook gets a 0-point result that
-says so. The per-exercise timeout is chosen so that a submission whose every
-exercise times out still finishes well inside Gradescope's 10 minutes; the
-command prints that worst case. Give the autograder at least 2 GB of memory
+says so. Each exercise keeps its own timeout (`course-il grade --list`),
+lowered in proportion where a submission whose every exercise times out would
+not finish well inside Gradescope's 10 minutes (never below twice what a
+correct solution takes); the command prints that worst case. Give the autograder at least 2 GB of memory
 (Gradescope's autograder settings).
 
 torch: TORCH_SPEC (default torch==2.13.0, as the Makefile) and TORCH_INDEX
@@ -47,7 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("notebook", metavar="NOTEBOOK", help="an assignment (01_behavior_cloning, 01) or its notebook")
     parser.add_argument("-o", "--out", type=Path, required=True, metavar="ZIP", help="the zip to write")
     parser.add_argument("--timeout", type=float, default=None, metavar="S",
-                        help="seconds per exercise (default: the grader's, lowered to fit Gradescope's 10 minutes)")
+                        help="seconds for every exercise (default: each exercise's own, lowered to fit Gradescope's "
+                             "10 minutes)")
     parser.add_argument("--memory-mb", type=int, default=DEFAULT_MEMORY_MB, metavar="N",
                         help=f"address-space limit per exercise in MB (default {DEFAULT_MEMORY_MB})")
     parser.add_argument("--solutions", type=Path, default=None, metavar="DIR",
