@@ -27,7 +27,9 @@ How a child runs (``autograder.grading.supervisor``, ``autograder.grading.zygote
 * ``isolate=True`` (root on Linux only; else ``GradingError``): the student's
   code runs as the unprivileged ``COURSE_IL_GRADE_UID`` (default 65534,
   ``nobody``; ``COURSE_IL_GRADE_GID``), in an empty directory that holds only a
-  copy of the notebook, with a scrubbed environment, the paths in ``hide`` and
+  copy of the notebook, with a scrubbed environment (the zygote too starts
+  without the grader's ``*_TOKEN``, ``*SECRET*``, ... variables: a forked
+  child's memory holds its initial environment), the paths in ``hide`` and
   the submission's own folder covered by empty unreadable mounts (or, without
   mount namespaces, refused unless that uid cannot read them), and a results
   directory only that uid may write, without network (a network namespace of its
@@ -36,8 +38,10 @@ How a child runs (``autograder.grading.supervisor``, ``autograder.grading.zygote
   notebook. The Python installation must be readable by that uid for anything
   the zygote did not import already (a pyenv under ``/root`` is not). What stays
   outside: the kernel (an exploit escapes any of this), CPU time of the machine
-  beyond the timeout; a container (Gradescope's, a JupyterHub grader pod) adds
-  the boundary this process machinery cannot.
+  beyond the timeout, what one student's code leaves in ``/tmp`` or ``/dev/shm``
+  for a later one (the same uid), and ``RLIMIT_NPROC``, which counts every
+  process of that uid (parallel gradings share it); a container (Gradescope's, a
+  JupyterHub grader pod) adds the boundary this process machinery cannot.
 
 The child writes its probes' plain data as JSON; the parent reads at most
 ``RESULT_LIMIT`` bytes of it, never through a symbolic link, and
