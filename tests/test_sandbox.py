@@ -233,15 +233,15 @@ def test_the_fallback_deadline_runs_from_the_supervisors_start() -> None:
     r, w = os.pipe()
     report = {"returncode": 0, "timed_out": False, "seconds": 0.1, "setup_error": None, "leftovers": 0}
 
-    def supervisor_started_late() -> None:  # 5 s in the zygote's queue, then it starts and reports at once
-        time.sleep(5.0)
+    def supervisor_started_late() -> None:  # 2.5 s in the zygote's queue, then it starts and reports at once
+        time.sleep(2.5)
         os.write(w, (json.dumps({"pid": harmless.pid}) + "\n" + json.dumps(report) + "\n").encode())
         os.close(w)
 
     writer = threading.Thread(target=supervisor_started_late)
     writer.start()
     try:
-        got, stuck = sandbox._read_status(r, 2.0)  # timeout + GRACE of 2 s in all
+        got, stuck = sandbox._read_status(r, 1.0)  # timeout + GRACE of 1 s in all
     finally:
         writer.join()
         os.close(r)
