@@ -160,9 +160,15 @@ def test_grade_book_resume_rules(tmp_path: Path, monkeypatch) -> None:
         GradesCsv(tmp_path / "other.csv")
 
 
-def test_progress_line_says_done_total_rate_and_eta(capsys) -> None:
+def test_progress_line_says_done_total_rate_and_eta(capsys, monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    from autograder.grading import batch
+
+    clock = [1000.0]  # the progress bar's clock, not the machine's: a pause of this test changes nothing
+    monkeypatch.setattr(batch, "time", SimpleNamespace(monotonic=lambda: clock[0]))
     progress = Progress(4, stream=sys.stderr)
-    progress.t0 -= 30  # two done in 30 s: 4 per minute, 2 left: 30 s
+    clock[0] += 30  # two done in 30 s: 4 per minute, 2 left: 30 s
     progress.advance()
     progress.advance("bob: 3 / 3")
     line = capsys.readouterr().err.splitlines()[-1]
@@ -340,7 +346,7 @@ def test_a_batch_that_is_pid_1_of_its_container_still_grades(tmp_path: Path) -> 
     cmd = ["unshare", "--pid", "--fork", "--mount-proc", sys.executable, "-m", "course_il", "grade",
            str(subs / "*" / NB), "--jobs", "1", "--csv", str(book), "--exercise", EXERCISE]
     proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    if proc.returncode != 0 and "unshare failed" in proc.stderr:
+    if proc.returncode != 0 and proc.stderr.startswith("unshare:"):  # unshare(1) itself failed, not the batch
         pytest.skip(f"no PID namespace here: {proc.stderr.strip()}")
     rows = read_csv(book)
     assert [(r["student"], r["status"]) for r in rows] == [("bob", "error")], (rows, proc.stderr[-2000:])
