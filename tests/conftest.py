@@ -22,6 +22,10 @@ exercise) beyond the part ``make test`` runs; skipped unless pytest gets
 ``requires_nbgrader``: a test that runs nbgrader (``course-il assign``, the
 autograde round trip) is skipped where nbgrader, the instructor extra
 (``pip install 'course_il[instructor]'``), is not installed.
+
+``autograded_01`` and ``autograded_notebook``: nbgrader course directories autograded once per session
+and shared by the tests that read them (tests/nbgrader_course.py says what is in them). They are
+defined here, once: a fixture imported into two test modules would be two fixtures, each built.
 """
 
 from __future__ import annotations
@@ -91,3 +95,33 @@ def _one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session")
+def autograded_01(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Notebook 01's course directory: three students autograded, feedback generated (tests/nbgrader_course.py)."""
+    from nbgrader_course import build_autograded_01
+
+    return build_autograded_01(tmp_path_factory.mktemp("nbgrader_01"))
+
+
+@pytest.fixture(scope="session")
+def autograded_notebook(tmp_path_factory: pytest.TempPathFactory):
+    """``autograded_notebook(name)``: that notebook's course directory, autograded on first use and kept for
+    the session (``nbgrader_course.Autograded``; notebooks 02 to 07)."""
+    from nbgrader_course import AUTOGRADED, build_autograded
+
+    built: dict = {}
+
+    def get(name: str):
+        assert name in AUTOGRADED, f"{name}: not one of the shared autograded notebooks {AUTOGRADED}"
+        if name not in built:
+            try:
+                built[name] = build_autograded(tmp_path_factory.mktemp(f"nbgrader_{name[:2]}"), name)
+            except Exception as exc:  # the next test that asks gets the same failure, without a second run
+                built[name] = exc
+        if isinstance(built[name], Exception):
+            raise built[name]
+        return built[name]
+
+    return get

@@ -1,38 +1,26 @@
 """Notebook 02 end to end through both graders: the solution gets every auto-graded point, the release none.
 
-One session-scoped nbgrader run (generate_assignment, two submissions, autograde) serves the nbgrader
-assertions; ``course-il grade`` (the sandboxed runner) grades the same two files.
+The nbgrader assertions read the session's shared course directory of notebook 02 (``autograded_notebook``,
+tests/nbgrader_course.py: generate_assignment, the solved release with its experiments and the untouched one
+without, autograde), whose executed solution is also tests/test_notebooks.py's run of the notebook;
+``course-il grade`` (the sandboxed runner) grades the solution and the release.
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
 from autograder import contract
 from autograder.grading import grade_notebook, release
-from wrong.build import ROOT, replace_cells, solution_sources
+from wrong.build import ROOT
 
 pytestmark = [pytest.mark.requires_solutions("02_gaussian_mixtures")]
 
 ASSIGNMENT = "02_gaussian_mixtures"
 SOLUTION = ROOT / "solutions" / f"{ASSIGNMENT}.ipynb"
 RELEASE = ROOT / "notebooks" / f"{ASSIGNMENT}.ipynb"
-
-
-def _solved_release(dest: Path) -> Path:
-    return replace_cells(RELEASE, dest, solution_sources(SOLUTION))
-
-
-def _without_experiments(path: Path) -> Path:
-    """The notebook without its experiment cells (code cells nbgrader neither grades nor locks), so autograde
-    does not train the notebook's experiments; the integration check cell stays."""
-    nb = json.loads(path.read_text(encoding="utf-8"))
-    nb["cells"] = [c for c in nb["cells"] if c["cell_type"] != "code" or c.get("metadata", {}).get("nbgrader")]
-    path.write_text(json.dumps(nb, indent=1), encoding="utf-8")
-    return path
 
 
 def test_contract_matches_the_notebook() -> None:
@@ -61,15 +49,11 @@ def test_solution_scores_100_percent_with_course_il_grade() -> None:
 
 @pytest.mark.slow
 @pytest.mark.requires_nbgrader
-def test_nbgrader_round_trip(tmp_path: Path) -> None:
-    course = release.make_course_dir(tmp_path / "course", [SOLUTION])
-    released = release.generate_assignment(course, ASSIGNMENT) / f"{ASSIGNMENT}.ipynb"
+def test_nbgrader_round_trip(autograded_notebook) -> None:
+    course = autograded_notebook(ASSIGNMENT).course
+    released = course / "release" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb"
     ours, theirs = json.loads(RELEASE.read_text()), json.loads(released.read_text())
     assert [c.get("id") for c in ours["cells"]] == [c.get("id") for c in theirs["cells"]]
-    release.submit(course, ASSIGNMENT, "solved", _without_experiments(_solved_release(tmp_path / "solved.ipynb")))
-    release.submit(course, ASSIGNMENT, "untouched", _without_experiments(
-        replace_cells(RELEASE, tmp_path / "untouched.ipynb", {})))
-    release.autograde(course, ASSIGNMENT)
     solved = release.cell_grades(course, ASSIGNMENT, "solved")
     untouched = release.cell_grades(course, ASSIGNMENT, "untouched")
     for ex in contract.exercises(ASSIGNMENT):

@@ -26,8 +26,8 @@ import pytest
 
 from autograder import contract
 from autograder.grading import release
-from nbgrader_course import (ASSIGNMENT, STUDENTS, WARNING_LINE, autograded_01, nbgrader_classes,  # noqa: F401
-                             solved_without_experiments, unknown_options)
+from nbgrader_course import (ASSIGNMENT, STUDENTS, WARNING_LINE, nbgrader_classes, solved_without_experiments,
+                             unknown_options)
 
 nbgrader = pytest.importorskip("nbgrader")
 

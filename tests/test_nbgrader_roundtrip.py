@@ -7,7 +7,7 @@ manually graded written answers are left to the instructor: nbgrader scores an
 unchanged answer placeholder as 0 and leaves a changed one ungraded.
 
 The solved and untouched submissions are those of the session's shared course
-directory (``autograded_01``, tests/nbgrader_course.py), autograded once for
+directory (``autograded_01``, tests/conftest.py and tests/nbgrader_course.py), autograded once for
 this test and the feedback tests.
 
 A notebook with one broken cell loses the exercises that cell defines and no
@@ -27,7 +27,6 @@ import pytest
 
 from autograder import contract
 from autograder.grading import grade_notebook, release
-from nbgrader_course import autograded_01  # noqa: F401  (a session fixture)
 from wrong.build import RELEASE_01, SOLUTION_01, solution_sources, solved_release
 
 pytestmark = [pytest.mark.requires_solutions, pytest.mark.requires_nbgrader]  # the reference notebook is the corpus's base

@@ -1,19 +1,34 @@
-"""Every solution notebook runs top to bottom (fast mode), as a student would run it."""
+"""Every solution notebook runs top to bottom (fast mode), as a student would run it.
 
-import os
+Notebooks 02 to 07 are run once per session, by ``nbgrader autograde`` (the ``solved`` student of the shared
+``autograded_notebook`` course directories, tests/nbgrader_course.py): the executed copy serves this test
+and the nbgrader round trips. It is checked to be the solution notebook's run: the same code cells in the
+same order (the solutions without their BEGIN/END markers, the test cells with their hidden tests), each
+executed once, in order, in one kernel. Notebooks 00 and 01 (and every notebook, where nbgrader is not
+installed) are executed here.
+"""
+
+import importlib.util
 from pathlib import Path
 
 import nbformat
 import pytest
 from nbclient import NotebookClient
 
+from nbgrader_course import AUTOGRADED
+
 ROOT = Path(__file__).resolve().parents[1]
 SOLUTIONS = sorted((ROOT / "solutions").glob("*.ipynb"))
+MARKERS = ("### BEGIN SOLUTION", "### END SOLUTION")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("path", SOLUTIONS, ids=[p.stem for p in SOLUTIONS])
-def test_solution_notebook_executes(path, tmp_path, monkeypatch):
+def _code_sources(nb) -> list[str]:
+    """The source of every code cell, without the solution markers' lines (the submission has none)."""
+    return ["\n".join(line for line in "".join(c.source).split("\n") if not any(m in line for m in MARKERS))
+            for c in nb.cells if c.cell_type == "code"]
+
+
+def _executed_here(path: Path, tmp_path: Path, monkeypatch) -> nbformat.NotebookNode:
     monkeypatch.setenv("COURSE_IL_FAST", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("OMP_WAIT_POLICY", "PASSIVE")
@@ -21,6 +36,25 @@ def test_solution_notebook_executes(path, tmp_path, monkeypatch):
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}})
     client.execute()
+    return nb
+
+
+def _executed_by_nbgrader(path: Path, autograded_notebook) -> nbformat.NotebookNode:
+    nb = nbformat.read(autograded_notebook(path.stem).executed("solved"), as_version=4)
+    assert _code_sources(nb) == _code_sources(nbformat.read(path, as_version=4)), \
+        f"{path.name}: nbgrader did not run the solution notebook's code cells"
+    counts = [c.execution_count for c in nb.cells if c.cell_type == "code"]
+    assert None not in counts and counts == sorted(set(counts)), f"{path.name}: cells not run top to bottom: {counts}"
+    return nb
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", SOLUTIONS, ids=[p.stem for p in SOLUTIONS])
+def test_solution_notebook_executes(path, tmp_path, monkeypatch, request):
+    if path.stem in AUTOGRADED and importlib.util.find_spec("nbgrader") is not None:
+        nb = _executed_by_nbgrader(path, request.getfixturevalue("autograded_notebook"))
+    else:
+        nb = _executed_here(path, tmp_path, monkeypatch)
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors, f"{path.name}: {errors[0]['ename']}: {errors[0]['evalue']}"
     stderr = [o.get("text", "") for c in nb.cells if c.cell_type == "code"
