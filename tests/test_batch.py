@@ -102,10 +102,11 @@ def wait_for(condition, seconds: float) -> bool:
     return condition()
 
 
-def grade_process(pattern: Path, csv_path: Path, *extra: str, cwd: Path, jobs: int = 2) -> subprocess.Popen:
+def grade_process(pattern: Path, csv_path: Path, *extra: str, cwd: Path, jobs: int = 2,
+                  stderr=subprocess.PIPE) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "course_il", "grade", str(pattern), "--jobs", str(jobs), "--csv", str(csv_path),
            "--exercise", EXERCISE, "--timeout", "600", *extra]  # a held exercise must not time out on a slow machine
-    return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=stderr, text=True,
                             start_new_session=True)  # its own process group, as a terminal's job
 
 
@@ -320,15 +321,18 @@ def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> 
     subs = submissions(tmp_path / "submissions", [], ["bob"])
     marker, go = tmp_path / "aaron.running", tmp_path / "go"
     replace_cells(SOLUTION_01, subs / "aaron" / NB, {"mse_bc_loss": waiting_loss(marker, go)})
-    book = tmp_path / "grades.csv"
-    proc = grade_process(subs / "*" / NB, book, cwd=tmp_path)
+    book, log = tmp_path / "grades.csv", tmp_path / "stderr.txt"
+    with log.open("w") as stderr:
+        proc = grade_process(subs / "*" / NB, book, cwd=tmp_path, stderr=stderr)
     try:
-        assert wait_for(lambda: holders(marker) and book.exists() and len(read_csv(book)) == 1, 180)
+        # bob's progress line, not only his row: the batch counts him done just after it writes the row
+        assert wait_for(lambda: holders(marker) and graded_students(log.read_text()) == ["bob"], 180)
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
-        out, err = proc.communicate(timeout=90)
+        proc.communicate(timeout=90)
     finally:
         if proc.poll() is None:
             proc.kill()
+    err = log.read_text()
     assert proc.returncode == 130, err
     assert "interrupted after 1 of 2 notebooks" in err and "run the same command again" in err
     assert "Traceback" not in err
