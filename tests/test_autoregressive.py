@@ -115,7 +115,10 @@ def test_decision_states_find_where_the_highway_styles_part() -> None:
     assert ar.demo_inconsistent_rate(ds, ds.demo_act) == 0.0
 
 
+# make test: the nbgrader round trip of 03 (tests/test_nbgrader_notebooks.py) passes test_ar_integration in
+# nbgrader and in course-il grade
 @pytest.mark.slow
+@pytest.mark.exhaustive
 def test_integration_check_passes_with_the_reference(ex) -> None:
     from autograder import checks_03
 

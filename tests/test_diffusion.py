@@ -93,7 +93,10 @@ def test_recipe_validates_and_describes() -> None:
     assert "T = 100" in DIFFUSION_FULL.describe()
 
 
+# make test: the nbgrader round trip of 04 grades the solved release in full and the untouched one 0 with
+# course-il grade
 @pytest.mark.slow
+@pytest.mark.exhaustive
 def test_solution_grades_full_marks_and_the_release_zero() -> None:
     from autograder import contract
     from autograder.grading import grade_notebook

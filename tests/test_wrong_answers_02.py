@@ -113,7 +113,10 @@ def test_check_rejects_a_non_function() -> None:
         checks_02.check_gmm_sample("gmm_sample")
 
 
+# make test: test_gmm_grading grades the solution's 02.gmm_integration in the sandbox (its 60 s limit), and
+# notebook 02's run passes its check cell
 @pytest.mark.slow
+@pytest.mark.exhaustive
 def test_integration_passes_with_the_reference(reference) -> None:
     check = checks_02.CHECKS["gmm_integration"]
     data = check.probe(reference.gmm_log_prob, reference.gmm_sample)
