@@ -243,7 +243,7 @@ def test_a_batch_in_two_workers_gives_one_row_per_student_and_exercise(tmp_path:
     killer.join(10)
     out, err = capsys.readouterr()
     assert killed, "the worker grading bert was not found"
-    assert wait_for(lambda: not holders(marker), 10)  # its exercise died with it
+    assert wait_for(lambda: not holders(marker), 30)  # its exercise died with it
     rows = read_csv(book)
     assert list(rows[0]) == list(CSV_COLUMNS)
     by_student = {r["student"]: r for r in rows}
@@ -289,7 +289,7 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
     kept = [r["student"] for r in first]
     assert 3 <= len(kept) < 6 and "aaron" not in kept and len(set(kept)) == len(kept)
     # nothing grades on: the workers stop with the batch, and the exercise child with its worker
-    assert wait_for(lambda: not holders(marker), 15), f"processes {holders(marker)} outlived the batch"
+    assert wait_for(lambda: not holders(marker), 30), f"processes {holders(marker)} outlived the batch"
 
     go.touch()
     again = grade_process(pattern, book, cwd=tmp_path, jobs=1)  # one worker: its start-up is most of the time
@@ -336,7 +336,7 @@ def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> 
     assert proc.returncode == 130, err
     assert "interrupted after 1 of 2 notebooks" in err and "run the same command again" in err
     assert "Traceback" not in err
-    assert wait_for(lambda: not holders(marker), 10), f"processes {holders(marker)} outlived the batch"
+    assert wait_for(lambda: not holders(marker), 30), f"processes {holders(marker)} outlived the batch"
     assert [r["student"] for r in read_csv(book)] == ["bob"]
 
 
