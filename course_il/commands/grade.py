@@ -313,9 +313,9 @@ def run(args: argparse.Namespace) -> int:
                 print(flush=True)
             if book is not None:
                 book.append(csv_rows(result, students[graded.path], str(graded.path), shas[graded.path]))
+            done.append(graded)  # counted as soon as its rows are in the grade book (what a Ctrl-C reports)
             if args.json_dir is not None:
                 write_gradescope(result, args.json_dir / names[graded.path])
-            done.append(graded)
             if progress:
                 progress.advance(f"{students[graded.path]}: {result.score:g} / {result.max_score:g}")
     except StaleExpectedError as exc:  # the grader's fault, the same for every file: stop, write nothing more
