@@ -509,7 +509,7 @@ INTEGRATION = {
     "seed": 0,
     "eval_seed": 900_000,
 }
-SUCCESS_MIN = 0.9  # success of the DAgger-trained learner (behavior cloning alone: about 70 %)
+SUCCESS_MIN = 0.9  # success of the DAgger-trained learner (behavior cloning alone: about 80 %)
 
 
 def probe_dagger_integration(dagger: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
