@@ -107,21 +107,25 @@ def autograded_01(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def autograded_notebook(tmp_path_factory: pytest.TempPathFactory):
-    """``autograded_notebook(name)``: that notebook's course directory, autograded on first use and kept for
-    the session (``nbgrader_course.Autograded``; notebooks 02 to 07)."""
-    from nbgrader_course import AUTOGRADED, build_autograded
+    """``autograded_notebook(name)``: that notebook's two students in the shared course directory of notebooks
+    02 to 07, autograded on first use and kept for the session (``nbgrader_course.Autograded``)."""
+    from nbgrader_course import AUTOGRADED, build_autograded, build_released
 
     built: dict = {}
 
+    def once(key: str, make):
+        if key not in built:
+            try:
+                built[key] = make()
+            except Exception as exc:  # the next test that asks gets the same failure, without a second run
+                built[key] = exc
+        if isinstance(built[key], Exception):
+            raise built[key]
+        return built[key]
+
     def get(name: str):
         assert name in AUTOGRADED, f"{name}: not one of the shared autograded notebooks {AUTOGRADED}"
-        if name not in built:
-            try:
-                built[name] = build_autograded(tmp_path_factory.mktemp(f"nbgrader_{name[:2]}"), name)
-            except Exception as exc:  # the next test that asks gets the same failure, without a second run
-                built[name] = exc
-        if isinstance(built[name], Exception):
-            raise built[name]
-        return built[name]
+        course = once("course", lambda: build_released(tmp_path_factory.mktemp("nbgrader_02_07")))
+        return once(name, lambda: build_autograded(course, name))
 
     return get

@@ -59,7 +59,7 @@ def test_nbgrader_round_trip(autograded_notebook) -> None:
     for ex in contract.exercises(ASSIGNMENT):
         assert solved[ex.grade_id] == (ex.points, ex.points), ex.grade_id
         assert untouched[ex.grade_id] == (0.0, ex.points), ex.grade_id
-    rows = {r["student_id"]: r for r in release.export_grades(course)}
+    rows = {r["student_id"]: r for r in release.export_grades(course) if r["assignment"] == ASSIGNMENT}
     assert float(rows["solved"]["score"]) == pytest.approx(10)
     assert float(rows["untouched"]["score"]) == 0.0
     assert float(rows["solved"]["max_score"]) == pytest.approx(13)  # + the written answer of 3 points

@@ -1,7 +1,7 @@
 """nbgrader end to end for notebooks 03 to 07 (01 has its own, with broken cells; 02 in test_gmm_grading): the solution pasted into the release gets every auto-graded
 point, the untouched release none, and ``course-il grade`` agrees.
 
-The course directories are the session's shared ones (``autograded_notebook``, tests/nbgrader_course.py):
+The course directory is the session's shared one (``autograded_notebook``, tests/nbgrader_course.py):
 the solved submission keeps its experiment cells, and its executed copy is also the solution notebook's
 top-to-bottom run of tests/test_notebooks.py; the untouched one has its experiment cells dropped."""
 
