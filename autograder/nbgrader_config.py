@@ -39,7 +39,7 @@ c.ClearSolutions.text_stub = ("> \u270f\ufe0f **Your answer** (written, graded b
 
 # --- autograde: executing a submission -------------------------------------------------------------
 # nbgrader sets NBGRADER_EXECUTION, and the notebooks then run their fast profile: a whole notebook takes
-# under a minute, its slowest cell about 5 s on a busy two-core laptop, but for the test cells of the
+# under a minute, its slowest cell about 20 s on a busy two-core laptop, but for the test cells of the
 # integration checks, which train as `course-il grade` does (04's: 27 s on a quiet machine, 43 s at load 4.5).
 # The limit is per cell; a cell that hits it is interrupted, shows the message below and scores 0, and the
 # notebook's next cells still run. It is never below an exercise's own timeout in autograder/contract.py
