@@ -166,3 +166,27 @@ def test_assign_is_deterministic_and_check_catches_drift(tmp_path: Path, capsys)
     assert "contains 'BEGIN SOLUTION'" in err
     assert "notebooks/01_behavior_cloning.ipynb: differs" in err
     assert "expected/01_behavior_cloning.json: expected data differ" in err
+
+
+def test_one_nbgrader_run_releases_the_kits_notebooks_and_an_instructors_course_one_by_one(tmp_path, monkeypatch):
+    calls: list[list[str]] = []
+
+    def fake_nbgrader(args, course_dir, timeout=None):  # what nbgrader would write, without starting it
+        calls.append(args)
+        names = [p.name for p in (course_dir / "source").iterdir()] if args[1] == "*" else [args[1]]
+        for name in names:
+            (course_dir / "release" / name).mkdir(parents=True, exist_ok=True)
+
+    monkeypatch.setattr(release, "run_nbgrader", fake_nbgrader)
+    ours = ["01_behavior_cloning", "02_gaussian_mixtures"]
+    course = tmp_path / "course"
+    for name in ours:
+        (course / "source" / name).mkdir(parents=True)
+    out = release.generate_assignments(course, ours)
+    assert calls == [["generate_assignment", "*", "--create", "--force"]]
+    assert out == {name: course / "release" / name for name in ours}
+
+    (course / "source" / "hw_of_my_own").mkdir()  # an instructor's course directory: theirs is not regenerated
+    calls.clear()
+    release.generate_assignments(course, ours)
+    assert calls == [["generate_assignment", name, "--create", "--force"] for name in ours]

@@ -98,6 +98,25 @@ def generate_assignment(course_dir: Path, assignment: str) -> Path:
     return out
 
 
+def generate_assignments(course_dir: Path, assignments: list[str]) -> dict[str, Path]:
+    """``generate_assignment`` for each of ``assignments``; their release folders by name.
+
+    When the course's ``source/`` holds exactly these assignments, one ``nbgrader generate_assignment "*"``
+    releases them all (one nbgrader start instead of one per notebook: about 7 s for eight notebooks instead
+    of 28). A course directory that holds other assignments too (an instructor's own) is released one
+    assignment at a time, so theirs are left as they are.
+    """
+    sources = {p.name for p in (course_dir / "source").iterdir() if p.is_dir()}
+    if len(assignments) > 1 and sources == set(assignments):
+        run_nbgrader(["generate_assignment", "*", "--create", "--force"], course_dir)
+        out = {name: course_dir / "release" / name for name in assignments}
+        missing = [name for name, folder in out.items() if not folder.is_dir()]
+        if missing:
+            raise ReleaseError(f"nbgrader generate_assignment '*' wrote no release folder for {', '.join(missing)}")
+        return out
+    return {name: generate_assignment(course_dir, name) for name in assignments}
+
+
 def _stub_message(cell: dict[str, Any]) -> str | None:
     from course_il.exercises import defined_functions  # the loader's own reading of a cell
 
@@ -148,8 +167,9 @@ def build_release(solutions: str | Path, out_dir: str | Path, work_dir: str | Pa
     written = []
     with tempfile.TemporaryDirectory(prefix="course_il_nbgrader_") as tmp:
         course = make_course_dir(course_dir or Path(work_dir or tmp) / "course", notebooks)
+        releases = generate_assignments(course, [nb.stem for nb in notebooks])
         for nb_path in notebooks:
-            release = generate_assignment(course, nb_path.stem)
+            release = releases[nb_path.stem]
             released = json.loads((release / nb_path.name).read_text(encoding="utf-8"))
             text = dumps_notebook(normalise_release(released))
             for marker in FORBIDDEN_MARKERS:
