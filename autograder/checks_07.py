@@ -380,9 +380,18 @@ def _calls_match(got: list, ref: list, To: int, O: int, how: str) -> bool:
         g, r = np.asarray(g), np.asarray(r)
         r3 = r.reshape(len(r), To, O)
         r3 = r3.transpose(0, 2, 1) if how == "dim_major" else r3[:, ::-1]
-        if g.shape != r.shape or not np.allclose(g, r3.reshape(len(r), -1)):
+        if g.shape != r.shape or not np.allclose(_row_order(g), _row_order(r3.reshape(len(r), -1))):
             return False
     return True
+
+
+def _row_order(rows: np.ndarray) -> np.ndarray:
+    """The rows sorted lexicographically: the contract fixes which histories go to chunk_fn, not in which
+    order the replanning episodes are stacked (each history names its episode, so no two rows are equal)."""
+    rows = np.asarray(rows, dtype=np.float64)
+    if rows.ndim != 2 or len(rows) < 2:
+        return rows
+    return rows[np.lexsort(rows.T[::-1])]
 
 
 def _rows_by_step(calls: list, per_step: list[int]) -> list[list]:
@@ -502,7 +511,8 @@ def judge_receding_horizon_step(data: dict[str, Any], expected: dict[str, Any] |
                                   _rows_by_step(ref["calls"], ref["calls_per_step"])):
             if not g_rows and not r_rows:
                 continue
-            g, r = np.asarray(g_rows, dtype=np.float64), np.asarray(r_rows, dtype=np.float64)
+            # as a set of rows: the episodes that replan may be stacked in any order
+            g, r = _row_order(np.asarray(g_rows, dtype=np.float64)), _row_order(np.asarray(r_rows, dtype=np.float64))
             if g.shape != r.shape:
                 fail(f"receding_horizon_step ({name} case): chunk_fn gets the wrong number of histories",
                      expected=f"shape {r.shape}", got=f"shape {g.shape}",
@@ -516,7 +526,7 @@ def judge_receding_horizon_step(data: dict[str, Any], expected: dict[str, Any] |
                     fail(f"receding_horizon_step ({name} case): a new episode's history keeps what was passed in",
                          expected="its first observation repeated To times", got=f"the meaningless rows ({GARBAGE:g})",
                          hint="where k == -1, ignore the history passed in: obs repeated To times")
-                if np.allclose(g, r.reshape(len(r), rec["To"], rec["O"])[:, ::-1].reshape(len(r), -1)):
+                if np.allclose(g, _row_order(r.reshape(len(r), rec["To"], rec["O"])[:, ::-1].reshape(len(r), -1))):
                     fail(f"receding_horizon_step ({name} case): the histories are newest first",
                          expected="oldest first", got="newest first",
                          hint="drop the oldest at the front and append obs at the end: torch.cat([history[:, 1:], obs[:, None]], 1)")

@@ -101,6 +101,9 @@ CORPUS: tuple[Wrong, ...] = (
        ("return action, history, plan, k + 1", "return action, history.reshape(B, -1), plan, k + 1")),
     _w("skips_the_first_action", _R, "skips each plan's first action",
        ("action = plan[torch.arange(B), k]", "action = plan[torch.arange(B), (k + 1).clamp(max=plan.shape[1] - 1)]")),
+    # any stacking order of the replanning episodes is right, as long as each plan goes back to its own episode
+    _w("plans_stacked_in_one_order_written_back_in_another", _R, "another episode's plan",
+       ("chunk_fn(history[replan].reshape(n, -1))", "chunk_fn(history[replan].flip(0).reshape(n, -1))")),
 )
 
 RIGHT: dict[str, dict[str, str]] = {
@@ -170,5 +173,42 @@ def receding_horizon_step(obs, history, plan, k, chunk_fn, action_horizon):
         plan[idx] = chunk_fn(history[idx].flatten(1)).view(len(idx), *plan.shape[1:])
         k[idx] = 0
     return plan[torch.arange(len(k)), k], history, plan, k + 1
+'''},
+    # the contract fixes which histories chunk_fn gets in its one call, not the order of the replanning episodes
+    "receding_horizon_step_reversed_stack": {_R: '''
+import torch
+
+
+def receding_horizon_step(obs, history, plan, k, chunk_fn, action_horizon):
+    B = obs.shape[0]
+    start = k < 0
+    history = torch.where(start[:, None, None], obs[:, None, :].expand_as(history),
+                          torch.cat([history[:, 1:], obs[:, None, :]], dim=1))
+    replan = start | (k >= action_horizon)
+    k = torch.where(replan, torch.zeros_like(k), k)
+    rows = torch.nonzero(replan).squeeze(1).flip(0)                           # the last episode first
+    plan = plan.clone()
+    if len(rows):
+        plan[rows] = chunk_fn(history[rows].reshape(len(rows), -1)).reshape(len(rows), *plan.shape[1:])
+    return plan[torch.arange(B), k], history, plan, k + 1
+'''},
+    "receding_horizon_step_new_episodes_first": {_R: '''
+import torch
+
+
+def receding_horizon_step(obs, history, plan, k, chunk_fn, action_horizon):
+    history, plan, k = history.clone(), plan.clone(), k.clone()
+    new = torch.nonzero(k < 0).flatten().tolist()
+    due = torch.nonzero(k >= action_horizon).flatten().tolist()
+    for b in range(len(k)):
+        history[b] = obs[b].expand_as(history[b]) if b in new else torch.cat([history[b, 1:], obs[b:b + 1]])
+    rows = new + due                                          # the episodes that start, then those whose plan ran out
+    if rows:
+        chunks = chunk_fn(torch.stack([history[b].flatten() for b in rows]))
+        for i, b in enumerate(rows):
+            plan[b] = chunks[i].view(plan.shape[1:])
+            k[b] = 0
+    action = torch.stack([plan[b, k[b]] for b in range(len(k))])
+    return action, history, plan, k + 1
 '''},
 }
