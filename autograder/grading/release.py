@@ -15,6 +15,7 @@ layout, so the same solutions always give the same bytes.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -227,25 +228,68 @@ def compute_expected(solutions: str | Path, out_dir: str | Path) -> list[Path]:
 
 # ------------------------------------------------------------------ comparison
 
+FLOAT32_EPS = 2.0 ** -23  # the spacing of float32 numbers in [1, 2)
+# How far two correct machines may land apart, in float32 steps at an array's scale. Another CPU
+# (AVX-512, AVX2, NEON), BLAS or thread count sums in another order. Measured on the kit's expected data
+# with torch's vectorised kernels switched off (ATEN_CPU_CAPABILITY=default): 37 steps at most, in the
+# standard deviation of a few samples; 256 leaves a margin, while a change of the solutions moves
+# numbers by far more than 3e-5 of their array's scale.
+EXPECTED_ULPS = 256
 
-def _numbers_close(a: Any, b: Any, rtol: float, atol: float) -> bool:
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _magnitude(x: Any) -> float:
+    """The largest finite absolute number in ``x`` (nested lists and dicts); 0.0 if there is none."""
+    if isinstance(x, (dict, list)):
+        return max((_magnitude(v) for v in (x.values() if isinstance(x, dict) else x)), default=0.0)
+    return abs(float(x)) if _is_number(x) and math.isfinite(x) else 0.0
+
+
+def _is_array(x: Any) -> bool:
+    """A list of numbers, or of such lists: what a tensor becomes in the expected data."""
+    return isinstance(x, list) and all(_is_number(v) or _is_array(v) for v in x)
+
+
+def first_difference(a: Any, b: Any, ulps: float = EXPECTED_ULPS, scale: float = 0.0, path: str = "",
+                     in_array: bool = False) -> str | None:
+    """Where ``a`` (fresh) differs from ``b`` (committed) by more than ``ulps`` float32 steps, or None.
+
+    A float's scale is that of the array it belongs to (the largest absolute value of the whole
+    nested list), or its own for a float alone; an array of zeros or a zero takes the scale of the
+    record around it. Keys, strings, integers, booleans and shapes must match exactly; NaN matches NaN.
+    """
     if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_numbers_close(a[k], b[k], rtol, atol) for k in a)
+        if a.keys() != b.keys():
+            return f"{path or '/'}: keys {sorted(set(a) ^ set(b))} on one side only"
+        scale = _magnitude(b) or scale
+        return next((d for k in sorted(a) if (d := first_difference(a[k], b[k], ulps, scale, f"{path}/{k}"))), None)
     if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_numbers_close(x, y, rtol, atol) for x, y in zip(a, b))
-    if isinstance(a, float) or isinstance(b, float):
-        if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) or not isinstance(b, (int, float)):
-            return False
-        return abs(a - b) <= atol + rtol * abs(b) or (a != a and b != b)
-    return a == b
+        if len(a) != len(b):
+            return f"{path}: {len(a)} entries against {len(b)}"
+        if not in_array:
+            scale, in_array = _magnitude(b) or scale, _is_array(b)
+        return next((d for i, (x, y) in enumerate(zip(a, b))
+                     if (d := first_difference(x, y, ulps, scale, f"{path}[{i}]", in_array))), None)
+    if (isinstance(a, float) or isinstance(b, float)) and _is_number(a) and _is_number(b):
+        if a != a and b != b:
+            return None
+        step = FLOAT32_EPS * (scale if in_array else (abs(b) or scale))
+        if abs(a - b) <= ulps * step:
+            return None
+        steps = f"{abs(a - b) / step:.0f}" if step else "any number of"
+        return f"{path}: {a!r} against {b!r}, {steps} float32 steps at its scale (tolerance {ulps:g})"
+    return None if a == b and type(a) is type(b) else f"{path}: {a!r} against {b!r}"
 
 
-def compare_trees(fresh: dict[str, Path], committed: dict[str, Path]) -> list[str]:
+def compare_trees(fresh: dict[str, Path], committed: dict[str, Path], ulps: float = EXPECTED_ULPS) -> list[str]:
     """Differences between freshly generated and committed files: one line per file.
 
-    Notebooks must match byte for byte; expected-data JSON must match with numbers
-    equal to 1e-5 relative (float32 arithmetic may differ in the last bits between
-    CPUs, which is no reason to fail).
+    Notebooks must match byte for byte. Expected-data JSON must match in its keys, strings and
+    integers, and in its floats to ``ulps`` float32 steps at each array's scale (``first_difference``):
+    another CPU, BLAS or thread count sums in another order, which is no reason to fail.
     """
     problems = []
     for name in sorted(set(fresh) | set(committed)):
@@ -260,11 +304,12 @@ def compare_trees(fresh: dict[str, Path], committed: dict[str, Path]) -> list[st
             continue
         if name.endswith(".json"):
             try:
-                if _numbers_close(json.loads(new), json.loads(old), rtol=1e-5, atol=1e-9):
-                    continue
+                where = first_difference(json.loads(new), json.loads(old), ulps)
             except json.JSONDecodeError:
-                pass
-            problems.append(f"{name}: expected data differ from what the solutions give now")
+                where = "not valid JSON"
+            if where is None:
+                continue
+            problems.append(f"{name}: expected data differ from what the solutions give now (first at {where})")
         else:
             import difflib
 
