@@ -93,24 +93,31 @@ def _shape_problem(fn: str, rec: dict[str, Any], shape: tuple[int, ...], what: s
 
 # case -> B (random in-bound rows), per-dimension bounds, n_bins, seed. The bounds differ per
 # dimension so that using one dimension's bounds for all is caught; n_bins 1 and 2 are edge cases.
+# ``edges``: the rows after the six special ones sit exactly on every inner bin edge low + i w (i = 1..N-1;
+# bounds and widths are powers of two, so the edges and (act - low) / w are exact in float32): the contract
+# puts such a value into bin i, the upper one, as floor and torch.bucketize(..., right=True) do.
 _DISC_CASES: dict[str, dict[str, dict[str, Any]]] = {
     "visible": {
         "main": {"B": 40, "low": [-1.0, -2.0, 0.0], "high": [1.0, 2.0, 5.0], "n_bins": 7, "seed": 11},
         "one_bin": {"B": 6, "low": [-1.0, 0.0], "high": [1.0, 3.0], "n_bins": 1, "seed": 12},
         "two_bins": {"B": 8, "low": [-1.0, -4.0], "high": [1.0, 4.0], "n_bins": 2, "seed": 13},
+        "on_edges": {"B": 10, "low": [-2.0, 0.0, -1.0], "high": [2.0, 1.0, 3.0], "n_bins": 8, "seed": 14,
+                     "edges": True},
     },
     "hidden": {
         "main": {"B": 50, "low": [-3.0, 0.5], "high": [2.0, 1.5], "n_bins": 11, "seed": 21},
         "one_bin": {"B": 5, "low": [-2.0], "high": [2.0], "n_bins": 1, "seed": 22},
         "two_bins": {"B": 7, "low": [-1.0, 0.0, -0.5], "high": [1.0, 2.0, 0.5], "n_bins": 2, "seed": 23},
         "many_bins": {"B": 60, "low": [-1.0, -1.0], "high": [1.0, 1.0], "n_bins": 41, "seed": 24},
+        "on_edges": {"B": 8, "low": [-4.0, 0.5], "high": [4.0, 1.5], "n_bins": 16, "seed": 25, "edges": True},
     },
 }
 
 
 def _disc_inputs(case: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``act (B + 6, D)`` float32 (random rows at least 1 % of a bin from any edge, then the rows
-    low, high, below low, above high, far below, far above), ``low``, ``high`` (D,), ``bins (B, D)``."""
+    """``act (B + 6 [+ N - 1], D)`` float32 (random rows at least 1 % of a bin from any edge, then the rows
+    low, high, below low, above high, far below, far above, and with ``edges`` the N - 1 rows exactly on the
+    inner bin edges), ``low``, ``high`` (D,), ``bins (B, D)``."""
     rng = np.random.default_rng(probe_seed(case["seed"]))
     low = np.asarray(case["low"], dtype=np.float32)
     high = np.asarray(case["high"], dtype=np.float32)
@@ -125,6 +132,8 @@ def _disc_inputs(case: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarr
             rows.append(a)
     span = high - low
     special = [low, high, low - 0.3 * span, high + 0.3 * span, low - 123.45 * span, high + 123.45 * span]
+    if case.get("edges"):
+        special += [low.astype(np.float64) + i * width for i in range(1, n)]  # exact: dyadic bounds and widths
     act = np.vstack(rows + [np.asarray(s, dtype=np.float32) for s in special]).astype(np.float32)
     bins = rng.integers(0, n, size=(case["B"], d))
     return act, low, high, bins
@@ -176,6 +185,7 @@ def _candidate_bins(act: np.ndarray, low: np.ndarray, high: np.ndarray, n: int) 
         "plus_one": clip(np.floor(pos) + 1),
         "plus_one_no_clamp": np.floor(pos) + 1,
         "first_dim_bounds": clip(np.floor(first)),
+        "edge_to_lower": clip(np.ceil(pos) - 1),
     }
     if n > 1:
         out["n_minus_one_widths"] = clip(np.floor(pos * (n - 1) / n))
@@ -204,6 +214,11 @@ _DISC_DIAGNOSES = {
     "linspace_nearest": ("off-by-one bin edges: you snap to the nearest of n_bins points from low to high (linspace), "
                          "so the edge bins are half as wide",
                          "bins have equal widths w = (high - low) / n_bins; the index is floor((act - low) / w)"),
+    "edge_to_lower": ("a value exactly on an inner bin edge low + i*w goes to bin i - 1 (the lower one); bin i is "
+                      "[low + i*w, low + (i+1)*w), closed on the left, so the edge belongs to bin i",
+                      "floor((act - low) / w) puts an edge value into the upper bin; torch.bucketize needs "
+                      "right=True for that (its default, right=False, gives the lower bin), and ceil(...) - 1 is "
+                      "not the same as floor"),
     "first_dim_bounds": ("every dimension was binned with the bounds of the first dimension",
                          "low and high have one entry per action dimension (shape (D,)): let them broadcast over the batch"),
 }
@@ -268,7 +283,11 @@ def _judge_disc_case(name: str, rec: dict[str, Any], exp: dict[str, Any], case: 
                  hint="values at and beyond the bounds go to the edge bins: clamp(0, n_bins - 1)")
         rows = np.nonzero(np.any(got != right, axis=1))[0]
         special = [r - case["B"] for r in rows if r >= case["B"]]
-        if special and len(special) == len(rows):
+        if special and all(s >= 6 for s in special):
+            _fail_diff(f"discretize puts values exactly on an inner bin edge into the wrong bin ({where})", got, right,
+                       act, "bin", hint="bin i is [low + i*w, low + (i+1)*w): a value on the edge low + i*w is in "
+                                        "bin i, as floor((act - low) / w) gives")
+        if special and len(special) == len(rows) and all(s < 6 for s in special):
             labels = ["act == low", "act == high", "below low", "above high", "far below low", "far above high"]
             _fail_diff(f"discretize is right inside the bounds but not at or beyond them ({where}): "
                        f"{', '.join(labels[s] for s in special)}", got, right, act, "bin",

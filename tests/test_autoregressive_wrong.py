@@ -11,6 +11,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -18,7 +19,7 @@ from autograder import checks_03
 from autograder.core import expected_for
 from course_il.exercises import load
 from wrong.build import ROOT, replace_cells
-from wrong.corpus_03 import CORPUS, Wrong
+from wrong.corpus_03 import CORPUS, RIGHT, Wrong
 
 NOTEBOOK = "03_autoregressive"
 SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
@@ -53,6 +54,21 @@ def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path
     for other in UNIT_CHECKS:
         if other != wrong.check:
             _judge(other, ex, case)  # the neighbouring exercises are untouched and pass
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+@pytest.mark.parametrize("name", list(RIGHT))
+def test_correct_discretize_written_differently_passes(name: str, case: str, tmp_path: Path) -> None:
+    ex = load(replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {"discretize": RIGHT[name]}), FUNCTIONS)
+    _judge("discretize", ex, case)
+
+
+def test_the_discretize_probe_puts_values_exactly_on_inner_bin_edges() -> None:
+    for case in ("visible", "hidden"):
+        c = checks_03._DISC_CASES[case]["on_edges"]
+        act, low, high, _ = checks_03._disc_inputs(c)
+        pos = (act[c["B"] + 6:].astype(np.float64) - low) / (high.astype(np.float64) - low) * c["n_bins"]
+        assert np.array_equal(pos, np.arange(1, c["n_bins"])[:, None] * np.ones_like(low)[None, :])
 
 
 @pytest.mark.parametrize("case", ["visible", "hidden"])

@@ -105,6 +105,18 @@ CORPUS: tuple[Wrong, ...] = (
           "    w = (high - low) / n_bins\n"
           "    a = torch.max(torch.min(act, high), low)\n"
           "    return torch.floor((a - low) / w).long()\n"),
+    # a value exactly on an inner edge low + i*w belongs to bin i (bins are closed on the left)
+    _disc("bucketize_edge_to_lower_bin", "inner bin edge",
+          "    w = (high - low) / n_bins\n"
+          "    inner = low[None, :] + torch.arange(1, n_bins)[:, None] * w[None, :]      # (N - 1, D)\n"
+          "    cols = [torch.bucketize(act[:, d].contiguous(), inner[:, d].contiguous()) for d in range(act.shape[1])]\n"
+          "    return torch.stack(cols, dim=1).long()\n"),
+    _disc("ceil_minus_one", "inner bin edge",
+          "    w = (high - low) / n_bins\n    return (torch.ceil((act - low) / w) - 1).clamp(0, n_bins - 1).long()\n"),
+    _disc("edge_counting_strict", "inner bin edge",  # counts the edges strictly below the value
+          "    w = (high - low) / n_bins\n"
+          "    inner = low + torch.arange(1, n_bins)[:, None, None] * w                  # (N - 1, 1, D)\n"
+          "    return (act[None] > inner).sum(0).long()\n"),
     # ---------------------------------------------------------------- undiscretize
     _undisc("left_edges", "shifted by half a bin",
             "    return low + bins.float() * (high - low) / n_bins\n"),
@@ -167,3 +179,20 @@ CORPUS: tuple[Wrong, ...] = (
                                                         "bins = torch.cat([bins.float(), b.float()], dim=1)",
                                                         "logits = logits_fn(obs, bins)": "logits = logits_fn(obs, bins.long())"})),
 )
+
+RIGHT: dict[str, str] = {
+    # discretize written another way: each must put a value on an inner edge low + i*w into bin i
+    "bucketize_right": _DISC +
+        "    w = (high - low) / n_bins\n"
+        "    inner = low[None, :] + torch.arange(1, n_bins)[:, None] * w[None, :]      # (N - 1, D)\n"
+        "    cols = [torch.bucketize(act[:, d].contiguous(), inner[:, d].contiguous(), right=True)\n"
+        "            for d in range(act.shape[1])]\n"
+        "    return torch.stack(cols, dim=1).long()\n",
+    "edge_counting": _DISC +
+        "    w = (high - low) / n_bins\n"
+        "    inner = low + torch.arange(1, n_bins)[:, None, None] * w                  # (N - 1, 1, D)\n"
+        "    return (act[None] >= inner).sum(0).long()\n",
+    "fraction_of_the_range": _DISC +
+        "    frac = (act - low) / (high - low)\n"
+        "    return torch.clamp((frac * n_bins).floor(), min=0, max=n_bins - 1).to(torch.int64)\n",
+}
