@@ -296,6 +296,38 @@ class Dataset:
             md,
         )
 
+    # ---------------------------------------------------------------- Minari
+
+    def to_minari(self, dataset_id: str, *, data_format: str = "hdf5", author: str | None = None,
+                  description: str | None = None) -> Any:
+        """Write this dataset as a Minari dataset ``dataset_id`` (e.g. ``"course_il/obstacleavoid/many-v0"``)
+        in Minari's local store (``$MINARI_DATASETS_PATH``, default ``~/.minari/datasets``); returns the
+        ``minari.MinariDataset``.
+
+        Minari stores what happened: every episode's observations including the last one, its rewards and its
+        termination and truncation flags, none of which a :class:`Dataset` keeps. Each episode is therefore
+        replayed from its seed (``metadata["episode_seeds"]``) with its actions, and every replayed observation
+        must match the stored one; a dataset of labels rather than driven actions (DAgger's aggregate) or
+        without seeds cannot be converted and raises :class:`DatasetError` saying so. The env spec goes with it,
+        so ``minari.load_dataset(id).recover_environment()`` makes the env again, and this dataset's metadata
+        goes into the Minari metadata, so :meth:`from_minari` gives it back unchanged. Needs the ``minari``
+        extra (``pip install 'course_il[minari]'``).
+        """
+        return _to_minari(self, dataset_id, data_format=data_format, author=author, description=description)
+
+    @classmethod
+    def from_minari(cls, dataset: Any, env_id: str | None = None) -> Dataset:
+        """A :class:`Dataset` from a Minari dataset: a ``minari.MinariDataset`` or the id of a local one.
+
+        It must be a dataset of one of the kit's envs (its env spec says which, or ``env_id`` does when it has
+        none) with that env's observation and action spaces. A dataset written by :meth:`to_minari` comes back
+        with its metadata; one written by Minari's own ``DataCollector`` around a kit env gets its per-episode
+        ``modes``, ``successes`` and ``end_reasons`` by replaying each episode from its recorded seed
+        (``style`` stays None: Minari does not know who drove). Raises :class:`DatasetError` naming what is
+        wrong (another env, other spaces, a missing field) and what to do.
+        """
+        return _from_minari(cls, dataset, env_id)
+
     # ---------------------------------------------------------------- files
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -493,11 +525,181 @@ def collect_demos(
     return Dataset.from_trajectories(trajectories, env_id, demos, seed, only_success=only_success)
 
 
+
+# -------------------------------------------------------------------- Minari (the optional extra)
+
+MINARI_HINT = "install the minari extra: pip install 'course_il[minari]' (or: pip install 'minari[hdf5]')"
+
+
+def _import_minari() -> Any:
+    try:
+        import minari
+    except ImportError as exc:
+        raise ImportError(f"Minari datasets need the minari package, which is not installed: {MINARI_HINT}") from exc
+    return minari
+
+
+def _replay(env: Any, seed: int, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Replay ``act`` (T, ...) from ``env.reset(seed=seed)``: observations (T+1, O), rewards (T,),
+    terminations (T,), truncations (T,) and the last info."""
+    obs, info = env.reset(seed=int(seed))
+    observations, rewards, terms, truncs = [np.asarray(obs, dtype=np.float32)], [], [], []
+    for t, a in enumerate(act):
+        obs, reward, terminated, truncated, info = env.step(a)
+        observations.append(np.asarray(obs, dtype=np.float32))
+        rewards.append(float(reward))
+        terms.append(bool(terminated))
+        truncs.append(bool(truncated))
+        if (terminated or truncated) and t < len(act) - 1:
+            break  # the episode ended before its actions did: the caller sees the short replay
+    return np.stack(observations), np.asarray(rewards), np.asarray(terms), np.asarray(truncs), info
+
+
+def _to_minari(ds: Dataset, dataset_id: str, *, data_format: str, author: str | None, description: str | None) -> Any:
+    minari = _import_minari()
+    import gymnasium as gym
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+
+    if not isinstance(dataset_id, str) or not dataset_id.strip():
+        raise ValueError(f"a Minari dataset id is a string such as 'course_il/obstacleavoid/many-v0', got {dataset_id!r}")
+    if ds.n_episodes == 0:
+        raise DatasetError("cannot write an empty dataset to Minari: it has no episodes")
+    if dataset_id in minari.list_local_datasets():
+        raise DatasetError(
+            f"a Minari dataset {dataset_id!r} already exists (Minari never overwrites one): pick another name or "
+            f"version (e.g. ...-v1), or delete it with `minari delete {dataset_id}`"
+        )
+    env = gym.make(ds.env_id)
+    buffers = []
+    try:
+        for i in range(ds.n_episodes):
+            seed = ds.metadata["episode_seeds"][i]
+            if seed is None:
+                raise DatasetError(
+                    f"episode {i} of this {ds.env_id} dataset has no seed, so it cannot be replayed to recover what "
+                    f"Minari stores and a Dataset does not (the last observation, the rewards, the end flags): "
+                    f"convert datasets of driven episodes (collect_demos, the teleop widget), not aggregated labels"
+                )
+            obs, act = ds.episode(i)
+            observations, rewards, terms, truncs, _ = _replay(env, seed, act)
+            n = min(len(obs), len(observations) - 1)
+            bad = np.nonzero(~np.all(np.isclose(observations[:n], obs[:n], atol=1e-5), axis=1))[0]
+            if len(observations) - 1 != len(obs) or bad.size:
+                step = int(bad[0]) if bad.size else n
+                raise DatasetError(
+                    f"episode {i} (seed {seed}) of this {ds.env_id} dataset does not replay: from step {step} the env "
+                    f"gives other observations than the dataset holds, so its actions are not the ones that were "
+                    f"driven (DAgger's labels?) or it was recorded in another variant of the env (options, map); "
+                    f"Minari stores driven episodes: convert the dataset the rollouts were collected into"
+                )
+            buffers.append(EpisodeBuffer(id=i, seed=int(seed), observations=observations, actions=act,
+                                         rewards=rewards, terminations=terms, truncations=truncs))
+    finally:
+        env.close()
+    import warnings
+
+    try:
+        with warnings.catch_warnings():  # Minari warns of every metadata field left empty (author's email, ...)
+            warnings.filterwarnings("ignore", category=UserWarning, module=r"minari\.")
+            mds = minari.create_dataset_from_buffers(
+                dataset_id, buffers, env=ds.env_id,
+                algorithm_name=str(ds.metadata.get("demonstrators") or "course_il"),
+                author=author, description=description or f"course_il demonstrations: {ds.summary()}",
+                data_format=data_format, requirements=[f"course_il=={_version()}"],
+            )
+    except ImportError as exc:
+        raise ImportError(f"Minari's {data_format} storage is missing a package ({exc}): {MINARI_HINT}") from exc
+    mds.storage.update_metadata({"course_il_metadata": json.dumps(ds.metadata)})
+    return mds
+
+
+def _from_minari(cls: type[Dataset], dataset: Any, env_id: str | None) -> Dataset:
+    minari = _import_minari()
+    import gymnasium as gym
+
+    from course_il.envs import ENV_IDS
+
+    if isinstance(dataset, str):
+        if dataset not in minari.list_local_datasets():
+            raise DatasetError(
+                f"no local Minari dataset {dataset!r} (in {os.environ.get('MINARI_DATASETS_PATH', '~/.minari/datasets')}): "
+                f"write one with `course-il collect ENV --format minari --out {dataset}`, list them with "
+                f"`minari list local`, or fetch a remote one with minari.download_dataset"
+            )
+        dataset = minari.load_dataset(dataset)
+    if not isinstance(dataset, minari.MinariDataset):
+        raise TypeError(f"from_minari takes a minari.MinariDataset or a local dataset id, got {type(dataset).__name__}")
+    name = dataset.spec.dataset_id
+    spec = dataset.env_spec
+    wanted = resolve_env_id(env_id) if env_id is not None else None
+    if spec is None and wanted is None:
+        raise DatasetError(
+            f"Minari dataset {name!r} has no env spec (the field that says which env recorded it): "
+            f"pass the env, e.g. Dataset.from_minari({name!r}, env_id='ObstacleAvoid')"
+        )
+    found = spec.id if spec is not None else wanted
+    if wanted is not None and found != wanted:
+        raise DatasetError(f"Minari dataset {name!r} was recorded in {found!r}, not {wanted!r}: load it without env_id, "
+                           f"or pick a dataset of {wanted}")
+    if found not in ENV_IDS:
+        raise DatasetError(f"Minari dataset {name!r} was recorded in {found!r}, which is not one of the kit's envs "
+                           f"({', '.join(ENV_IDS)}): the kit trains and evaluates only in its own envs")
+    env = gym.make(found)
+    try:
+        for what, got, expected in (("observation", dataset.observation_space, env.observation_space),
+                                    ("action", dataset.action_space, env.action_space)):
+            if type(got) is not type(expected) or got.shape != expected.shape:
+                kind = {gym.spaces.Box: "continuous", gym.spaces.Discrete: "discrete"}
+                raise DatasetError(
+                    f"Minari dataset {name!r} holds {kind.get(type(got), type(got).__name__)} {what}s {got}, but "
+                    f"{found} takes {kind.get(type(expected), type(expected).__name__)} {what}s {expected}: "
+                    f"it was not recorded in this env; record one with minari.DataCollector(gym.make({found!r}))"
+                )
+        episodes = list(dataset.iterate_episodes())
+        if not episodes:
+            raise DatasetError(f"Minari dataset {name!r} has no episodes")
+        seeds = [m.get("seed") for m in dataset.storage.get_episode_metadata(range(dataset.total_episodes))]
+        obs_list, act_list, lengths = [], [], []
+        for k, ep in enumerate(episodes):
+            o, a = ep.observations, ep.actions
+            if not isinstance(o, np.ndarray) or not isinstance(a, np.ndarray):
+                raise DatasetError(f"episode {k} of Minari dataset {name!r} has no observations or actions array")
+            if len(o) != len(a) + 1:
+                raise DatasetError(f"episode {k} of Minari dataset {name!r} has {len(o)} observations for {len(a)} "
+                                   f"actions: Minari keeps T+1 (the last one too); was it written by hand?")
+            obs_list.append(np.asarray(o[:-1], dtype=np.float32))
+            act_list.append(np.asarray(a, dtype=np.int64 if isinstance(env.action_space, gym.spaces.Discrete)
+                                       else np.float32))
+            lengths.append(len(a))
+        stored = dataset.storage.metadata.get("course_il_metadata")
+        if stored is not None:
+            md = json.loads(stored)
+            if md.get("env_id") != found or len(md.get("episode_seeds", [])) != len(episodes):
+                raise DatasetError(f"Minari dataset {name!r} carries course_il metadata of another dataset "
+                                   f"({md.get('env_id')}, {len(md.get('episode_seeds', []))} episodes); write it "
+                                   f"again with Dataset.to_minari")
+        else:
+            modes, successes, reasons = [], [], []
+            for s, a in zip(seeds, act_list):
+                info = _replay(env, s, a)[4] if s is not None else {}
+                modes.append(info.get("mode"))
+                successes.append(None if s is None else bool(info.get("success")))
+                reasons.append(info.get("end_reason"))
+            md = {"env_id": found, "demonstrators": dataset.storage.metadata.get("algorithm_name") or f"minari:{name}",
+                  "episode_seeds": [None if s is None else int(s) for s in seeds], "styles": [None] * len(episodes),
+                  "modes": modes, "successes": successes, "end_reasons": reasons}
+        md["minari_dataset_id"] = name
+    finally:
+        env.close()
+    return cls(np.concatenate(obs_list), np.concatenate(act_list), np.cumsum(lengths).astype(np.int64), md)
+
+
 __all__ = [
     "EPISODE_KEYS",
     "SCHEMA_VERSION",
     "Dataset",
     "DatasetError",
+    "MINARI_HINT",
     "collect_demos",
     "collect_trajectories",
     "resolve_demonstrators",
