@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from types import ModuleType
 
 from autograder.core import Check
-from autograder.grading import DEFAULT_TIMEOUT
+from autograder.limits import DEFAULT_TIMEOUT
 
 TIMEOUT_FACTOR = 2.5
 """an exercise's timeout is at least this many times its ``measured`` seconds (themselves measured under load

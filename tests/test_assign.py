@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from autograder.core import EXPECTED_DIR, dumps_expected
-from course_il.commands import assign as assign_cmd
+from autograder.commands import assign as assign_cmd
 from autograder.grading import release
 from wrong.build import RELEASE_01, ROOT, SOLUTION_01
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from autograder.grading.batch import CSV_COLUMNS, GradesCsv, Progress, expand_paths, student_names
-from course_il.commands import grade as grade_cmd
+from autograder.commands import grade as grade_cmd
 from wrong.build import RELEASE_01, SOLUTION_01, replace_cells
 
 EXERCISE = "01.mse_bc_loss"
@@ -104,7 +104,7 @@ def wait_for(condition, seconds: float) -> bool:
 
 def grade_process(pattern: Path, csv_path: Path, *extra: str, cwd: Path, jobs: int = 2,
                   stderr=subprocess.PIPE) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "course_il", "grade", str(pattern), "--jobs", str(jobs), "--csv", str(csv_path),
+    cmd = [sys.executable, "-m", "autograder.cli", "grade", str(pattern), "--jobs", str(jobs), "--csv", str(csv_path),
            "--exercise", EXERCISE, "--timeout", "600", *extra]  # a held exercise must not time out on a slow machine
     return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=stderr, text=True,
                             start_new_session=True)  # its own process group, as a terminal's job
@@ -347,7 +347,7 @@ def test_a_batch_that_is_pid_1_of_its_container_still_grades(tmp_path: Path) -> 
     from the start, which is no sign that the batch died."""
     subs = submissions(tmp_path / "submissions", [], ["bob"])
     book = tmp_path / "grades.csv"
-    cmd = ["unshare", "--pid", "--fork", "--mount-proc", sys.executable, "-m", "course_il", "grade",
+    cmd = ["unshare", "--pid", "--fork", "--mount-proc", sys.executable, "-m", "autograder.cli", "grade",
            str(subs / "*" / NB), "--jobs", "1", "--csv", str(book), "--exercise", EXERCISE]
     proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     if proc.returncode != 0 and proc.stderr.startswith("unshare:"):  # unshare(1) itself failed, not the batch

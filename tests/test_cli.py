@@ -3,7 +3,7 @@ import sys
 
 import pytest
 
-from course_il.cli import COMMANDS, build_parser, main
+from autograder.cli import COMMANDS, build_parser, main
 
 
 def test_top_level_help_lists_every_command(capsys):
@@ -30,13 +30,13 @@ def test_no_command_prints_help_and_exits_2(capsys):
 
 
 def test_console_script_entry_point_runs():
-    out = subprocess.run([sys.executable, "-m", "course_il", "--help"], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-m", "autograder.cli", "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "reproduce" in out.stdout
 
 
 def test_parser_builds_without_heavy_imports():
     # --help must stay fast: command modules import torch/nbgrader only inside run()
-    code = "import sys; from course_il.cli import build_parser; build_parser(); print('nbgrader' in sys.modules)"
+    code = "import sys; from autograder.cli import build_parser; build_parser(); print('nbgrader' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "False", out.stderr
     assert build_parser().prog == "course-il"

@@ -23,7 +23,7 @@ import jsonschema
 import pytest
 
 from autograder.grading import gradescope
-from course_il.cli import main
+from autograder.cli import main
 from wrong.build import RELEASE_01, ROOT, SOLUTION_01, replace_cells
 
 NB = "01_behavior_cloning.ipynb"

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from autograder import contract
-from course_il.commands import grade as grade_cmd
+from autograder.commands import grade as grade_cmd
 from course_il.exercises import exercise_cells
 from autograder.grading import (GRADER_ERROR, ExerciseResult, GradingError, NotebookResult, StaleExpectedError,
                                format_result, grade_notebook, gradescope_results, identify, results_file_names,
@@ -487,7 +487,7 @@ def test_json_dir_writes_one_results_file_per_submission(tmp_path: Path, capsys)
 @pytest.mark.slow
 def test_cli_json_and_exit_code_through_the_console_script(tmp_path: Path) -> None:
     out_json = tmp_path / "results.json"
-    proc = subprocess.run([sys.executable, "-m", "course_il", "grade", str(RELEASE_01), "--exercise", "01.fit",
+    proc = subprocess.run([sys.executable, "-m", "autograder.cli", "grade", str(RELEASE_01), "--exercise", "01.fit",
                            "--json", str(out_json)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(out_json.read_text())

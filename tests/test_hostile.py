@@ -163,7 +163,7 @@ CLI_CASES = {"segfault": r"ended \(signal SIGSEGV\)", "patches_json": r"malforme
 
 
 def _course_il_grade(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "course_il", "grade", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "autograder.cli", "grade", *args], capture_output=True, text=True,
                           timeout=300)
 
 

@@ -27,7 +27,7 @@ from autograder import contract
 from autograder.core import probe_seed, salted, schema_problem
 from autograder.grading.runner import REJECTED, ReferenceFailed, _verdict, grade_notebook
 from autograder.grading.sandbox import ProbeRun
-from course_il.commands import grade as grade_cmd
+from autograder.commands import grade as grade_cmd
 from wrong.build import RELEASE_01, ROOT, SOLUTION_01, replace_cells, solution_sources, solved_release
 
 pytestmark = pytest.mark.requires_solutions

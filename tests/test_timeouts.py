@@ -18,7 +18,8 @@ from autograder import contract
 from autograder.grading import DEFAULT_TIMEOUT, grade_notebook
 from autograder.grading.runner import check_timeouts, timeout_for
 from autograder.grading.sandbox import ProbeRun
-from course_il.commands import grade as grade_cmd
+from autograder.commands import grade as grade_cmd
+from autograder.grading.options import parse_timeouts
 from wrong.build import RELEASE_01, ROOT, replace_cells
 
 NB01 = "01_behavior_cloning"
@@ -153,10 +154,10 @@ def test_course_il_grade_timeout_options(own_timeouts, applied, capsys) -> None:
 
 
 def test_parse_timeouts() -> None:
-    assert grade_cmd.parse_timeouts(None) is None
-    assert grade_cmd.parse_timeouts(["45"]) == 45.0
-    assert grade_cmd.parse_timeouts(["04.diffusion_integration=300"]) == {"04.diffusion_integration": 300.0}
-    both = grade_cmd.parse_timeouts(["30", "04.diffusion_integration=300"])
+    assert parse_timeouts(None) is None
+    assert parse_timeouts(["45"]) == 45.0
+    assert parse_timeouts(["04.diffusion_integration=300"]) == {"04.diffusion_integration": 300.0}
+    both = parse_timeouts(["30", "04.diffusion_integration=300"])
     assert both["04.diffusion_integration"] == 300.0 and both["01.fit"] == 30.0
     assert set(both) == {ex.id for ex in contract.exercises()}
 

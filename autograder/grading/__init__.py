@@ -5,21 +5,17 @@ its own child process (``sandbox``), and returns a ``NotebookResult``;
 ``format_result`` and ``write_gradescope`` present it; ``release`` builds the
 student release with nbgrader and the expected data.
 
-The names below are imported on first use, so that ``course-il --help`` (which
-reads the defaults) does not import torch or nbgrader.
+The names below are imported on first use, so that ``course-il --help`` does not
+import torch or nbgrader; the limits and ``GradingError`` come from
+``autograder.limits``, below the checks and this package.
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
 from typing import Any
 
-DEFAULT_TIMEOUT = 60.0  # wall-clock seconds of an exercise whose contract entry gives no other (Exercise.timeout)
-# Python's -P (3.11+): the grader's helper processes do not put the working directory on sys.path, so a
-# folder that holds another autograder/ or course_il/ (a course directory, a student's copy) is not imported.
-SAFE_PATH: tuple[str, ...] = ("-P",) if sys.version_info >= (3, 11) else ()
-DEFAULT_MEMORY_MB = 3072  # address space per exercise; torch alone maps ~650 MB
+from autograder.limits import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, SAFE_PATH, GradingError
 
 _LAZY = {
     "GRADER_ERROR": "autograder.grading.runner",
@@ -28,7 +24,6 @@ _LAZY = {
     "draw_salt": "autograder.grading.runner",
     "reference_outputs": "autograder.grading.reference",
     "ExerciseResult": "autograder.grading.runner",
-    "GradingError": "autograder.grading.runner",
     "NotebookResult": "autograder.grading.runner",
     "StaleExpectedError": "autograder.grading.runner",
     "check_expected": "autograder.grading.runner",
@@ -43,7 +38,7 @@ _LAZY = {
     "write_gradescope": "autograder.grading.report",
 }
 
-__all__ = ["DEFAULT_MEMORY_MB", "DEFAULT_TIMEOUT", "SAFE_PATH", *_LAZY]
+__all__ = ["DEFAULT_MEMORY_MB", "DEFAULT_TIMEOUT", "SAFE_PATH", "GradingError", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:

@@ -21,6 +21,10 @@ skips the submissions whose rows it already holds for the same file content
 shell, and on Windows); ``student_names`` names each submission after the part
 of its path that differs from the others' (``submissions/alice/01.ipynb`` ->
 ``alice``).
+
+``grade_files(notebooks, options, ...)`` is the whole of ``course-il grade`` after
+its parser: the paths, the grade book, the instructor's reference outputs, the
+tables, the results files and the exit status (``EXIT_*``).
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, TextIO
 
+from autograder.grading.options import GradeOptions
 from autograder.grading.runner import GradingError, NotebookResult, StaleExpectedError, grade_notebook, ungradable
 
 # the columns of the grade book; ``exercise`` is empty on the one row of a file that names no assignment;
@@ -497,3 +502,194 @@ def _clock(seconds: float) -> str:
     h, rest = divmod(seconds, 3600)
     m, s = divmod(rest, 60)
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+
+
+# ------------------------------------------------------------------ course-il grade, after its parser
+
+EXIT_NOTHING_GRADED = 2
+EXIT_GRADER_ERROR = 3
+EXIT_INTERRUPTED = 130
+
+
+def resolve_notebook(path: Path, cwd: Path | None = None) -> tuple[Path, str | None]:
+    """The file to grade for the path typed, and a note when it is not that path.
+
+    ``notebooks/01_behavior_cloning.ipynb`` typed in a terminal that is already in
+    ``notebooks/`` (the notebook's own instruction, from a Jupyter terminal) grades
+    ``./01_behavior_cloning.ipynb``. A path that exists is always taken as it is.
+    """
+    cwd = cwd or Path.cwd()
+    if path.exists() or path.is_absolute() or len(path.parts) < 2:
+        return path, None
+    # drop leading folders the current folder already is inside of: notebooks/x.ipynb from notebooks/
+    for k in range(1, len(path.parts)):
+        head, rest = path.parts[:k], Path(*path.parts[k:])
+        if cwd.parts[-k:] == head and (cwd / rest).exists():
+            return rest, f"note: you are in {'/'.join(head)}/ already: grading {rest}"
+    return path, None
+
+
+def _missing_hint(path: Path, cwd: Path | None = None) -> str:
+    """A command that works from here, when a notebook of that name lies nearby."""
+    cwd = cwd or Path.cwd()
+    if path.exists():
+        return ""
+    found = [p for p in [cwd / path.name, *sorted(cwd.glob(f"*/{path.name}"))] if p.is_file()]
+    if not found:
+        return ""
+    rel = found[0].relative_to(cwd)
+    return f" (from this folder: course-il grade {rel})"
+
+
+def usage(message: str) -> int:
+    """Say what is wrong with the command line of ``course-il grade``; its exit status."""
+    print(f"course-il grade: {message}", file=sys.stderr)
+    return EXIT_NOTHING_GRADED
+
+
+def grade_files(notebooks: Sequence[Path], options: GradeOptions, *, json_path: Path | None = None,
+                json_dir: Path | None = None, csv_path: Path | None = None, force: bool = False) -> int:
+    """Grade ``notebooks`` (paths or glob patterns) with ``options``; print each table as it finishes and the
+    summary; write the Gradescope results (``json_path`` for one notebook, ``json_dir`` one file per notebook) and
+    the grade book (``csv_path``, resumed unless ``force``). The exit status of ``course-il grade``."""
+    from autograder import contract
+    from autograder.grading.report import format_result, results_file_names, write_gradescope
+
+    if json_path is not None and json_dir is not None:
+        return usage("give --json FILE (one notebook) or --json-dir DIR (one file per notebook), not both")
+    if force and csv_path is None:
+        return usage("--force regrades what the --csv grade book holds: give --csv FILE too")
+    paths, unmatched = expand_paths(notebooks)
+    for pattern in unmatched:
+        print(f"course-il grade: no file matches {pattern}", file=sys.stderr)
+    if not paths:
+        print("course-il grade: no file could be graded", file=sys.stderr)
+        return EXIT_NOTHING_GRADED
+    if json_path is not None and len(paths) > 1:
+        return usage(f"--json writes the results.json of one submission, but {len(paths)} notebooks were "
+                      "given: use --json-dir DIR for one results file per notebook")
+    resolved = []
+    for path in paths:
+        path, note = resolve_notebook(path)
+        if note:
+            print(note)
+        resolved.append(path)
+    names: dict[Path, str] = {}
+    if json_dir is not None:
+        try:
+            names = results_file_names(resolved)
+        except ValueError as exc:
+            return usage(str(exc))
+    students = student_names(resolved)
+    try:
+        options.check_reference()
+    except ValueError as exc:
+        return usage(str(exc))
+    salt = None
+    if options.reference is not None:  # one salt for the whole batch, so each reference output is computed once
+        from autograder.grading.reference import share_reference_dir
+        from autograder.grading.runner import draw_salt
+
+        salt = draw_salt() if options.salt is None else options.salt
+        share_reference_dir()
+        print(f"probe salt {salt} (reference outputs from {options.reference}/; regrade exactly with "
+              f"--reference {options.reference} --salt {salt})", flush=True)
+    kwargs = options.grade_kwargs(salt=salt)
+
+    todo, book, shas = resolved, None, {}
+    if csv_path is not None:
+        try:
+            book = GradesCsv(csv_path, force=force)
+        except ValueError as exc:
+            return usage(str(exc))
+        shas = {p: sha256_of(p) for p in resolved}
+        todo = [p for p in resolved if not book.done(p, shas[p], kwargs["exercise_ids"])]
+        if len(todo) < len(resolved):
+            print(f"course-il grade: {len(resolved) - len(todo)} of {len(resolved)} submissions are in {csv_path} "
+                  "already with the same content (sha256): not graded again (--force grades them again)",
+                  file=sys.stderr)
+        book.start(todo, kwargs["exercise_ids"])
+
+    if options.reference is not None:  # the reference outputs once for the batch, before any student code runs
+        from autograder.grading.reference import ReferenceUnavailable, reference_outputs
+        from autograder.grading.runner import ReferenceFailed, identify, isolation_options
+
+        stems = set()
+        for path in todo:
+            try:
+                stems.add(identify(path))
+            except GradingError:  # reported with that file's results
+                pass
+        try:
+            isolation_options(options.reference)  # this machine can isolate the student's code
+            for stem in sorted(stems):
+                reference_outputs(options.reference, stem, salt, {
+                    ex.check for ex in contract.exercises(stem)
+                    if not options.exercise_ids or ex.id in options.exercise_ids})
+        except (ReferenceUnavailable, ReferenceFailed) as exc:
+            print(f"course-il grade: the grader cannot grade anything: {exc}", file=sys.stderr)
+            return EXIT_NOTHING_GRADED
+
+    progress = Progress(len(todo)) if len(todo) > 1 else None
+    done: list[Graded] = []
+    batch = grade_each(todo, jobs=options.jobs, **kwargs)
+    try:
+        for graded in batch:
+            result = graded.result
+            if progress:
+                progress.clear()
+            if graded.note:  # said once, on stderr; the results files still record it with 0 points
+                print(f"course-il grade: {graded.note}{_missing_hint(graded.path)}", file=sys.stderr)
+            else:
+                print(format_result(result))
+                print(flush=True)
+            if book is not None:
+                book.append(csv_rows(result, students[graded.path], str(graded.path), shas[graded.path]))
+            done.append(graded)  # counted as soon as its rows are in the grade book (what a Ctrl-C reports)
+            if json_dir is not None:
+                write_gradescope(result, json_dir / names[graded.path])
+            if progress:
+                progress.advance(f"{students[graded.path]}: {result.score:g} / {result.max_score:g}")
+    except StaleExpectedError as exc:  # the grader's fault, the same for every file: stop, write nothing more
+        if progress:
+            progress.close()
+        print(f"course-il grade: the grader cannot grade anything: {exc}", file=sys.stderr)
+        return EXIT_NOTHING_GRADED
+    except KeyboardInterrupt:
+        batch.close()  # stops the workers and the exercise in flight
+        if progress:
+            progress.close()
+        kept = f"; {csv_path} holds them: run the same command again to grade the rest" if book is not None else ""
+        print(f"course-il grade: interrupted after {len(done)} of {len(todo)} notebooks{kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        batch.close()
+        if progress:
+            progress.close()
+
+    results = [g.result for g in done]
+    graded_ok = [r for r in results if r.error is None]
+    if len(results) > 1:
+        total = sum(r.score for r in results)
+        best = sum(r.max_score for r in results)
+        failed = len(results) - len(graded_ok)
+        print(f"{len(results)} notebooks: {total:g} / {best:g} points"
+              + (f"; {failed} could not be graded (0 points)" if failed else ""))
+    if json_path is not None and results:
+        print(f"wrote {write_gradescope(results[0], json_path)}")
+    if json_dir is not None:
+        print(f"wrote {len(results)} results files to {json_dir}")
+    if book is not None:
+        print(f"wrote the rows of {len(results)} submissions to {csv_path} "
+              f"({len(resolved) - len(todo)} were there already)")
+    if not graded_ok and len(todo) == len(resolved):
+        print("course-il grade: no file could be graded", file=sys.stderr)
+        return EXIT_NOTHING_GRADED
+    bugs = [(r.path, e) for r in results for e in r.grader_errors]
+    broken = [g.path for g in done if g.grader_failed]
+    if bugs or broken:
+        what = [f"{p.name}: {e.exercise.id}" for p, e in bugs] + [f"{p}" for p in broken]
+        print(f"course-il grade: the grader failed while judging {len(bugs)} exercise(s) and grading {len(broken)} "
+              f"file(s) ({', '.join(what)}): a bug in the grader, not in the submissions", file=sys.stderr)
+        return EXIT_GRADER_ERROR
+    return 0

@@ -288,7 +288,7 @@ def write_bundle(notebook: str | Path, out: str | Path, *, timeout: float | None
     the budget where needed (``bundle_timeouts``); seconds give every exercise that, refused when a run could
     then exceed the budget.
     """
-    from autograder.grading import DEFAULT_MEMORY_MB
+    from autograder.limits import DEFAULT_MEMORY_MB
 
     stem = assignment_of(notebook)
     timeouts, note = bundle_timeouts(stem, None if timeout is None else float(timeout))
@@ -363,7 +363,7 @@ def choose_notebook(submission: Path, notebook: str) -> tuple[Path | None, str]:
 
 
 def _grade_supports_reference(python: str) -> bool:
-    proc = subprocess.run([python, "-m", "course_il", "grade", "--help"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([python, "-m", "autograder.cli", "grade", "--help"], capture_output=True, text=True, timeout=120)
     return "--reference" in proc.stdout
 
 
@@ -405,7 +405,7 @@ def _grade_submission(root: Path, notebook: str, *, timeout: float | Mapping[str
     if found != notebook:
         return failure(f"{chosen.name} is the notebook of {found}, but this assignment is {notebook}: "
                        f"submit {notebook}.ipynb.")
-    cmd = [python, "-m", "course_il", "grade", str(chosen), *timeout_args(timeout), "--memory-mb", str(memory_mb)]
+    cmd = [python, "-m", "autograder.cli", "grade", str(chosen), *timeout_args(timeout), "--memory-mb", str(memory_mb)]
     if reference is not None and _grade_supports_reference(python):
         cmd += ["--reference", str(reference)]
     elif reference is not None:  # a kit older than the instructor's path: graded against the stored data
@@ -444,25 +444,25 @@ def _grade_submission(root: Path, notebook: str, *, timeout: float | Mapping[str
 
 
 def main(argv: list[str] | None = None) -> int:
+    from autograder.grading.options import GradeOptions, add_option
+
     parser = argparse.ArgumentParser(prog="python -m autograder.grading.gradescope",
                                      description="run_autograder's grading of one Gradescope submission")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="grade ROOT/submission, write ROOT/results/results.json")
     p.add_argument("--root", type=Path, default=Path(os.environ.get("AUTOGRADER_ROOT", "/autograder")))
     p.add_argument("--notebook", required=True)
-    p.add_argument("--timeout", action="append", required=True, metavar="S|ID=S",
-                   help="as course-il grade --timeout: S for every exercise, ID=S for one (repeated)")
-    p.add_argument("--memory-mb", type=int, required=True)
+    add_option(p, "timeout", required=True, metavar="S|ID=S",
+               help="as course-il grade --timeout: S for every exercise, ID=S for one (repeated)")
+    add_option(p, "memory-mb", required=True, default=None, metavar=None, help=None)
     p.add_argument("--reference", type=Path, default=None)
     p.add_argument("--budget", type=float, default=RUN_BUDGET_SECONDS)
     args = parser.parse_args(argv)
-    from course_il.commands.grade import parse_timeouts
-
     try:
-        timeout = parse_timeouts(args.timeout)
+        options = GradeOptions.from_args(args)
     except ValueError as exc:
         parser.error(str(exc))
-    doc = run(args.root, args.notebook, timeout=timeout, memory_mb=args.memory_mb, reference=args.reference,
+    doc = run(args.root, args.notebook, timeout=options.timeout, memory_mb=options.memory_mb, reference=args.reference,
               budget=args.budget)
     print(f"results.json: {doc['score']:g} points, {len(doc.get('tests', []))} tests, {doc['execution_time']} s",
           flush=True)

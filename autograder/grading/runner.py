@@ -41,26 +41,19 @@ import traceback
 from dataclasses import dataclass, field
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import autograder.core
 from autograder import contract
 from autograder.core import ExpectedDataError, expected_for, salted, schema_problem
 from course_il.exercises import ExerciseLoadError, exercise_cells, read_notebook
-from autograder.grading.sandbox import DEFAULT_MEMORY_MB, ProbeRun, run_probes
+from autograder.grading.options import Timeouts
+from autograder.grading.sandbox import ProbeRun, run_probes
+from autograder.limits import DEFAULT_MEMORY_MB, GradingError
 
 
 GRADER_ERROR = "grader error"  # the status of an exercise whose judge crashed: a bug in the grader
 REJECTED = "rejected"  # the status of an exercise whose child returned data that are not the probe's
-
-
-class GradingError(Exception):
-    """A file cannot be graded (no such file, not a notebook, unknown assignment)."""
-
-
-Timeouts = Union[float, Mapping[str, float], None]
-"""``grade_notebook``'s ``timeout``: None (each exercise's own ``Exercise.timeout``), seconds for every
-exercise, or a mapping from exercise id to seconds (the others keep their own)."""
 
 
 def timeout_for(ex: contract.Exercise, timeout: Timeouts = None) -> float:

@@ -70,7 +70,7 @@ from typing import Any
 
 import autograder.core
 import course_il
-from autograder.grading import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, SAFE_PATH
+from autograder.limits import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, SAFE_PATH, GradingError
 
 _TAIL = 3000  # characters of the child's stdout/stderr kept for a crash report
 RESULT_LIMIT = 20 * 1024 * 1024  # bytes of results JSON the parent reads at most
@@ -332,8 +332,6 @@ def _reachable_by_others(path: Path) -> bool:
 
 
 def _grading_error(message: str) -> Exception:
-    from autograder.grading.runner import GradingError  # runner imports this module: no cycle at import time
-
     return GradingError(message)
 
 

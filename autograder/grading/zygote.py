@@ -37,7 +37,7 @@ import threading
 import time
 from typing import Any
 
-from autograder.grading import SAFE_PATH
+from autograder.limits import SAFE_PATH
 
 # what the workers would import anyway (torch._dynamo: an optimizer's first step, about a second);
 # the checks modules come from the contract, and every module of PRELOAD_PACKAGES

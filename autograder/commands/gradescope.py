@@ -43,15 +43,15 @@ examples:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from autograder.grading import DEFAULT_MEMORY_MB
+    from autograder.grading.options import add_option
+    from autograder.limits import DEFAULT_MEMORY_MB
 
     parser.add_argument("notebook", metavar="NOTEBOOK", help="an assignment (01_behavior_cloning, 01) or its notebook")
     parser.add_argument("-o", "--out", type=Path, required=True, metavar="ZIP", help="the zip to write")
-    parser.add_argument("--timeout", type=float, default=None, metavar="S",
-                        help="seconds for every exercise (default: each exercise's own, lowered to fit Gradescope's "
-                             "10 minutes)")
-    parser.add_argument("--memory-mb", type=int, default=DEFAULT_MEMORY_MB, metavar="N",
-                        help=f"address-space limit per exercise in MB (default {DEFAULT_MEMORY_MB})")
+    add_option(parser, "timeout", action="store", type=float,  # one number: bundle_timeouts fits the others
+               help="seconds for every exercise (default: each exercise's own, lowered to fit Gradescope's "
+                    "10 minutes)")
+    add_option(parser, "memory-mb", help=f"address-space limit per exercise in MB (default {DEFAULT_MEMORY_MB})")
     parser.add_argument("--solutions", type=Path, default=None, metavar="DIR",
                         help="the folder of the solution notebooks (default: solutions/ of this checkout)")
     parser.add_argument("--wheel", type=Path, default=None, metavar="WHL",
@@ -65,9 +65,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from autograder.grading.gradescope import (DEFAULT_TORCH_INDEX, DEFAULT_TORCH_SPEC, GRADESCOPE_LIMIT_SECONDS,
                                                RUN_BUDGET_SECONDS, BundleError, write_bundle)
+    from autograder.grading.options import GradeOptions
 
     try:
-        bundle = write_bundle(args.notebook, args.out, timeout=args.timeout, memory_mb=args.memory_mb,
+        options = GradeOptions.from_args(args)
+    except ValueError as exc:
+        print(f"course-il gradescope-bundle: {exc}", file=sys.stderr)
+        return 2
+    try:
+        bundle = write_bundle(args.notebook, args.out, timeout=options.timeout, memory_mb=options.memory_mb,
                               torch_spec=args.torch_spec or DEFAULT_TORCH_SPEC,
                               torch_index=DEFAULT_TORCH_INDEX if args.torch_index is None else args.torch_index,
                               solutions=args.solutions, wheel=args.wheel)
