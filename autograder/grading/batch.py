@@ -275,6 +275,9 @@ def _worker_main(conn, options: dict[str, Any], batch_pid: int | None = None) ->
     batch's pid (a worker whose parent is another process now was orphaned before it could ask for
     SIGTERM on the batch's death; pid 1 is no sign of that: the batch is pid 1 in a container).
     """
+    from autograder.grading import sandbox
+
+    sandbox._said_portable = True  # the batch says it once for all its workers
     os.environ.update(WORKER_ENV)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _raise_interrupt)
@@ -359,6 +362,9 @@ def _in_workers(paths: Sequence[Path], jobs: int, options: dict[str, Any]) -> It
     import multiprocessing
     from multiprocessing.connection import wait
 
+    from autograder.grading.sandbox import say_portable
+
+    say_portable()
     # spawn, not fork: a fresh interpreter on every platform, and nothing of this process's state copied
     ctx = multiprocessing.get_context("spawn")
     todo = deque(enumerate(paths))

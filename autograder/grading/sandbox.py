@@ -24,6 +24,11 @@ How a child runs (``autograder.grading.supervisor``, ``autograder.grading.zygote
   ``sys.exit``) or a memory blow-up costs that exercise only;
 * nothing it starts outlives it: a PID namespace (root), else a subreaper that
   kills every descendant (Linux), else its process group only (macOS);
+* where the platform has no ``fork`` or no ``resource`` module (Windows), or
+  with ``COURSE_IL_NO_FORK=1``, the *portable path*: each exercise runs in a
+  spawned ``python -m autograder.grading.child``, with its wall-clock timeout
+  but without memory or file-size limits, and ``run_probes`` says so once per
+  process on stderr (``portable_reason``); ``isolate=True`` needs the path above;
 * ``isolate=True`` (root on Linux only; else ``GradingError``): the student's
   code runs as the unprivileged ``COURSE_IL_GRADE_UID`` (default 65534,
   ``nobody``; ``COURSE_IL_GRADE_GID``), in an empty directory that holds only a
@@ -285,6 +290,34 @@ def use_zygote() -> bool:
     return hasattr(os, "fork") and sys.platform.startswith("linux")
 
 
+def portable_reason() -> str | None:
+    """Why exercises run in plain spawned processes here (the portable path), or None for the supervised path:
+    ``COURSE_IL_NO_FORK=1``, or a platform without ``os.fork`` or the ``resource`` module (Windows)."""
+    if os.environ.get("COURSE_IL_NO_FORK", "").strip() == "1":
+        return "COURSE_IL_NO_FORK=1"
+    if not hasattr(os, "fork"):
+        return "this platform has no fork"
+    try:
+        import resource  # noqa: F401
+    except ImportError:
+        return "this platform has no resource limits"
+    return None
+
+
+_said_portable = False
+
+
+def say_portable() -> None:
+    """Say once per process, on stderr, that exercises run without the supervisor's limits (portable path)."""
+    global _said_portable
+    reason = portable_reason()
+    if reason is None or _said_portable:
+        return
+    _said_portable = True
+    print(f"note: {reason}: each exercise runs in a spawned Python process, with its time limit but without "
+          "memory limits", file=sys.stderr, flush=True)
+
+
 def _use_pid_namespace() -> bool:
     """A PID namespace per exercise (root on Linux; ``COURSE_IL_GRADE_PIDNS=0`` uses the subreaper sweep)."""
     return sys.platform.startswith("linux") and os.geteuid() == 0 and os.environ.get("COURSE_IL_GRADE_PIDNS") != "0"
@@ -308,6 +341,8 @@ def isolation_problem() -> str | None:
     """Why ``isolate=True`` cannot work here (None when it can)."""
     if not sys.platform.startswith("linux") or not hasattr(os, "fork"):
         return f"needs Linux (this is {sys.platform})"
+    if portable_reason() is not None:
+        return f"needs the supervised child processes, which {portable_reason()} turns off"
     if os.geteuid() != 0:
         return f"needs root to switch to that user (this process runs as uid {os.geteuid()})"
     uid, _ = grading_user()
@@ -435,6 +470,79 @@ def _folder_to_hide(notebook: Path, root: Path) -> Path | None:
     return folder
 
 
+def _run_supervised(spec: dict[str, Any], root: Path, out: Path, err: Path, timeout: float) -> tuple[dict[str, Any] | None, bool]:
+    """One exercise under a supervisor (forked by the zygote, else a fresh interpreter): its report and
+    whether it was stuck (see ``_read_status``)."""
+    status_r, status_w = os.pipe()
+    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
+    fout = ferr = -1
+    proc = None
+    try:
+        fout = os.open(out, flags, 0o600)
+        ferr = os.open(err, flags, 0o600)
+        zygote = None
+        if use_zygote():
+            from autograder.grading import zygote as zygote_mod
+
+            zygote = zygote_mod.get(_helper_env())
+        submitted = False
+        if zygote is not None:
+            try:
+                zygote.submit(spec, status_w, fout, ferr)
+                submitted = True
+            except zygote_mod.ZygoteError:
+                submitted = False
+        if not submitted:  # a fresh interpreter supervises this one exercise
+            spec_file = root / "spec.json"
+            spec_file.write_text(json.dumps({**spec, "fds": {"status": status_w, "stdout": fout, "stderr": ferr}}))
+            proc = subprocess.Popen([sys.executable, *SAFE_PATH, "-m", "autograder.grading.supervisor", str(spec_file)],
+                                    env=_helper_env(), stdin=subprocess.DEVNULL, stdout=ferr, stderr=ferr,
+                                    pass_fds=(status_w, fout, ferr))
+    except BaseException:  # no supervisor: nothing will ever write to the status pipe
+        os.close(status_r)
+        raise
+    finally:
+        for fd in (status_w, fout, ferr):
+            if fd >= 0:
+                os.close(fd)
+    try:
+        report, stuck = _read_status(status_r, timeout + GRACE)
+    finally:
+        os.close(status_r)
+        if proc is not None:
+            proc.wait()
+    return report, stuck
+
+
+def _run_spawned(spec: dict[str, Any], root: Path, out: Path, err: Path) -> dict[str, Any]:
+    """The portable path: ``python -m autograder.grading.child`` in a spawned process, killed at its timeout
+    (with its process group, where there is one); no limits. A report like the supervisor's."""
+    spec_file = root / "spec.json"
+    spec_file.write_text(json.dumps(spec), encoding="utf-8")
+    group = {"start_new_session": True} if os.name == "posix" else {
+        "creationflags": getattr(subprocess, "CREATE_NEW_PROCESS_GROUP", 0)}
+    t0 = time.monotonic()
+    with open(out, "wb") as fout, open(err, "wb") as ferr:
+        proc = subprocess.Popen([sys.executable, *SAFE_PATH, "-m", "autograder.grading.child", str(spec_file),
+                                 spec["result"]], cwd=spec["workdir"], env=spec["env"], stdin=subprocess.DEVNULL,
+                                stdout=fout, stderr=ferr, **group)
+        timed_out = False
+        try:
+            proc.wait(timeout=spec["timeout"])
+        except subprocess.TimeoutExpired:
+            timed_out = True
+        finally:  # a timeout, a Ctrl-C, or what the child left in its group: nothing outlives the exercise
+            if os.name == "posix":
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
+            proc.kill()
+            proc.wait()
+    return {"returncode": proc.returncode, "timed_out": timed_out, "seconds": time.monotonic() - t0,
+            "setup_error": None, "leftovers": 0}
+
+
 def run_probes(
     notebook: str | Path,
     exercise_id: str,
@@ -479,45 +587,12 @@ def run_probes(
                 "isolate": bool(isolate), "hide": hidden, "uid": uid, "gid": gid, "workdir": str(workdir),
                 "blank": str(blank), "pidns": _use_pid_namespace(),
                 "env": None if isolate else _child_env()}  # the grader's environment now, not the zygote's
-        status_r, status_w = os.pipe()
-        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
-        fout = ferr = -1
-        proc = None
         t0 = time.perf_counter()
-        try:
-            fout = os.open(out, flags, 0o600)
-            ferr = os.open(err, flags, 0o600)
-            zygote = None
-            if use_zygote():
-                from autograder.grading import zygote as zygote_mod
-
-                zygote = zygote_mod.get(_helper_env())
-            submitted = False
-            if zygote is not None:
-                try:
-                    zygote.submit(spec, status_w, fout, ferr)
-                    submitted = True
-                except zygote_mod.ZygoteError:
-                    submitted = False
-            if not submitted:  # a fresh interpreter supervises this one exercise
-                spec_file = root / "spec.json"
-                spec_file.write_text(json.dumps({**spec, "fds": {"status": status_w, "stdout": fout, "stderr": ferr}}))
-                proc = subprocess.Popen([sys.executable, *SAFE_PATH, "-m", "autograder.grading.supervisor", str(spec_file)],
-                                        env=_helper_env(), stdin=subprocess.DEVNULL, stdout=ferr, stderr=ferr,
-                                        pass_fds=(status_w, fout, ferr))
-        except BaseException:  # no supervisor: nothing will ever write to the status pipe
-            os.close(status_r)
-            raise
-        finally:
-            for fd in (status_w, fout, ferr):
-                if fd >= 0:
-                    os.close(fd)
-        try:
-            report, stuck = _read_status(status_r, timeout + GRACE)
-        finally:
-            os.close(status_r)
-            if proc is not None:
-                proc.wait()
+        if portable_reason() is not None:
+            say_portable()
+            report, stuck = _run_spawned(spec, root, out, err), False
+        else:
+            report, stuck = _run_supervised(spec, root, out, err, timeout)
         seconds = time.perf_counter() - t0
         report = report or {}
         if report.get("setup_error"):
