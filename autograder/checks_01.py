@@ -25,7 +25,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import Check, allclose, close, fail, integration_demos, plain, probe_seed, run_in_process, type_name
+from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, plain,
+                             print_stand_ins, probe_seed, run_in_process, stand_in, type_name)
 from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
@@ -627,7 +628,31 @@ def check_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any
     data = run_in_process(CHECKS["bc_integration"], (mse_bc_loss, fit), NOTEBOOK, quiet=True)
     print(f"check_bc_integration: passed: success {data['success_rate']:.0%} (threshold {SUCCESS_MIN:.0%}), "
           f"mean |pi(s) - a| {data['action_error']:.3f}, {data['seconds_total']:.1f} s")
+    print_stand_ins(CHECKS["bc_integration"], data)
 
+
+# ====================================================================== stand-ins
+# The integration check runs with these in place of a student's function that fails its own check
+# (autograder.core.install_stand_ins), so one unit mistake costs that unit only. Both refuse to run outside
+# such a check: the loss is torch's own MSE summed over the action dimensions, the fit the kit's train_loop.
+
+
+@stand_in("mse_bc_loss")
+def stand_in_mse_bc_loss(policy: nn.Module, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+    return nn.functional.mse_loss(policy(obs), act, reduction="sum") / act.shape[0]
+
+
+@stand_in("fit")
+def stand_in_fit(policy: nn.Module, loss_fn: Callable[..., torch.Tensor], dataset: Any, n_steps: int,
+                 batch_size: int = 256, lr: float = 1e-3, generator: torch.Generator | None = None) -> list[float]:
+    from course_il.train import train_loop
+
+    return train_loop(policy, loss_fn, dataset, n_steps, batch_size, lr, generator)
+
+
+STAND_INS: dict[str, Callable[..., Any]] = {"mse_bc_loss": stand_in_mse_bc_loss, "fit": stand_in_fit}
+USES: dict[str, tuple[str, ...]] = {"bc_integration": ("mse_bc_loss", "fit")}
+"""which exercises each check may run with a stand-in for"""
 
 # ====================================================================== registry
 
@@ -637,3 +662,4 @@ CHECKS: dict[str, Check] = {
     "bc_integration": Check("bc_integration", ("mse_bc_loss", "fit"), probe_bc_integration, judge_bc_integration,
                             cases=("visible",), uses_expected=False),
 }
+install_stand_ins(CHECKS, NOTEBOOK, STAND_INS, USES)

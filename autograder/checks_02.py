@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import Check, fail, integration_demos, plain, probe_seed, run_in_process, type_name
+from autograder.core import (Check, fail, install_stand_ins, integration_demos, plain, print_stand_ins, probe_seed,
+                             run_in_process, stand_in, type_name)
 
 NOTEBOOK = "02_gaussian_mixtures"
 LOG_2PI = math.log(2 * math.pi)
@@ -742,7 +743,41 @@ def check_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable
     data = run_in_process(CHECKS["gmm_integration"], (gmm_log_prob, gmm_sample), NOTEBOOK, quiet=True)
     print(f"check_gmm_integration: passed: success {data['success_rate']:.0%} (threshold {SUCCESS_MIN:.0%}), "
           f"modes {data['modes']}, {data['seconds_total']:.1f} s")
+    print_stand_ins(CHECKS["gmm_integration"], data)
 
+
+# ====================================================================== stand-ins
+# The integration check runs with these in place of a student's function that fails its own check
+# (autograder.core.install_stand_ins), so one unit mistake costs that unit only. Both refuse to run outside
+# such a check; the density is torch.distributions' (the judge's reference), the sampler inverts CDFs.
+
+
+@stand_in("gmm_log_prob")
+def stand_in_gmm_log_prob(logits: torch.Tensor, means: torch.Tensor, log_stds: torch.Tensor,
+                          act: torch.Tensor) -> torch.Tensor:
+    from torch.distributions import Categorical, Independent, MixtureSameFamily, Normal
+
+    mixture = MixtureSameFamily(Categorical(logits=logits, validate_args=False),
+                                Independent(Normal(means, log_stds.exp(), validate_args=False), 1, validate_args=False),
+                                validate_args=False)
+    return mixture.log_prob(act)
+
+
+@stand_in("gmm_sample")
+def stand_in_gmm_sample(logits: torch.Tensor, means: torch.Tensor, log_stds: torch.Tensor,
+                        generator: torch.Generator | None = None) -> torch.Tensor:
+    B, K, D = means.shape
+    u = torch.rand((B, 1), generator=generator, dtype=means.dtype)
+    cdf = torch.softmax(logits, dim=-1).cumsum(-1)                         # (B, K)
+    k = torch.searchsorted(cdf.contiguous(), u).clamp(max=K - 1)           # (B, 1): the inverse of the CDF
+    rows = torch.arange(B)
+    z = torch.randn((B, D), generator=generator, dtype=means.dtype)
+    return means[rows, k[:, 0]] + log_stds[rows, k[:, 0]].exp() * z
+
+
+STAND_INS: dict[str, Callable[..., Any]] = {"gmm_log_prob": stand_in_gmm_log_prob, "gmm_sample": stand_in_gmm_sample}
+USES: dict[str, tuple[str, ...]] = {"gmm_integration": ("gmm_log_prob", "gmm_sample")}
+"""which exercises each check may run with a stand-in for"""
 
 # ====================================================================== registry
 
@@ -753,3 +788,4 @@ CHECKS: dict[str, Check] = {
     "gmm_integration": Check("gmm_integration", ("gmm_log_prob", "gmm_sample"), probe_gmm_integration,
                              judge_gmm_integration, cases=("visible",), uses_expected=False),
 }
+install_stand_ins(CHECKS, NOTEBOOK, STAND_INS, USES)

@@ -41,7 +41,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import Check, allclose, close, fail, integration_demos, plain, probe_seed, run_in_process, type_name
+from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, plain,
+                             print_stand_ins, probe_seed, run_in_process, stand_in, student_line, type_name)
 
 NOTEBOOK = "04_diffusion"
 
@@ -391,7 +392,12 @@ def _run_loss(diffusion_loss: Callable[..., Any], case: dict[str, Any], gen_seed
     model = _ProbeEps(case["O"], case["D"], case["T"], case["seed"])
     before = [obs.clone(), act.clone(), ac.clone()]
     with _isolated_rng(global_seed):
-        out = diffusion_loss(model, obs, act, ac, torch.Generator().manual_seed(probe_seed(gen_seed)))
+        try:
+            out = diffusion_loss(model, obs, act, ac, torch.Generator().manual_seed(probe_seed(gen_seed)))
+        except (RuntimeError, IndexError, ValueError, TypeError) as exc:  # shapes, dtypes: the judge explains them
+            return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {_first(exc)}",
+                    "where": student_line(exc), "call": model.calls[0] if model.calls else None,
+                    "inputs_unchanged": all(torch.equal(a, b) for a, b in zip(before, (obs, act, ac)))}
     rec: dict[str, Any] = {"type": type_name(out), "n_calls": len(model.calls)}
     if isinstance(out, torch.Tensor):
         rec.update(shape=list(out.shape), requires_grad=bool(out.requires_grad),
@@ -436,6 +442,8 @@ def judge_diffusion_loss(data: dict[str, Any], expected: dict[str, Any] | None, 
     how = ("t = torch.randint(0, T, (B,), generator=generator), then noise = torch.randn(act.shape, "
            "generator=generator); x_t = q_sample(act, t, noise, alphas_cumprod); "
            "loss = ((eps_model(obs, x_t, t) - noise) ** 2).sum(-1).mean()")
+    if main["type"] == "error":
+        _explain_loss_error(main, B, D, T, how)
     if main["type"] != "torch.Tensor":
         fail("diffusion_loss must return a torch tensor (a scalar, so that loss.backward() works)",
              expected="torch.Tensor of shape ()", got=main["type"], hint="no .item() or float() on the loss")
@@ -523,6 +531,32 @@ def judge_diffusion_loss(data: dict[str, Any], expected: dict[str, Any] | None, 
     if not close(value, ref, rtol=1e-4, atol=1e-6):
         fail("diffusion_loss is an epsilon-MSE, but not for the t and noise the reference draws from the same generator",
              expected=ref, got=value, hint="draw in this order: " + how)
+
+
+def _first(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [""])[0][:300]
+
+
+def _explain_loss_error(main: dict[str, Any], B: int, D: int, T: int, how: str) -> None:
+    """Fail with what the exception of a student's diffusion_loss most likely means."""
+    err, where = main["error"], main.get("where")
+    at = f" at {where}" if where else ""
+    call = main.get("call")
+    hint = how
+    if "size of tensor" in err or "must match" in err or "shape" in err:
+        if call is None:
+            hint = (f"the shapes before eps_model do not fit: t is (B,) = ({B},), act and noise are (B, D) = ({B}, {D}); "
+                    "alphas_cumprod[t] is (B,) too and needs a trailing dimension ([:, None]) to scale a (B, D) "
+                    "tensor; q_sample(act, t, noise, alphas_cumprod) does that for you")
+        else:
+            hint = (f"eps_model returns (B, D) = ({B}, {D}): compare it with the noise of shape (B, D), "
+                    "then .sum(-1).mean()")
+    elif "index" in err.lower() and "out of" in err:
+        hint = f"timesteps index alphas_cumprod of length T = {T}: draw them from 0..T-1 with torch.randint(0, T, (B,))"
+    elif "dtype" in err or "Long" in err or "Float" in err or "tensors used as indices" in err:
+        hint = "timesteps must be int64 (torch.randint gives them), the noise float32 like act (torch.randn)"
+    fail(f"diffusion_loss raised {err.split(':')[0]}{at}", expected="a scalar tensor (the epsilon-MSE)",
+         got=err, hint=hint)
 
 
 def check_diffusion_loss(diffusion_loss: Callable[..., Any], hidden: bool = False) -> None:
@@ -1083,7 +1117,80 @@ def check_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffus
     share = data["left_share"]
     print(f"check_diffusion_integration: passed: success {data['success_rate']:.0%} (threshold {SUCCESS_MIN:.0%}), "
           f"left at {share:.0%} of the forks, {data['seconds_total']:.1f} s")
+    print_stand_ins(CHECKS["diffusion_integration"], data)
 
+
+# ====================================================================== stand-ins
+# A check of a later exercise runs with these in place of a student's function that fails its own check
+# (autograder.core.install_stand_ins): the forward process and the DDPM step as the notebook states them,
+# the schedule of Nichol & Dhariwal (2021, eq. 17) in NumPy. Each refuses to run outside such a check.
+
+
+def _q_coefficients(alphas_cumprod: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    ab = alphas_cumprod[t].reshape(-1, 1)                    # (B, 1): one noise level per row
+    return ab.sqrt(), (1 - ab).sqrt()
+
+
+def _q(x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor, alphas_cumprod: torch.Tensor) -> torch.Tensor:
+    keep, add = _q_coefficients(alphas_cumprod, t)
+    return keep * x0 + add * noise
+
+
+@stand_in("q_sample")
+def stand_in_q_sample(x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor, alphas_cumprod: torch.Tensor) -> torch.Tensor:
+    return _q(x0, t, noise, alphas_cumprod)
+
+
+@stand_in("cosine_beta_schedule")
+def stand_in_cosine_beta_schedule(T: int, s: float = 0.008) -> torch.Tensor:
+    f = np.cos((np.arange(T + 1) / T + s) / (1 + s) * np.pi / 2) ** 2   # alpha_bar up to the factor f[0]
+    return torch.from_numpy(np.minimum(1.0 - f[1:] / f[:-1], MAX_BETA).astype(np.float32))
+
+
+@stand_in("diffusion_loss")
+def stand_in_diffusion_loss(eps_model: Callable[..., torch.Tensor], obs: torch.Tensor, act: torch.Tensor,
+                            alphas_cumprod: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    t = torch.randint(0, alphas_cumprod.shape[0], (act.shape[0],), generator=generator)
+    noise = torch.randn(act.shape, generator=generator)
+    return ((eps_model(obs, _q(act, t, noise, alphas_cumprod), t) - noise) ** 2).sum(-1).mean()
+
+
+def _step(eps_model: Callable[..., torch.Tensor], obs: torch.Tensor, x_t: torch.Tensor, t: int, betas: torch.Tensor,
+          alphas_cumprod: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+    eps = eps_model(obs, x_t, torch.full((x_t.shape[0],), int(t), dtype=torch.long))
+    mean = (x_t - betas[t] / (1 - alphas_cumprod[t]).sqrt() * eps) / (1 - betas[t]).sqrt()
+    if int(t) == 0:
+        return mean
+    return mean + ((1 - alphas_cumprod[t - 1]) / (1 - alphas_cumprod[t]) * betas[t]).sqrt() * noise
+
+
+@stand_in("ddpm_step")
+def stand_in_ddpm_step(eps_model: Callable[..., torch.Tensor], obs: torch.Tensor, x_t: torch.Tensor, t: int,
+                       betas: torch.Tensor, alphas_cumprod: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+    return _step(eps_model, obs, x_t, t, betas, alphas_cumprod, noise)
+
+
+@stand_in("ddpm_sample")
+def stand_in_ddpm_sample(eps_model: Callable[..., torch.Tensor], obs: torch.Tensor, act_dim: int, betas: torch.Tensor,
+                         generator: torch.Generator | None = None) -> torch.Tensor:
+    alphas_cumprod = torch.cumprod(1 - betas, dim=0)
+    x = torch.randn((obs.shape[0], act_dim), generator=generator)
+    for t in range(betas.shape[0] - 1, -1, -1):
+        noise = torch.randn(x.shape, generator=generator) if t > 0 else torch.zeros_like(x)
+        x = _step(eps_model, obs, x, t, betas, alphas_cumprod, noise)
+    return x
+
+
+STAND_INS: dict[str, Callable[..., Any]] = {
+    "q_sample": stand_in_q_sample, "cosine_beta_schedule": stand_in_cosine_beta_schedule,
+    "diffusion_loss": stand_in_diffusion_loss, "ddpm_step": stand_in_ddpm_step, "ddpm_sample": stand_in_ddpm_sample,
+}
+USES: dict[str, tuple[str, ...]] = {
+    "diffusion_loss": ("q_sample",),
+    "ddpm_sample": ("ddpm_step",),
+    "diffusion_integration": ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample"),
+}
+"""which earlier exercises each check may run with a stand-in for (dependencies first)"""
 
 # ====================================================================== registry
 
@@ -1099,3 +1206,4 @@ CHECKS: dict[str, Check] = {
                                    probe_diffusion_integration, judge_diffusion_integration,
                                    cases=("visible",), uses_expected=False),
 }
+install_stand_ins(CHECKS, NOTEBOOK, STAND_INS, USES)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import functools
+import io
 import json
 import math
 import sys
@@ -43,7 +44,9 @@ class Check:
 
     ``functions`` names the notebook functions the probe takes, in order;
     ``uses_expected`` says whether the judge needs the stored reference data
-    (then ``course-il assign`` computes it for every case in ``cases``).
+    (then ``course-il assign`` computes it for every case in ``cases``);
+    ``stand_ins`` names the earlier exercises the probe replaces by a correct
+    stand-in when the student's own fails its check (``install_stand_ins``).
     """
 
     name: str
@@ -52,6 +55,7 @@ class Check:
     judge: Callable[[dict[str, Any], dict[str, Any] | None, bool], None]
     cases: tuple[str, ...] = CASES
     uses_expected: bool = True
+    stand_ins: tuple[str, ...] = ()
 
 
 # ------------------------------------------------------------------ messages
@@ -234,17 +238,35 @@ def expected_path(notebook: str, directory: Path | None = None) -> Path:
     return (directory or EXPECTED_DIR) / f"{notebook}.json"
 
 
+_EXPECTED_CACHE: dict[Path, tuple[tuple[int, int], dict[str, Any]]] = {}
+
+
 def load_expected(notebook: str, directory: Path | None = None) -> dict[str, Any]:
-    """``{check name: {case: probe data of the solution}}`` for a notebook, from ``autograder/expected``."""
+    """``{check name: {case: probe data of the solution}}`` for a notebook, from ``autograder/expected``.
+
+    Read once per state of the file (its mtime and size). A file that can no longer be read (the
+    instructor's isolated child, which cannot see ``autograder/expected``) gives the copy read before,
+    if any: the stand-ins' self-checks (``own_check_problem``) judge on the stored cases there too.
+    """
     path = expected_path(notebook, directory)
-    if not path.exists():
+    try:
+        st = path.stat()
+    except OSError:
+        if path in _EXPECTED_CACHE:
+            return _EXPECTED_CACHE[path][1]
         raise FileNotFoundError(
             f"no expected data for notebook {notebook} at {path}: the instructor generates it with "
             "`course-il assign` (it ships with the course_il package)"
-        )
+        ) from None
+    key = (st.st_mtime_ns, st.st_size)
+    cached = _EXPECTED_CACHE.get(path)
+    if cached is not None and cached[0] == key:
+        return copy.deepcopy(cached[1])
     with path.open(encoding="utf-8") as f:
         data = json.load(f)
-    return data.get("checks", data)
+    checks = data.get("checks", data)
+    _EXPECTED_CACHE[path] = (key, checks)
+    return copy.deepcopy(checks)
 
 
 class ExpectedDataError(LookupError):
@@ -330,6 +352,280 @@ def dumps_expected(notebook: str, checks: dict[str, dict[str, Any]]) -> str:
     return json.dumps(doc, indent=1, sort_keys=True, allow_nan=True) + "\n"
 
 
+# ------------------------------------------------------------------ stand-ins
+
+
+class StandInRefused(RuntimeError):
+    """A stand-in was called while no check grades another exercise with it."""
+
+
+_ACTIVE_STAND_INS: dict[str, int] = {}  # notebook function -> how many probes run with its stand-in now
+_VERDICTS: dict[int, tuple[Callable[..., Any], Any, int, str | None]] = {}  # id(fn) -> (fn, code, salt, problem)
+
+
+def stand_in(name: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator of the grader's stand-in for the notebook function ``name``.
+
+    A stand-in behaves as the exercise contract says, so a check of a *later*
+    exercise that calls ``name`` does not inherit the student's mistake there.
+    It runs only while a probe uses it in place of a student's function that
+    failed its own check (``install_stand_ins``); anywhere else, and so in the
+    check of ``name`` itself, it raises ``StandInRefused``: it is nobody's answer.
+    """
+
+    def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(fn)
+        def guarded(*args: Any, **kwargs: Any) -> Any:
+            if not _ACTIVE_STAND_INS.get(name):
+                raise StandInRefused(f"the grader's stand-in for `{name}` runs only while another exercise is "
+                                     f"graded with it: write `{name}` yourself")
+            return fn(*args, **kwargs)
+
+        guarded.__stand_in_for__ = name  # type: ignore[attr-defined]
+        return guarded
+
+    return wrap
+
+
+def own_check_problem(check: Check, fns: tuple[Callable[..., Any], ...], notebook: str) -> str | None:
+    """Why the student's ``fns`` fail ``check`` (every case, on the stored inputs), in a few words, or None.
+
+    None also when the verdict cannot be had: no stored expected data for the check
+    here (then the student's own function is used, as before stand-ins existed).
+    Runs silently (stdout, stderr and warnings swallowed); remembered per function
+    object and probe salt, so the visible and hidden probes of a later exercise
+    judge an earlier one once.
+    """
+    from course_il.exercises import is_stub
+
+    if any(is_stub(fn) for fn in fns):
+        return "is not written yet"
+    fn = fns[0]
+    salt = probe_salt()
+    seen = _VERDICTS.get(id(fn))
+    if seen is not None and seen[0] is fn and seen[1] is getattr(fn, "__code__", None) and seen[2] == salt:
+        return seen[3]
+    problem: str | None = None
+    case = check.cases[0]
+    try:
+        with salted(0), warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), \
+                contextlib.redirect_stderr(io.StringIO()):
+            warnings.simplefilter("ignore")
+            for case in check.cases:
+                expected = expected_for(notebook, check.name, case) if check.uses_expected else None
+                data = check.probe(*fns, hidden=case == "hidden")
+                validate_expected(check, notebook, case, data, expected)
+                check.judge(data, expected, case == "hidden")
+    except ExpectedDataError:
+        problem = None
+    except AssertionError:
+        problem = "fails its own check" + (" (its hidden cases)" if case == "hidden" else "")
+    except Exception as exc:  # the student's code raised in its own check
+        problem = f"raises {type(exc).__name__} in its own check"
+    if len(_VERDICTS) > 256:
+        _VERDICTS.clear()
+    _VERDICTS[id(fn)] = (fn, getattr(fn, "__code__", None), salt, problem)
+    return problem
+
+
+def _names(names: list[str]) -> str:
+    shown = [f"`{n}`" for n in names]
+    return shown[0] if len(shown) == 1 else ", ".join(shown[:-1]) + " and " + shown[-1]
+
+
+def stand_in_note(check: Check, replaced: list[dict[str, str]]) -> str:
+    """The one line that says which of the student's functions a check replaced, and why."""
+    integrates = len(check.functions) > 1 or any(r["name"] in check.functions for r in replaced)
+    graded = "this integration check" if integrates else f"`{check.functions[0]}`"
+    parts = [f"`{r['name']}` {r['why']}" for r in replaced]
+    them = "it" if len(replaced) == 1 else "them"
+    return f"note: {'; '.join(parts)}; {graded} was graded with a correct stand-in for {them}"
+
+
+def install_stand_ins(checks: dict[str, Check], notebook: str, stand_ins: dict[str, Callable[..., Any]],
+                      uses: dict[str, tuple[str, ...]]) -> None:
+    """Make each check ``name`` of ``uses`` grade with stand-ins for the earlier exercises it lists.
+
+    ``uses[name]`` names, dependencies first, the notebook functions the check's
+    probe may reach besides its own: the ones its functions call (``q_sample``
+    inside ``diffusion_loss``: found in their module globals, the notebook's
+    namespace) and, for an integration check, its own functions too. Before the
+    probe runs, each of them that the student wrote is judged by its own check
+    (``own_check_problem``, all cases, stored inputs); one that fails is replaced,
+    for this probe only, by ``stand_ins[name]``: passed in its place, and bound
+    under its name in the namespace, which is restored afterwards. The probe's
+    data say which were replaced (``"stand_ins"``, a list of ``{name, why}``);
+    the judge appends one line about them to a failure, and fails an integration
+    check none of whose own functions passed (nothing of the student's is left
+    to integrate). ``checks`` is updated in place.
+    """
+    for name, names in uses.items():
+        original = checks[name]
+        missing = [n for n in names if n not in stand_ins or n not in checks]
+        if missing:
+            raise KeyError(f"check {name!r}: no stand-in or no check for {', '.join(missing)}")
+        checks[name] = _with_stand_ins(original, tuple(names), checks, notebook, stand_ins)
+
+
+def _with_stand_ins(check: Check, names: tuple[str, ...], checks: dict[str, Check], notebook: str,
+                    stand_ins: dict[str, Callable[..., Any]]) -> Check:
+    import dataclasses
+
+    inner_probe, inner_judge = check.probe, check.judge
+
+    def probe(*fns: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
+        args = list(fns)
+        namespaces = list({id(g): g for g in (getattr(f, "__globals__", None) for f in fns) if g is not None}.values())
+        replaced: list[dict[str, str]] = []
+        for n in names:
+            if n in check.functions:
+                student = args[check.functions.index(n)]
+            else:
+                student = next((g[n] for g in namespaces if callable(g.get(n))), None)
+            if student is None or getattr(student, "__stand_in_for__", None):
+                continue
+            own = checks[n]
+            helpers = tuple(student if m == n else next((g.get(m) for g in namespaces if callable(g.get(m))), None)
+                            for m in own.functions)
+            if any(h is None for h in helpers):
+                continue
+            problem = own_check_problem(own, helpers, notebook)
+            if problem is not None:
+                replaced.append({"name": n, "why": problem})
+        swaps: list[tuple[dict[str, Any], str, Any]] = []
+        for r in replaced:
+            n = r["name"]
+            if n in check.functions:
+                args[check.functions.index(n)] = stand_ins[n]
+            for g in namespaces:
+                if n in g:
+                    swaps.append((g, n, g[n]))
+                    g[n] = stand_ins[n]
+            _ACTIVE_STAND_INS[n] = _ACTIVE_STAND_INS.get(n, 0) + 1
+        try:
+            data = inner_probe(*args, hidden=hidden)
+        finally:
+            for g, n, value in reversed(swaps):
+                g[n] = value
+            for r in replaced:
+                _ACTIVE_STAND_INS[r["name"]] -= 1
+        return {**data, "stand_ins": replaced}
+
+    def judge(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
+        replaced = data.get("stand_ins") or []
+        own = {k: v for k, v in data.items() if k != "stand_ins"}
+        ref = {k: v for k, v in expected.items() if k != "stand_ins"} if isinstance(expected, dict) else expected
+        mine = [n for n in check.functions if n in names]
+        if mine and all(any(r["name"] == n for r in replaced) for n in mine):
+            fail(f"none of {_names(mine)} passes its own check, so this integration check has none of your "
+                 "code left to train with", expected="at least one of them passing its own check",
+                 got="; ".join(f"`{r['name']}` {r['why']}" for r in replaced),
+                 hint="fix them first: their check cells say what is wrong")
+        if not replaced:
+            inner_judge(own, ref, hidden)
+            return
+        try:
+            inner_judge(own, ref, hidden)
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\n{stand_in_note(check, replaced)}") from None
+
+    return dataclasses.replace(check, probe=probe, judge=judge, stand_ins=names)
+
+
+# ------------------------------------------------------------------ what a notebook shows
+
+
+def _grader_dirs() -> tuple[str, ...]:
+    import course_il
+
+    dirs = {str(Path(__file__).resolve().parent), str(Path(course_il.__file__).resolve().parent),
+            sys.prefix, sys.base_prefix, sys.exec_prefix}
+    return tuple(d.rstrip("/") + "/" for d in dirs if d)
+
+
+def is_student_frame(filename: str) -> bool:
+    """True for a frame of code the student wrote: a notebook cell (Jupyter's or the loader's ``<cell ...>``),
+    not the grader, the kit, the Python installation or its packages (torch, numpy)."""
+    if filename.startswith("<cell "):
+        return True
+    if filename.startswith("<"):  # <frozen ...>, <string>, <stdin>
+        return filename.startswith("<ipython-input-")
+    try:
+        path = str(Path(filename).resolve())
+    except (OSError, RuntimeError):
+        path = filename
+    return not path.startswith(_grader_dirs())
+
+
+def _cell_name(filename: str) -> str:
+    """``Cell In[12]`` for the file name IPython compiled a cell under (as its own tracebacks say), else the name."""
+    try:
+        from IPython import get_ipython
+
+        count = get_ipython().compile._filename_map[filename]  # type: ignore[union-attr]
+        return f"Cell In[{count}]"
+    except Exception:
+        return f'File "{filename}"'
+
+
+def student_frames(exc: BaseException) -> list[str]:
+    """The student's frames of ``exc``'s traceback: ``Cell In[12], line 5, in q_sample`` and the code of that line."""
+    import traceback
+
+    lines = []
+    for f in traceback.extract_tb(exc.__traceback__):
+        if is_student_frame(f.filename):
+            lines.append(f"  {_cell_name(f.filename)}, line {f.lineno}, in {f.name}")
+            if f.line:
+                lines.append(f"    {f.line.strip()}")
+    return lines
+
+
+def student_line(exc: BaseException) -> str | None:
+    """``line 5 of your cell: `x_t = ...``` for the innermost frame of the student's code in ``exc``, or None."""
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if is_student_frame(f.filename)]
+    if not frames:
+        return None
+    f = frames[-1]
+    code = f" `{f.line.strip()}`" if f.line else ""
+    return f"line {f.lineno} of `{f.name}`:{code}"
+
+
+def _brief(exc: BaseException, student_code: bool) -> None:
+    """Make IPython show ``exc`` in a few lines: the message, and for an exception raised by the student's code
+    that code's frames; none of the grader's (nbgrader still sees the cell fail)."""
+    if hasattr(exc, "_render_traceback_"):  # ExerciseNotDone and the like already say it in one line
+        return
+    if student_code:
+        lines = ["Your code raised an exception while the check ran (most recent call last):",
+                 *student_frames(exc), f"{type(exc).__name__}: {exc}"]
+    else:
+        lines = [f"{type(exc).__name__}: {exc}"]
+    try:
+        exc._render_traceback_ = lambda: lines  # type: ignore[attr-defined]
+    except (AttributeError, TypeError):  # an exception class with __slots__: the usual traceback then
+        pass
+
+
+def in_terminal(text: str, notebook: str, functions: tuple[str, ...] | list[str]) -> str:
+    """``text`` as a terminal or a web page shows it: the notebook's "write it in the exercise cell above"
+    (``ExerciseNotDone``) becomes where to write it, by notebook file and function."""
+    if "exercise cell" not in text or "above" not in text:
+        return text
+    import re
+
+    named = re.findall(r"`([A-Za-z_]\w*)`", text.split(" not implemented")[0])
+    functions = named or list(functions)
+    defs = " and ".join(f"`def {f}(`" for f in functions)
+    one = len(functions) == 1
+    where = (f"write {'it' if one else 'them'} in {notebook}.ipynb, in the exercise cell{'' if one else 's'} "
+             f"that define{'s' if one else ''} {defs}, save the notebook and grade it again")
+    return text.replace("write it in the exercise cell above", where).replace(
+        "write them in their exercise cells above", where)
+
+
 # ------------------------------------------------------------------ running
 
 
@@ -344,10 +640,14 @@ def run_in_process(
 
     Raises ``ExerciseNotDone`` (one sentence) when a function is still the
     release's stub, the judge's ``AssertionError`` when the check fails, or
-    whatever the student's function raised. While the check runs, whatever is written to
+    whatever the student's function raised; in IPython each shows as its message
+    (and the student's own frames), without the grader's traceback, and the cell
+    still fails, so nbgrader gives it no points. While the check runs, whatever is written to
     ``sys.stderr`` (tqdm bars, logging) goes to ``sys.stdout`` instead and
     warnings are ignored: nbgrader gives 0 points to a test cell with any output
     on stderr, ``course-il grade`` does not, and both must reach the same verdict.
+    A check with stand-ins (``install_stand_ins``) prints which of the student's
+    functions it replaced (a ``quiet`` one leaves that to its caller: ``print_stand_ins``).
     """
     case = "hidden" if hidden else "visible"
     if case not in check.cases:
@@ -363,9 +663,25 @@ def run_in_process(
     expected = expected_for(notebook, check.name, case) if check.uses_expected else None
     with warnings.catch_warnings(), contextlib.redirect_stderr(sys.stdout):
         warnings.simplefilter("ignore")
-        data = check.probe(*functions, hidden=hidden)
+        try:
+            data = check.probe(*functions, hidden=hidden)
+        except Exception as exc:
+            _brief(exc, student_code=True)
+            raise
         validate_expected(check, notebook, case, data, expected)
-        check.judge(data, expected, hidden)
+        try:
+            check.judge(data, expected, hidden)
+        except AssertionError as exc:
+            _brief(exc, student_code=False)
+            raise
     if not quiet:
         print(f"check_{check.name}: all {case} checks passed")
+        print_stand_ins(check, data)
     return data
+
+
+def print_stand_ins(check: Check, data: dict[str, Any]) -> None:
+    """Print the line that says which of the student's functions a passed check replaced (if any): a quiet
+    check (an integration check that prints its own result) calls it after its own line."""
+    if isinstance(data, dict) and data.get("stand_ins"):
+        print(stand_in_note(check, data["stand_ins"]))

@@ -7,6 +7,7 @@ from collections.abc import Callable
 import pytest
 
 from autograder import contract
+from autograder.core import in_terminal
 
 
 def grade_submissions(notebook: str, exercise: contract.Exercise, submissions: Callable, grade_exercise: Callable) -> None:
@@ -15,7 +16,8 @@ def grade_submissions(notebook: str, exercise: contract.Exercise, submissions: C
     for path in submissions(notebook):
         result = grade_exercise(path, exercise)
         if result.status != "passed":
+            status = "not done" if result.summary.startswith("not done") else result.status
             failures.append(f"{path}: {exercise.id} ({exercise.function}) {result.score:g}/{result.max_score:g} "
-                            f"points: {result.status}\n{result.message}")
+                            f"points: {status}\n{in_terminal(result.message, exercise.notebook, exercise.functions)}")
     if failures:
         pytest.fail("\n\n".join(failures), pytrace=False)

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from autograder.core import in_terminal
 from autograder.grading.runner import NotebookResult
 
 _SUMMARY_WIDTH = 100
@@ -24,11 +25,21 @@ def _clip(text: str, width: int) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
+def _status(r: Any) -> str:
+    """The status a heading shows: ``not done`` for an exercise still the release's stub (its status is error)."""
+    return "not done" if r.summary.startswith("not done") else r.status
+
+
+def _text(r: Any, text: str) -> str:
+    """A message as a terminal shows it: where to write an exercise not done yet, by notebook and function."""
+    return in_terminal(text, r.exercise.notebook, r.exercise.functions)
+
+
 def score_rows(result: NotebookResult) -> list[dict[str, Any]]:
     """One row per exercise (``exercise``, ``points``, ``score``, ``status``) and a ``total`` row,
     for ``course_il.evaluate.format_table``."""
     rows: list[dict[str, Any]] = [
-        {"exercise": r.exercise.id, "points": r.max_score, "score": r.score, "status": _clip(r.summary, _SUMMARY_WIDTH)}
+        {"exercise": r.exercise.id, "points": r.max_score, "score": r.score, "status": _clip(_text(r, r.summary), _SUMMARY_WIDTH)}
         for r in result.results
     ]
     pct = 100.0 * result.score / result.max_score if result.max_score else 0.0
@@ -55,7 +66,7 @@ def format_result(result: NotebookResult) -> str:
         out += ["", f"--- could not be graded: {result.error}"]
         return "\n".join(out)
     for r in (r for r in result.results if r.status != "passed"):
-        out += ["", f"--- {r.exercise.id} ({r.exercise.function}): {r.status}", r.message.rstrip() or r.summary]
+        out += ["", f"--- {r.exercise.id} ({r.exercise.function}): {_status(r)}", _text(r, r.message.rstrip() or r.summary)]
     shown = {r.message for r in result.results}
     for message in (m for m in result.skipped if m not in shown):
         out += ["", "--- note: a cell was skipped (it cost only the exercises it defines)", message.rstrip()]
@@ -77,7 +88,7 @@ def gradescope_results(result: NotebookResult) -> dict[str, Any]:
             "score": r.score,
             "max_score": r.max_score,
             "status": "passed" if r.status == "passed" else "failed",
-            "output": r.message.strip() or r.summary,
+            "output": _text(r, r.message.strip() or r.summary),
             "visibility": "visible",
         }
         for r in result.results
