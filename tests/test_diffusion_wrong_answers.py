@@ -59,14 +59,26 @@ def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path
     assert "expected:" in message and "hint:" in message, message
 
 
-def test_a_wrong_step_also_fails_the_sampler_built_on_it(tmp_path: Path) -> None:
-    # ddpm_sample calls the notebook's own ddpm_step: the exact-predictor check sees its mistakes too
-    # (not the wrap-around at t = 0, which the sampler's zero noise at t = 0 hides: check_ddpm_step has it)
+def test_a_wrong_step_does_not_fail_the_sampler_built_on_it(tmp_path: Path) -> None:
+    # ddpm_sample calls the notebook's own ddpm_step: when that fails its own check, the sampler's check runs
+    # with the grader's stand-in for it (autograder.core.install_stand_ins) and says so, so one mistake costs
+    # one exercise; a wrong sampler on a wrong step still fails, with the same one-line note
     for name in ("step_variance_beta", "step_no_one_over_sqrt_alpha", "step_alphas_for_alphas_cumprod"):
         wrong = next(w for w in CORPUS if w.name == name)
         ex = load(replace_cells(SOLUTION_04, tmp_path / f"{name}.ipynb", {wrong.cell: wrong.source}), FUNCTIONS)
-        with pytest.raises(AssertionError, match="mixture"):
-            _judge("ddpm_sample", ex.ddpm_sample, "visible")
+        check = checks_04.CHECKS["ddpm_sample"]
+        data = check.probe(ex.ddpm_sample)
+        assert [r["name"] for r in data["stand_ins"]] == ["ddpm_step"], data["stand_ins"]
+        check.judge(data, expected_for(NOTEBOOK, "ddpm_sample", "visible"), False)
+    sampler = next(w for w in CORPUS if w.name == "ddpm_forward_order")
+    step = next(w for w in CORPUS if w.name == "step_variance_beta")
+    ex = load(replace_cells(SOLUTION_04, tmp_path / "both.ipynb", {sampler.cell: sampler.source, step.cell: step.source}),
+              FUNCTIONS)
+    with pytest.raises(AssertionError) as exc:
+        _judge("ddpm_sample", ex.ddpm_sample, "visible")
+    assert sampler.says in str(exc.value)
+    assert str(exc.value).splitlines()[-1] == ("note: `ddpm_step` fails its own check; `ddpm_sample` was graded with "
+                                               "a correct stand-in for it")
 
 
 def test_in_process_checks_are_the_notebook_front_end(reference, capfd) -> None:
