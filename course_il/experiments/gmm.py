@@ -99,6 +99,28 @@ def mixture_density(policy, obs: np.ndarray, lim: tuple[tuple[float, float], tup
     return a0, a1, torch.exp(logp).reshape(n, n).numpy()
 
 
+_LABEL_OFFSETS = ((6, 4), (6, -12), (-44, 4), (-44, -12), (6, 16), (6, -24), (-44, 16), (-44, -24), (6, 28),
+                  (6, -36))
+"""where a component's weight label may go, in points from its cross, nearest first"""
+
+
+def _free_offset(ax, xy: tuple[float, float], text: str, fontsize: float,
+                 placed: list[tuple[float, float, float, float]]) -> tuple[int, int]:
+    """The first of ``_LABEL_OFFSETS`` whose label box (estimated from the text's length) overlaps none of
+    the boxes ``placed`` so far (display units), appended to ``placed``; the nearest one if all overlap."""
+    px = ax.figure.dpi / 72.0
+    x, y = ax.transData.transform(xy)
+    width, height = 0.62 * fontsize * len(text) * px, 1.25 * fontsize * px
+    for dx, dy in _LABEL_OFFSETS:
+        box = (x + dx * px, y + dy * px, x + dx * px + width, y + dy * px + height)
+        if all(box[2] <= b[0] or b[2] <= box[0] or box[3] <= b[1] or b[3] <= box[1] for b in placed):
+            placed.append(box)
+            return dx, dy
+    dx, dy = _LABEL_OFFSETS[0]
+    placed.append((x + dx * px, y + dy * px, x + dx * px + width, y + dy * px + height))
+    return dx, dy
+
+
 def plot_mixture(ax, policy, obs: np.ndarray, demo_actions: np.ndarray | None = None,
                  lim=((0.25, 0.65), (-0.5, 0.5)), labels=("forward speed (action 0)", "lateral speed (action 1)"),
                  style_actions: dict[str, np.ndarray] | None = None):
@@ -113,11 +135,14 @@ def plot_mixture(ax, policy, obs: np.ndarray, demo_actions: np.ndarray | None = 
         logits, means, _ = policy(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
     w = torch.softmax(logits, -1)[0].numpy()
     m = means[0].numpy()
+    ax.set(xlim=lim[0], ylim=lim[1])  # before the labels: their places are found in display units
+    placed: list[tuple[float, float, float, float]] = []
     for k in np.argsort(-w):
         if w[k] >= 0.01:
             ax.plot(m[k, 0], m[k, 1], "x", color="#D55E00", ms=4 + 14 * w[k], mew=2)
-            ax.annotate(f"w={w[k]:.2f}", (m[k, 0], m[k, 1]), textcoords="offset points", xytext=(6, 4),
-                        fontsize=8, color="#D55E00")
+            text = f"w={w[k]:.2f}"
+            ax.annotate(text, (m[k, 0], m[k, 1]), textcoords="offset points",
+                        xytext=_free_offset(ax, (m[k, 0], m[k, 1]), text, 8, placed), fontsize=8, color="#D55E00")
     if demo_actions is not None and len(demo_actions):
         ax.scatter(demo_actions[:, 0], demo_actions[:, 1], s=9, color="#0072B2", alpha=0.6, zorder=3,
                    label=f"demonstrated actions at nearby states ({len(demo_actions)})")
