@@ -10,20 +10,30 @@ Nothing here runs the answer. The judges compare the student's dataset with the
 log of the episodes the student's code played: the rows DAgger adds must be
 exactly the states the rolled-out policy visited, labelled with the check
 expert's action there; HG-DAgger's exactly the states where the expert drove.
+Every learner step is logged with a checksum of the weights it acted with, and
+every ``fit_fn`` call with the checksum it left: so the judges see whether the
+retrained policy (not a copy made earlier) drives each round. The episodes'
+reset seeds, who drove each step (beta strictly between 0 and 1 must mix the
+drivers within episodes, step by step) and the episodes that failed (the
+probes' learners and slips do fall into the lava) are judged round by round,
+as is every entry of ``history``.
+
 The integration check trains the kit's MLP classification policy with the
 student's ``dagger`` on the lava corridor and requires a success rate.
 """
 
 from __future__ import annotations
 
+import math
 import time
+import zlib
 from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from autograder.core import Check, fail, plain, probe_seed, run_in_process, type_name
+from autograder.core import Check, close, fail, plain, probe_seed, run_in_process, type_name
 
 NOTEBOOK = "06_dagger"
 
@@ -103,11 +113,11 @@ def _make_world(map_name: str, max_steps: int, slip: float, epsilon: float, log:
 
         def forward(self, obs: torch.Tensor) -> torch.Tensor:
             if not torch.is_grad_enabled() or not self.training:
-                log.add("policy_forward", int(obs.shape[0]))
+                log.add("policy_forward", int(obs.shape[0]), _fingerprint(self))
             return super().forward(obs)
 
         def act(self, obs: torch.Tensor, generator: torch.Generator | None = None, **kw: Any) -> torch.Tensor:
-            log.add("policy_act", int(obs.shape[0]))
+            log.add("policy_act", int(obs.shape[0]), _fingerprint(self))
             with torch.no_grad(), _quiet(log):
                 return super().act(obs, generator=generator, **kw)
 
@@ -129,9 +139,15 @@ def _make_world(map_name: str, max_steps: int, slip: float, epsilon: float, log:
             policy.table.zero_()
             for c, v in votes.items():
                 policy.table[c, v.most_common(1)[0][0]] = 10.0
+        log.events[-1][1]["table"] = _fingerprint(policy)  # what the learner acts as after this fit
         return [0.0]
 
     return Env(), Expert(), policy, fit_fn, label_of, base
+
+
+def _fingerprint(policy: Any) -> int:
+    """A checksum of a tabular learner's weights: which fit_fn call (if any) it acts as."""
+    return int(zlib.crc32(policy.table.detach().cpu().numpy().tobytes()))
 
 
 class _quiet:
@@ -158,30 +174,52 @@ def _demos(base: Any, n: int, seed: int) -> Any:
 
 
 def _summarise(log: _Log, W: int) -> dict[str, Any]:
-    """The event log as rounds (the steps between fit calls, each with its driver), fits and label queries."""
-    fits, rounds, labels = [], [], []
+    """The event log as rounds (the steps between fit calls, each with its driver), fits, label queries and
+    episodes (one per env.reset, with its seed and steps, in order).
+
+    Each step says who drove it and, when the learner did, whether the learner acted with the weights of the
+    latest fit_fn call before it (``fresh``) or, if not, which fit's weights it had (``as_fit``: the first
+    fit_fn call, counting from 0, that left those weights; None for none)."""
+    fits, rounds, labels, episodes = [], [], [], []
     current: dict[str, Any] = {"steps": [], "episodes": 0, "failed": 0}
-    decision: str | None = None
+    decision: tuple[str, int | None] | None = None
+    fired: bool | None = None  # hg_dagger: the last should_intervene answer before the step
+    tables: list[int | None] = [None]  # the fingerprint after each fit; [0]: before any (filled at the first act)
+    n_steps = 0
     for ev in log.events:
         kind = ev[0]
         if kind == "fit":
-            fits.append(ev[1])
+            fits.append({**ev[1], "after_steps": n_steps})
+            tables.append(ev[1].get("table"))
             rounds.append(current)
             current = {"steps": [], "episodes": 0, "failed": 0}
         elif kind == "reset":
             current["episodes"] += 1
+            episodes.append({"seed": ev[1], "steps": []})
         elif kind in ("expert_act", "policy_act", "policy_forward"):
-            decision = "expert" if kind == "expert_act" else "learner"
+            decision = ("expert", None) if kind == "expert_act" else ("learner", ev[2])
+        elif kind == "rule":
+            fired = ev[2]
         elif kind == "step":
-            current["steps"].append({"cell": ev[1], "driver": decision or "unknown"})
-            decision = None
+            driver, table = decision or ("unknown", None)
+            step: dict[str, Any] = {"cell": ev[1], "driver": driver, "failed": bool(ev[2]), "index": n_steps,
+                                    "fired": fired}
+            if driver == "learner":
+                step["fresh"] = table == tables[-1] if len(tables) > 1 else True
+                matches = [i for i, t in enumerate(tables[1:]) if t == table]
+                step["as_fit"] = matches[0] if matches else None  # the earliest fit with those weights
+            current["steps"].append(step)
+            if episodes:
+                episodes[-1]["steps"].append(step)
+            n_steps += 1
+            decision, fired = None, None
             if ev[2]:
                 current["failed"] += 1
         elif kind == "label":
             labels.extend(ev[1])
     rounds.append(current)
     # rounds[0] is before the first fit (it should be empty: BC first); rounds[k] follows fit k
-    return {"fits": fits, "segments": rounds, "label_cells": labels}
+    return {"fits": fits, "segments": rounds, "label_cells": labels, "episodes": episodes}
 
 
 def _result_data(result: Any, policy: Any, W: int) -> dict[str, Any]:
@@ -220,9 +258,9 @@ _MISSING = object()
 
 _DAGGER_CASES = {
     "visible": {"map": "lava_corridor", "max_steps": 40, "slip": 0.0, "epsilon": 0.3, "n_demos": 2,
-                "betas": [1.0, 0.0], "episodes_per_round": 3, "seed": 3},
-    "hidden": {"map": "pillar", "max_steps": 30, "slip": 0.3, "epsilon": 0.2, "n_demos": 3,
-               "betas": [1.0, 0.0, 0.0], "episodes_per_round": 2, "seed": 11},
+                "betas": [0.7, 0.3, 0.0], "episodes_per_round": 3, "seed": 3},
+    "hidden": {"map": "cliff", "max_steps": 14, "slip": 0.1, "epsilon": 0.2, "n_demos": 3,
+               "betas": [1.0, 0.6, 0.0, 0.0], "episodes_per_round": 3, "seed": 11},
 }
 
 
@@ -235,10 +273,11 @@ def probe_dagger(dagger: Callable[..., Any], hidden: bool = False) -> dict[str, 
     demos = _demos(base, cfg["n_demos"], 1000 + cfg["seed"])
     W = base.shape[1]
     betas = list(cfg["betas"])
+    seed = probe_seed(cfg["seed"])
     result = dagger(env, expert, policy, fit_fn, demos, len(betas), cfg["episodes_per_round"],
-                    lambda i: betas[int(i)], probe_seed(cfg["seed"]))
+                    lambda i: betas[int(i)], seed)
     summary = _summarise(log, W)
-    return {"config": plain(cfg), "demos": {"size": len(demos), "cells": [_cell_of(o, W) for o in demos.obs],
+    return {"config": plain(cfg), "seed": seed, "demos": {"size": len(demos), "cells": [_cell_of(o, W) for o in demos.obs],
                                             "acts": [int(a) for a in demos.act]},
             "label_of": {str(k): v for k, v in label_of.items()}, **summary, "result": _result_data(result, policy, W)}
 
@@ -304,6 +343,124 @@ def _judge_rows(name: str, data: dict[str, Any], res: dict[str, Any], want_cells
                   "expert.label(obs)")
 
 
+
+def _rounds_of(data: dict[str, Any], n_rounds: int, per_round: int) -> list[list[dict[str, Any]]]:
+    """The episodes (one per env.reset, in order) of each round: round i holds episodes i * per_round ...;
+    rounds with too few episodes are short (the episode counts are judged separately)."""
+    eps = data["episodes"]
+    return [eps[i * per_round:(i + 1) * per_round] for i in range(n_rounds)]
+
+
+def _judge_seeds(name: str, data: dict[str, Any], n_rounds: int, per_round: int) -> None:
+    """Episode j of round i starts from env.reset(seed=episode_seed(seed, i * per_round + j))."""
+    from course_il.rollout import episode_seed
+
+    got = [ep["seed"] for ep in data["episodes"]]
+    want = [episode_seed(int(data["seed"]), n) for n in range(n_rounds * per_round)]
+    if got == want:
+        return
+    n = next((i for i, (g, w) in enumerate(zip(got, want)) if g != w), min(len(got), len(want)))
+    i, j = divmod(n, per_round)
+    repeats = len(got) == len(want) and all(g == want[k % per_round] for k, g in enumerate(got))
+    fail(f"{name}'s episodes start from the wrong seeds: episode {j} of round {i} was reset with seed "
+         f"{got[n] if n < len(got) else 'none'}" + (" (every round replays the first round's episodes)" if repeats else ""),
+         expected=f"episode_seed(seed, i * episodes_per_round + j) = episode_seed({data['seed']}, {n}) = "
+                  f"{want[n] if n < len(want) else 'no further episode'}",
+         got=f"seeds {got[:max(n + 1, 3)]}{' ...' if len(got) > max(n + 1, 3) else ''}",
+         hint="drive(env, policy, expert, seed=episode_seed(seed, i * episodes_per_round + j), ...): each episode "
+              "of each round has its own seed, counted over all rounds")
+
+
+def _judge_retrains(name: str, data: dict[str, Any], rounds: list[list[dict[str, Any]]], labelled: Callable) -> None:
+    """After every round that added labels, fit_fn is called on the aggregated dataset (with them) before the
+    next round's first step: the next round is driven by the retrained learner."""
+    fits = data["fits"]
+    for i, eps in enumerate(rounds):
+        steps = [st for ep in eps for st in ep["steps"]]
+        n_new = sum(1 for st in steps if labelled(st))
+        if not steps or not n_new:
+            continue
+        last = steps[-1]["index"]
+        later = [st["index"] for ep_list in rounds[i + 1:] for ep in ep_list for st in ep["steps"]]
+        nxt = later[0] if later else math.inf
+        between = [f for f in fits if last < f["after_steps"] <= nxt]
+        if not between:
+            fail(f"{name} must retrain the policy after every round: round {i} added {n_new} labels, but "
+                 + (f"round {i + 1} was rolled out" if later else "it returned") + " without a fit_fn call in between",
+                 expected=f"fit_fn(policy, dataset) after round {i}'s rollouts"
+                          + (f" and before round {i + 1}'s" if later else ""),
+                 got="fit_fn calls (dataset size, after how many env steps): "
+                     f"{[(f['size'], f['after_steps']) for f in fits]}; round {i} ended after step {last + 1}",
+                 hint="aggregate, then fit_fn(policy, dataset) inside the loop, every round: retraining once at "
+                      "the end leaves every later round to a learner that never saw the earlier rounds' labels")
+
+
+def _judge_fresh_learner(name: str, rounds: list[list[dict[str, Any]]]) -> None:
+    """Every learner step is taken with the weights of the latest fit_fn call before it."""
+    for i, eps in enumerate(rounds):
+        stale = [st for ep in eps for st in ep["steps"] if st["driver"] == "learner" and not st.get("fresh", True)]
+        if stale:
+            as_fit = stale[0].get("as_fit")
+            what = ("the behavior-cloned policy (after the first fit_fn call, on the demonstrations)" if as_fit == 0
+                    else f"the policy after fit_fn call {as_fit}" if as_fit is not None
+                    else "weights that no fit_fn call left in the policy")
+            fail(f"the learner that drives {name}'s round {i} is not the retrained policy: {len(stale)} of its steps "
+                 f"were taken by a learner with the weights of {what}",
+                 expected="the policy passed to fit_fn, as the latest fit_fn call left it",
+                 got=f"a learner acting as {what} (a frozen copy?)",
+                 hint="drive(env, policy, ...) with the very policy you retrain with fit_fn(policy, dataset), not a "
+                      "copy made before: round i is rolled out with the newest learner")
+
+
+def _judge_history_rounds(name: str, hist: list, want: list[dict[str, float]], explain: dict[str, str]) -> None:
+    """history[i][key] == want[i][key] for every round and key."""
+    for i, (h, w) in enumerate(zip(hist, want)):
+        if not isinstance(h, dict):
+            fail(f"{name}'s history[{i}] must be a dict", expected="{'round': i, ...}", got=type(h).__name__,
+                 hint="history.append({...}) once per round")
+        for key, value in w.items():
+            got = h.get(key)
+            ok = isinstance(got, (int, float)) and not isinstance(got, bool) and close(got, value, rtol=1e-6, atol=1e-9)
+            if not ok:
+                fail(f"{name}'s history[{i}][{key!r}] is wrong ({explain[key]})", expected=value, got=got,
+                     hint="one dict per round i in range(n_rounds), with that round's own numbers: round = i (from "
+                          "0); dataset_size = len(dataset) after aggregating round i; n_unsafe = episodes of "
+                          "round i that failed (Drive.failed)")
+
+
+def _judge_beta_mixture(rounds: list[list[dict[str, Any]]], betas: list[float]) -> None:
+    """0 < beta < 1: the expert drives each step with probability beta, independently (not a coin per episode)."""
+    for i, (beta, eps) in enumerate(zip(betas, rounds)):
+        if not 0.0 < beta < 1.0:
+            continue
+        lengths = [len(ep["steps"]) for ep in eps if ep["steps"]]
+        drivers = [{st["driver"] for st in ep["steps"]} for ep in eps if ep["steps"]]
+        p_single = math.prod(beta ** n + (1 - beta) ** n for n in lengths)  # all one driver, by chance
+        singles = sorted({next(iter(d)) for d in drivers if len(d) == 1})
+        if lengths and all(len(d) == 1 for d in drivers) and p_single < 1e-4:
+            who = (f"the expert drove every step of all {len(lengths)} episodes: the expert is rolled out regardless "
+                   "of beta, or a coin per episode chose it each time" if singles == ["expert"] else
+                   f"the learner drove every step of all {len(lengths)} episodes: the learner drives regardless of "
+                   "beta, or a coin per episode chose it each time" if singles == ["learner"] else
+                   f"each of the {len(lengths)} episodes had one driver throughout: a coin per episode instead of a "
+                   "mixture per step")
+            fail(f"with beta = {beta:g} (round {i}) the expert must drive each step with probability beta, but {who}",
+                 expected="the expert and the learner alternating within each episode, step by step",
+                 got=f"episodes driven by {[next(iter(d)) for d in drivers]} alone (lengths {lengths})",
+                 hint="drive(env, policy, expert, seed, beta=beta) draws who drives at every step; pass it "
+                      "beta_schedule(i) itself, and do not draw once per episode who drives it")
+        n = sum(lengths)
+        k = sum(st["driver"] == "expert" for ep in eps for st in ep["steps"])
+        if n and abs(k - n * beta) > 4.5 * math.sqrt(n * beta * (1 - beta)) + 1:
+            why = (": the expert is rolled out regardless of beta" if k == n else
+                   ": the learner drives regardless of beta" if k == 0 else "")
+            fail(f"with beta = {beta:g} (round {i}) the expert should drive about {beta:.0%} of the steps, but drove "
+                 f"{k} of {n} ({k / n:.0%}){why}", expected=f"the expert with probability beta = {beta:g} per step",
+                 got=f"{k / n:.0%} of the steps",
+                 hint="pass beta=beta_schedule(i) itself to drive(...): beta is the probability that the EXPERT "
+                      "drives (not 1 - beta, not a fixed number)")
+
+
 def judge_dagger(data: dict[str, Any], expected: dict[str, Any] | None = None, hidden: bool = False) -> None:
     """Verdict on ``probe_dagger`` data (no reference data needed: the log says what was visited)."""
     cfg = data["config"]
@@ -320,6 +477,7 @@ def judge_dagger(data: dict[str, Any], expected: dict[str, Any] | None = None, h
         fail("dagger rolled out the policy before training it on the demonstrations", expected="fit_fn on the demos first",
              got=f"{len(data['segments'][0]['steps'])} steps before the first fit_fn",
              hint="start with behavior cloning: fit_fn(policy, demos), then the rounds")
+    _judge_beta_mixture(_rounds_of(data, n_rounds, cfg["episodes_per_round"]), cfg["betas"])
     # beta: 1 -> only the expert drives, 0 -> only the learner
     for i, (beta, r) in enumerate(zip(cfg["betas"], rounds)):
         drivers = Counter(s["driver"] for s in r["steps"])
@@ -340,14 +498,19 @@ def judge_dagger(data: dict[str, Any], expected: dict[str, Any] | None = None, h
             fail(f"dagger must roll out episodes_per_round={cfg['episodes_per_round']} episodes per round; round {i} "
                  f"had {r['episodes']}", expected=cfg["episodes_per_round"], got=r["episodes"],
                  hint="for j in range(episodes_per_round): drive(...)")
-    # the dataset grows every round and keeps the demonstrations
+    per_round = cfg["episodes_per_round"]
+    _judge_seeds("dagger", data, n_rounds, per_round)
+    by_episode = _rounds_of(data, n_rounds, per_round)
+    _judge_retrains("dagger", data, by_episode, lambda st: True)
+    _judge_fresh_learner("dagger", by_episode)
+    # the dataset keeps the demonstrations and grows every round
+    _judge_demos_kept("dagger", data, res, sum(len(v) for v in visited_per_round))
     sizes = [f["size"] for f in fits]
     if any(b <= a for a, b in zip(sizes, sizes[1:])):
         fail("the dataset dagger trains on must grow every round (aggregation), but it did not",
              expected="D <- D ∪ D_i: every fit_fn call sees more data than the one before",
              got=f"dataset sizes at the fit_fn calls: {sizes}",
              hint="dataset = dataset.concat(new_data), not dataset = new_data")
-    _judge_demos_kept("dagger", data, res, sum(len(v) for v in visited_per_round))
     if fits and fits[-1]["size"] != res["dataset"]["size"]:
         fail("the dataset dagger returns is not the one it last trained on", expected=fits[-1]["size"],
              got=res["dataset"]["size"], hint="return the aggregated dataset the final fit_fn call was given")
@@ -362,12 +525,16 @@ def judge_dagger(data: dict[str, Any], expected: dict[str, Any] | None = None, h
         fail("dagger's history must have one dict per round", expected=f"{n_rounds} dicts",
              got=f"{type(hist).__name__} of length {len(hist) if isinstance(hist, list) else '?'}",
              hint="history.append({'round': i, 'beta': beta, 'n_labels': ..., 'dataset_size': ..., 'n_unsafe': ...})")
-    for i, (h, r) in enumerate(zip(hist, rounds)):
-        for key, want in (("n_labels", len(r["steps"])), ("n_unsafe", r["failed"]), ("beta", cfg["betas"][i])):
-            if h.get(key) is None or abs(float(h[key]) - float(want)) > 1e-9:
-                fail(f"dagger's history[{i}][{key!r}] is wrong", expected=want, got=h.get(key),
-                     hint="n_labels: states labelled this round; n_unsafe: episodes of the round that failed "
-                          "(Drive.failed); beta: beta_schedule(i)")
+    want, size = [], data["demos"]["size"]
+    for i, eps in enumerate(by_episode):
+        n = sum(len(ep["steps"]) for ep in eps)
+        size += n
+        want.append({"round": i, "beta": cfg["betas"][i], "n_labels": n, "dataset_size": size,
+                     "n_unsafe": sum(any(st["failed"] for st in ep["steps"]) for ep in eps)})
+    _judge_history_rounds("dagger", hist, want, {
+        "round": "the round's number i, from 0", "beta": "beta_schedule(i)",
+        "n_labels": "the states labelled in this round", "dataset_size": "len(dataset) after aggregating this round",
+        "n_unsafe": "the episodes of this round that failed (Drive.failed)"})
 
 
 def check_dagger(dagger: Callable[..., Any], hidden: bool = False) -> None:
@@ -387,8 +554,10 @@ _HG_CASES = {
 
 def _off_corridor_rule(log: _Log, W: int, never: bool) -> Callable[[Any, dict], bool]:
     def should_intervene(obs: Any, info: dict) -> bool:
-        # off the expert's row, or in the first three cells (a two-step segment at every start): the expert drives
-        fires = (not never) and (info["cell"][0] != 1 or info["cell"][1] <= 2)
+        # in the first three cells (a two-step segment at every start), or off the expert's row in two columns
+        # of three: the expert drives; in the third the learner is left alone on the shoulder, next to the lava
+        row, col = info["cell"]
+        fires = (not never) and (col <= 2 or (row != 1 and col % 3 != 0))
         log.add("rule", _cell_of(obs, W), fires)
         return fires
 
@@ -402,32 +571,25 @@ def _probe_hg_once(hg_dagger: Callable[..., Any], cfg: dict[str, Any], never: bo
     W = base.shape[1]
     demos = _demos(base, cfg["n_demos"], 2000 + cfg["seed"])
     rule = _off_corridor_rule(log, W, never)
-    result = hg_dagger(env, expert, policy, fit_fn, demos, cfg["n_rounds"], cfg["episodes_per_round"], rule, probe_seed(cfg["seed"]))
-    # per step: who drove, and whether the rule fired for that state (the last rule call before the step)
-    steps, fired, episodes = [], None, []
-    decision = None
-    for ev in log.events:
-        if ev[0] == "reset":
-            episodes.append([])
-        elif ev[0] == "rule":
-            fired = ev[2]
-        elif ev[0] in ("expert_act", "policy_act", "policy_forward"):
-            decision = "expert" if ev[0] == "expert_act" else "learner"
-        elif ev[0] == "step":
-            rec = {"cell": ev[1], "driver": decision or "unknown", "fired": fired, "failed": ev[2]}
-            steps.append(rec)
-            if episodes:
-                episodes[-1].append(rec)
-            decision, fired = None, None
-    interventions = sum(int(ep[0]["driver"] == "expert") + sum(int(b["driver"] == "expert" and a["driver"] != "expert")
-                                                              for a, b in zip(ep, ep[1:])) for ep in episodes if ep)
+    seed = probe_seed(cfg["seed"])
+    result = hg_dagger(env, expert, policy, fit_fn, demos, cfg["n_rounds"], cfg["episodes_per_round"], rule, seed)
     summary = _summarise(log, W)
-    return {"config": plain(cfg), "demos": {"size": len(demos), "cells": [_cell_of(o, W) for o in demos.obs],
-                                            "acts": [int(a) for a in demos.act]},
+    episodes = summary["episodes"]
+    steps = [st for ep in episodes for st in ep["steps"]]
+    interventions = sum(_interventions(ep["steps"]) for ep in episodes)
+    return {"config": plain(cfg), "seed": seed, "demos": {"size": len(demos), "cells": [_cell_of(o, W) for o in demos.obs],
+                                                          "acts": [int(a) for a in demos.act]},
             "label_of": {str(k): v for k, v in label_of.items()}, "steps": steps,
             "n_rule_calls": sum(ev[0] == "rule" for ev in log.events), "interventions": interventions,
-            "failed_episodes": sum(any(s["failed"] for s in ep) for ep in episodes),
-            "fits": summary["fits"], "segments": summary["segments"], "result": _result_data(result, policy, W)}
+            "failed_episodes": sum(any(st["failed"] for st in ep["steps"]) for ep in episodes),
+            "fits": summary["fits"], "segments": summary["segments"], "episodes": episodes,
+            "result": _result_data(result, policy, W)}
+
+
+def _interventions(steps: list[dict[str, Any]]) -> int:
+    """Runs of expert-driven steps in one episode (Drive.n_interventions)."""
+    drove = [st["driver"] == "expert" for st in steps]
+    return int(bool(drove and drove[0])) + sum(int(b and not a) for a, b in zip(drove, drove[1:]))
 
 
 def probe_hg_dagger(hg_dagger: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
@@ -456,9 +618,23 @@ def judge_hg_dagger(data: dict[str, Any], expected: dict[str, Any] | None = None
              expected="expert when should_intervene(obs, info) is True, else the learner",
              got=f"{len(bad)} steps otherwise (e.g. the {s['driver']} drove where should_intervene said {s['fired']})",
              hint="drive(env, policy, expert, seed, should_intervene=should_intervene): beta stays 0")
+    if main["segments"][0]["steps"]:
+        fail("hg_dagger rolled out the policy before training it on the demonstrations",
+             expected="fit_fn(policy, demos) first", got=f"{len(main['segments'][0]['steps'])} steps before the first "
+                                                         "fit_fn call", hint="start with behavior cloning: "
+                                                                             "fit_fn(policy, demos), then the rounds")
+    n_rounds, per_round = cfg["n_rounds"], cfg["episodes_per_round"]
+    if len(main["episodes"]) != n_rounds * per_round:
+        fail(f"hg_dagger must roll out episodes_per_round={per_round} episodes in each of its {n_rounds} rounds",
+             expected=f"{n_rounds * per_round} episodes", got=f"{len(main['episodes'])}",
+             hint="for j in range(episodes_per_round): drive(...), in every round")
+    _judge_seeds("hg_dagger", main, n_rounds, per_round)
     expert_cells = [s["cell"] for s in steps if s["driver"] == "expert"]
     _judge_demos_kept("hg_dagger", main, res, len(expert_cells))
     _judge_rows("hg_dagger", main, res, expert_cells, "the states where the expert drove (the intervention segments)")
+    by_episode = _rounds_of(main, n_rounds, per_round)
+    _judge_retrains("hg_dagger", main, by_episode, lambda st: st["driver"] == "expert")
+    _judge_fresh_learner("hg_dagger", by_episode)
     if res["n_expert_labels"] != len(expert_cells):
         fail("hg_dagger's n_expert_labels must count the states the expert labelled (its intervention steps)",
              expected=len(expert_cells), got=res["n_expert_labels"],
@@ -467,14 +643,7 @@ def judge_hg_dagger(data: dict[str, Any], expected: dict[str, Any] | None = None
     if not isinstance(hist, list) or len(hist) != cfg["n_rounds"]:
         fail("hg_dagger's history must have one dict per round", expected=f"{cfg['n_rounds']} dicts",
              got=f"{type(hist).__name__}", hint="history.append({... 'n_interventions': ..., 'n_unsafe': ...})")
-    for key, want, what in (("n_interventions", main["interventions"], "times control passed to the expert"),
-                            ("n_unsafe", main["failed_episodes"], "episodes that failed"),
-                            ("n_labels", len(expert_cells), "states labelled")):
-        got = sum(float(h.get(key) or 0) for h in hist)
-        if abs(got - want) > 1e-9:
-            fail(f"hg_dagger's history counts {key} wrong, summed over the rounds ({what})", expected=want, got=got,
-                 hint="Drive.n_interventions counts each run of expert steps once; Drive.failed marks an unsafe "
-                      "episode; n_labels: expert-driven states of the round")
+    _judge_history_rounds("hg_dagger", hist, _hg_history(main, by_episode), _HG_HISTORY)
     if fits and fits[-1]["size"] != res["dataset"]["size"]:
         fail("the dataset hg_dagger returns is not the one it last trained on", expected=fits[-1]["size"],
              got=res["dataset"]["size"], hint="retrain with fit_fn(policy, dataset) after aggregating")
@@ -487,6 +656,32 @@ def judge_hg_dagger(data: dict[str, Any], expected: dict[str, Any] | None = None
              expected=f"the demonstrations only ({never['demos']['size']} rows), n_expert_labels 0",
              got=f"{nres['dataset']['size']} rows, n_expert_labels {nres['n_expert_labels']}",
              hint="HG-DAgger labels only the intervention segments, not every visited state as DAgger does")
+    hist = nres["history"]
+    if not isinstance(hist, list) or len(hist) != cfg["n_rounds"]:
+        fail("hg_dagger's history must have one dict per round, also when should_intervene never fires",
+             expected=f"{cfg['n_rounds']} dicts", got=f"{type(hist).__name__}",
+             hint="history.append({...}) in every round, with n_labels 0 where nothing was labelled")
+    _judge_history_rounds("hg_dagger (with a should_intervene that never fires)", hist,
+                          _hg_history(never, _rounds_of(never, n_rounds, per_round)), _HG_HISTORY)
+
+
+_HG_HISTORY = {"round": "the round's number i, from 0", "n_labels": "the expert-driven states of this round",
+               "dataset_size": "len(dataset) after aggregating this round",
+               "n_interventions": "the times control passed to the expert this round: Drive.n_interventions counts "
+                                  "each run of expert steps once",
+               "n_unsafe": "the episodes of this round that failed (Drive.failed)"}
+
+
+def _hg_history(run: dict[str, Any], rounds: list[list[dict[str, Any]]]) -> list[dict[str, float]]:
+    """What history[i] must say, from the log of the episodes of each round."""
+    want, size = [], run["demos"]["size"]
+    for i, eps in enumerate(rounds):
+        n = sum(st["driver"] == "expert" for ep in eps for st in ep["steps"])
+        size += n
+        want.append({"round": i, "n_labels": n, "dataset_size": size,
+                     "n_interventions": sum(_interventions(ep["steps"]) for ep in eps),
+                     "n_unsafe": sum(any(st["failed"] for st in ep["steps"]) for ep in eps)})
+    return want
 
 
 def check_hg_dagger(hg_dagger: Callable[..., Any], hidden: bool = False) -> None:

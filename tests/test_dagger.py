@@ -10,7 +10,7 @@ import pytest
 from autograder import checks_06
 from course_il.exercises import load
 from wrong.build import ROOT, replace_cells
-from wrong.corpus_06 import CORPUS, Wrong
+from wrong.corpus_06 import CORPUS, RIGHT, Wrong
 
 NOTEBOOK = "06_dagger"
 SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
@@ -54,13 +54,43 @@ def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path
     _judge(other, ex[other], case)
 
 
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+@pytest.mark.parametrize("name", list(RIGHT))
+def test_correct_answers_written_differently_pass(name: str, case: str, tmp_path: Path) -> None:
+    cell, source = RIGHT[name]
+    ex = load(replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {cell: source}), list(CHECKS))
+    _judge(cell, ex[cell], case)
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+def test_the_probes_see_failures_mixtures_and_a_learner_that_changes(case: str) -> None:
+    """What the judges can only judge if it happens: episodes that fail (n_unsafe), rounds with 0 < beta < 1 whose
+    episodes mix both drivers step by step, and rounds driven by a learner each fit changed (a frozen copy shows)."""
+    ex = load(SOLUTION, list(CHECKS))
+    hidden = case == "hidden"
+    data = checks_06.probe_dagger(ex.dagger, hidden=hidden)
+    cfg = data["config"]
+    rounds = checks_06._rounds_of(data, len(cfg["betas"]), cfg["episodes_per_round"])
+    failed = [any(s["failed"] for s in ep["steps"]) for ep in data["episodes"]]
+    assert 0 < sum(failed) < len(failed)
+    mixed = [i for i, b in enumerate(cfg["betas"]) if 0 < b < 1]
+    assert mixed and all(any(len({s["driver"] for s in ep["steps"]}) == 2 for ep in rounds[i]) for i in mixed)
+    tables = [f["table"] for f in data["fits"]]
+    assert any(t != tables[0] for t in tables[1:-1])  # a learner that its fits changed drives some round
+    for run in checks_06.probe_hg_dagger(ex.hg_dagger, hidden=hidden).values():
+        failed = [any(s["failed"] for s in ep["steps"]) for ep in run["episodes"]]
+        assert 0 < sum(failed) < len(failed)
+    main = checks_06.probe_hg_dagger(ex.hg_dagger, hidden=hidden)["main"]
+    assert any(f["table"] != main["fits"][0]["table"] for f in main["fits"][1:-1])
+
+
 def test_probe_data_show_both_drivers_and_real_mistakes_of_the_learner() -> None:
     """The check can fail: its learner errs (so learner-labelled rows differ from the expert's) and, in HG-DAgger,
     both the expert and the learner drive."""
     ex = load(SOLUTION, list(CHECKS))
-    data = checks_06.probe_dagger(ex.dagger)
+    data = checks_06.probe_dagger(ex.dagger, hidden=True)
     rounds = data["segments"][1:]
-    assert {s["driver"] for s in rounds[0]["steps"]} == {"expert"} and {s["driver"] for s in rounds[1]["steps"]} == {"learner"}
+    assert {s["driver"] for s in rounds[0]["steps"]} == {"expert"} and {s["driver"] for s in rounds[2]["steps"]} == {"learner"}
     hg = checks_06.probe_hg_dagger(ex.hg_dagger)["main"]
     drivers = {s["driver"] for s in hg["steps"]}
     assert drivers == {"expert", "learner"} and hg["interventions"] >= 2
