@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, plain,
+from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, load_expected, plain,
                              print_stand_ins, probe_seed, run_in_process, stand_in, type_name)
 from course_il.recipe import FAST
 
@@ -564,8 +564,14 @@ ACTION_ERROR_MAX = 0.05    # mean |pi(s) - a| over the demonstrations after trai
 
 
 def warm() -> None:
-    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks)."""
+    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks), and
+    read the stored expected data, which the stand-ins' self-checks judge with (an isolated child cannot read
+    the file: it keeps the zygote's copy)."""
     integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
+    try:
+        load_expected(NOTEBOOK)
+    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
+        pass
 
 
 def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, plain,
+from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, load_expected, plain,
                              print_stand_ins, probe_seed, run_in_process, stand_in, student_line, type_name)
 
 NOTEBOOK = "04_diffusion"
@@ -1039,8 +1039,14 @@ SIDE_SHARE = (0.2, 0.8)    # share of forks passed on the left: both ways round
 
 
 def warm() -> None:
-    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks)."""
+    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks), and
+    read the stored expected data, which the stand-ins' self-checks judge with (an isolated child cannot read
+    the file: it keeps the zygote's copy)."""
     integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
+    try:
+        load_expected(NOTEBOOK)
+    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
+        pass
 
 
 def probe_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
