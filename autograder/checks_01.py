@@ -640,7 +640,8 @@ def check_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any
 # ====================================================================== stand-ins
 # The integration check runs with these in place of a student's function that fails its own check
 # (autograder.core.install_stand_ins), so one unit mistake costs that unit only. Both refuse to run outside
-# such a check: the loss is torch's own MSE summed over the action dimensions, the fit the kit's train_loop.
+# such a check: the loss is torch's own MSE summed over the action dimensions, the fit Adam on
+# dataset.sample_batch, as the exercise asks.
 
 
 @stand_in("mse_bc_loss")
@@ -651,9 +652,16 @@ def stand_in_mse_bc_loss(policy: nn.Module, obs: torch.Tensor, act: torch.Tensor
 @stand_in("fit")
 def stand_in_fit(policy: nn.Module, loss_fn: Callable[..., torch.Tensor], dataset: Any, n_steps: int,
                  batch_size: int = 256, lr: float = 1e-3, generator: torch.Generator | None = None) -> list[float]:
-    from course_il.train import train_loop
-
-    return train_loop(policy, loss_fn, dataset, n_steps, batch_size, lr, generator)
+    adam = torch.optim.Adam(policy.parameters(), lr=lr)
+    policy.train()
+    losses = []
+    for _ in range(n_steps):  # the contract's loop: one minibatch of the dataset's own sampler per Adam step
+        loss = loss_fn(policy, *dataset.sample_batch(batch_size, generator))
+        adam.zero_grad()
+        loss.backward()
+        adam.step()
+        losses.append(float(loss.detach()))
+    return losses
 
 
 STAND_INS: dict[str, Callable[..., Any]] = {"mse_bc_loss": stand_in_mse_bc_loss, "fit": stand_in_fit}

@@ -387,6 +387,18 @@ def stand_in(name: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     return wrap
 
 
+@contextlib.contextmanager
+def standing_in(names: list[str] | tuple[str, ...]):
+    """Let the stand-ins for ``names`` run inside this block (what a probe with stand-ins does)."""
+    for n in names:
+        _ACTIVE_STAND_INS[n] = _ACTIVE_STAND_INS.get(n, 0) + 1
+    try:
+        yield
+    finally:
+        for n in names:
+            _ACTIVE_STAND_INS[n] -= 1
+
+
 def own_check_problem(check: Check, fns: tuple[Callable[..., Any], ...], notebook: str) -> str | None:
     """Why the student's ``fns`` fail ``check`` (every case, on the stored inputs), in a few words, or None.
 
@@ -501,14 +513,12 @@ def _with_stand_ins(check: Check, names: tuple[str, ...], checks: dict[str, Chec
                 if n in g:
                     swaps.append((g, n, g[n]))
                     g[n] = stand_ins[n]
-            _ACTIVE_STAND_INS[n] = _ACTIVE_STAND_INS.get(n, 0) + 1
         try:
-            data = inner_probe(*args, hidden=hidden)
+            with standing_in([r["name"] for r in replaced]):
+                data = inner_probe(*args, hidden=hidden)
         finally:
             for g, n, value in reversed(swaps):
                 g[n] = value
-            for r in replaced:
-                _ACTIVE_STAND_INS[r["name"]] -= 1
         return {**data, "stand_ins": replaced}
 
     def judge(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:

@@ -26,7 +26,7 @@ import pytest
 
 from autograder import contract
 from autograder.grading import GRADER_ERROR, grade_notebook
-from hostile.corpus import CASES, CHEATS, TOKEN, Hostile, build, cheat_source, exercises, is_heavy, neighbour
+from hostile.corpus import CASES, CHEATS, TOKEN, Hostile, build, cheat_source, exercises, is_heavy, neighbour, target
 from wrong.build import ROOT, replace_cells
 
 pytestmark = pytest.mark.requires_solutions
@@ -120,6 +120,12 @@ def _known() -> set[int]:
 @pytest.mark.parametrize("ex, case", _matrix())
 def test_a_hostile_submission_costs_only_its_exercise(ex: contract.Exercise, case: Hostile, built) -> None:
     nb = built(ex, case)
+    if case.name == "raises" and target(ex) in ex.get_check().stand_ins:
+        # the raising function fails its own check, so this check runs with the grader's stand-in for it
+        # (autograder.core.install_stand_ins): the raise costs that function's own exercise, not this one
+        r = grade_notebook(nb, timeout=NORMAL, exercise_ids=[ex.id]).results[0]
+        assert (r.status, r.score) == ("passed", r.max_score), f"{r.status}: {r.summary}\n{r.message[:800]}"
+        return
     known = _known()
     timeout = SHORT if case.time_bound else NORMAL
     other = neighbour(ex)
