@@ -229,34 +229,47 @@ def check_state_visitation(state_visitation: Callable[..., Any], hidden: bool = 
 # ====================================================================== expected_mistakes
 
 
-def _recording_env(map_name: str, agent: Any, max_steps: int = 500) -> Any:
-    """A GridWorld (a gym.Wrapper) that records its reset seeds, the steps of each episode, and whether each
-    step's action is the one ``agent`` returned last."""
+def _recording_env(map_name: str, agent: Any, max_steps: int = 500, slip: float = 0.0, expert: Any = None) -> Any:
+    """A GridWorld (a gym.Wrapper) that records its reset seeds, the steps of each episode, whether each
+    step's action is the one ``agent`` returned last and, per episode, whether each action was ``expert``'s
+    label of the state it was taken in and whether the episode ended in a failure (with ``slip`` a move the
+    expert chose can slip into the lava)."""
     import gymnasium as gym
 
     from course_il.envs.gridworld import GridWorldEnv
 
     class Recorder(gym.Wrapper):
         def __init__(self) -> None:
-            super().__init__(GridWorldEnv(map_name, max_steps=max_steps))
+            super().__init__(GridWorldEnv(map_name, max_steps=max_steps, slip=slip))
             self.reset_seeds: list[Any] = []
             self.steps: list[int] = []
             self.took_learner: list[bool] = []
+            self.episodes: list[dict[str, Any]] = []  # per episode: "matched" per step, "failed"
+            self._obs: Any = None
 
         def reset(self, **kwargs: Any):
             self.reset_seeds.append(plain(kwargs.get("seed")))
             self.steps.append(0)
-            return self.env.reset(**kwargs)
+            self.episodes.append({"matched": [], "failed": False})
+            obs, info = self.env.reset(**kwargs)
+            self._obs = obs
+            return obs, info
 
         def step(self, action: Any):
             if self.steps:
                 self.steps[-1] += 1
             try:
-                same = int(np.asarray(action).reshape(())) == agent.last
+                a = int(np.asarray(action).reshape(()))
             except (TypeError, ValueError):
-                same = False
-            self.took_learner.append(bool(same))
-            return self.env.step(action)
+                a = None
+            self.took_learner.append(a is not None and a == agent.last)
+            if expert is not None and self.episodes and self._obs is not None:
+                self.episodes[-1]["matched"].append(a is not None and a == int(expert.label(self._obs)))
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            self._obs = obs
+            if self.episodes and terminated and not info["success"]:
+                self.episodes[-1]["failed"] = True
+            return obs, reward, terminated, truncated, info
 
     return Recorder()
 
@@ -314,6 +327,9 @@ _MISTAKE_CASES: dict[str, dict[str, dict[str, Any]]] = {
         "beyond_horizon": {"map": "lava_corridor", "rule": "script", "script": {5: UP}, "horizon": 4, "n": 2,
                            "seed": 5, "known": 0.0},
         "stochastic": {"map": "lava_corridor", "rule": "eps", "eps": 0.15, "horizon": 40, "n": 30, "seed": 7},
+        # the expert itself on the slippery cliff: a move along the lava that slips into it is no mistake of the
+        # learner's, so a failed episode counts only its remaining steps, not its fatal one
+        "slips": {"map": "cliff", "rule": "expert", "slip": 0.2, "horizon": 20, "n": 6, "seed": 8},
     },
     "hidden": {
         "expert": {"map": "four_rooms", "rule": "expert", "horizon": 25, "n": 2, "seed": 10, "known": 0.0},
@@ -326,6 +342,7 @@ _MISTAKE_CASES: dict[str, dict[str, dict[str, Any]]] = {
         "beyond_horizon": {"map": "pillar", "rule": "script", "script": {6: DOWN}, "horizon": 6, "n": 2, "seed": 15,
                            "known": 0.0},
         "stochastic": {"map": "lava_corridor", "rule": "eps", "eps": 0.2, "horizon": 33, "n": 25, "seed": 17},
+        "slips": {"map": "cliff", "rule": "eps", "eps": 0.1, "slip": 0.25, "horizon": 24, "n": 8, "seed": 18},
     },
 }
 
@@ -337,10 +354,10 @@ def _probe_mistakes_once(expected_mistakes: Callable[..., Any], cfg: dict[str, A
 
     expert = GridWorldExpert(GridWorldEnv(cfg["map"]), "left")
     agent = _Agent(expert, cfg["rule"], cfg.get("eps", 0.0), cfg.get("script"))
-    env = _recording_env(cfg["map"], agent, max_steps=500)
+    env = _recording_env(cfg["map"], agent, max_steps=500, slip=cfg.get("slip", 0.0), expert=expert)
     out = expected_mistakes(env, agent, expert, cfg["horizon"], cfg["n"], probe_seed(cfg["seed"]))
     rec: dict[str, Any] = {"type": type_name(out), "horizon": cfg["horizon"], "n": cfg["n"], "seed": probe_seed(cfg["seed"]),
-                           "known": cfg.get("known")}
+                           "known": cfg.get("known"), "slip": cfg.get("slip", 0.0)}
     try:
         rec["value"] = float(out)
     except (TypeError, ValueError):
@@ -350,6 +367,8 @@ def _probe_mistakes_once(expected_mistakes: Callable[..., Any], cfg: dict[str, A
     rec["steps"] = env.steps
     rec["env_took_learner_actions"] = bool(env.took_learner) and all(env.took_learner)
     rec["n_learner_calls"] = int(sum(len(ep) for ep in agent.actions))
+    if cfg.get("slip"):
+        rec["episodes"] = env.episodes
     return rec
 
 
@@ -421,7 +440,27 @@ def judge_expected_mistakes(data: dict[str, Any], expected: dict[str, Any] | Non
                 "beyond_horizon": "a single mistake after the horizon"}[name]
         fail(f"expected_mistakes of {what} is {known:g} (horizon {T}), by construction",
              expected=known, got=value, hint=hint)
-    # 3. seeded stochastic learners: the reference value
+    # 3. slips: the fatal step is a mistake only if the learner's action there differed from the expert's
+    for name, rec in data.items():
+        if "episodes" not in rec:
+            continue
+        T, eps = rec["horizon"], rec["episodes"]
+        right = float(np.mean([sum(not m for m in ep["matched"]) + (T - len(ep["matched"]) if ep["failed"] else 0)
+                               for ep in eps])) if eps else 0.0
+        blamed = sum(1 for ep in eps if ep["failed"] and ep["matched"] and ep["matched"][-1])
+        if close(rec["value"], right, rtol=1e-9, atol=1e-9):
+            continue
+        if blamed and close(rec["value"], right + blamed / len(eps), rtol=1e-9, atol=1e-9):
+            fail(f"expected_mistakes counts the fatal step as a mistake whatever the learner did there ({name} case: "
+                 f"slip {rec['slip']}, horizon {T}, {len(eps)} episodes, {blamed} of which slipped into the lava "
+                 "on the expert's own action)", expected=right, got=rec["value"],
+                 hint="a step is a mistake when policy.act(obs) != expert.label(obs), also the step that ends in the "
+                      "lava (a slip can take the expert's action there); after the failure add the horizon - (t + 1) "
+                      "remaining steps")
+        fail(f"expected_mistakes on a slippery map is wrong ({name} case: slip {rec['slip']}, horizon {T}, "
+             f"{len(eps)} episodes, {sum(ep['failed'] for ep in eps)} failed)", expected=right, got=rec["value"],
+             hint=_SPEC)
+    # 4. seeded stochastic learners: the reference value
     for name in ("horizon_one", "stochastic"):
         rec, ref = data[name], expected[name]
         if not close(rec["value"], ref["value"], rtol=1e-7, atol=1e-10):

@@ -12,7 +12,7 @@ from autograder import checks_05
 from autograder.core import expected_for
 from course_il.exercises import load
 from wrong.build import ROOT, replace_cells
-from wrong.corpus_05 import CORPUS, Wrong
+from wrong.corpus_05 import CORPUS, RIGHT, Wrong
 
 NOTEBOOK = "05_covariate_shift"
 SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
@@ -50,6 +50,23 @@ def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path
     assert "expected:" in message and "hint:" in message
     other = next(c for c in CHECKS if c != wrong.check)
     _judge(other, ex[other], case)
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+@pytest.mark.parametrize("name", list(RIGHT))
+def test_correct_expected_mistakes_written_differently_passes(name: str, case: str, tmp_path: Path) -> None:
+    ex = load(replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {"expected_mistakes": RIGHT[name]}), list(CHECKS))
+    _judge("expected_mistakes", ex.expected_mistakes, case)
+
+
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+def test_the_slip_case_has_failures_on_the_experts_own_action(case: str) -> None:
+    """Where the two readings of the fatal step disagree: episodes that slip into the lava on the expert's action."""
+    ref = load(SOLUTION, ["expected_mistakes"])
+    rec = checks_05.probe_expected_mistakes(ref.expected_mistakes, hidden=case == "hidden")["slips"]
+    assert rec["slip"] > 0
+    assert any(ep["failed"] and ep["matched"][-1] for ep in rec["episodes"])
+    assert any(not ep["failed"] for ep in rec["episodes"])
 
 
 def test_in_process_check_prints_what_passed(capfd) -> None:

@@ -99,4 +99,64 @@ CORPUS: tuple[Wrong, ...] = (
                     "obs, reward, terminated, truncated, info = env.step(expert.label(obs))"})),
     _mistakes("off_by_one_horizon", "beyond the horizon",
               _m(**{"for t in range(horizon):": "for t in range(horizon + 1):"})),
+    # the step that ends in the lava is a mistake only if the learner's action there was not the expert's: with
+    # slip > 0 the expert's own action can slip into the lava
+    _mistakes("fatal_step_always_a_mistake", "fatal step as a mistake whatever the learner did",
+              _m(**{"            if int(act) != int(expert.label(obs)):\n                mistakes += 1\n"
+                    "            obs, reward, terminated, truncated, info = env.step(act)\n":
+                    "            wrong = int(act) != int(expert.label(obs))\n"
+                    "            obs, reward, terminated, truncated, info = env.step(act)\n"
+                    "            if wrong or (terminated and not info[\"success\"]):\n                mistakes += 1\n"})),
+    _mistakes("failure_counts_from_the_fatal_step", "fatal step as a mistake whatever the learner did",
+              _m(**{"            if int(act) != int(expert.label(obs)):\n                mistakes += 1\n"
+                    "            obs, reward, terminated, truncated, info = env.step(act)\n"
+                    "            if terminated and not info[\"success\"]:\n                mistakes += horizon - (t + 1)\n":
+                    "            label = int(expert.label(obs))\n"
+                    "            obs, reward, terminated, truncated, info = env.step(act)\n"
+                    "            if terminated and not info[\"success\"]:\n"
+                    "                mistakes += horizon - t  # this step and every later one\n"
+                    "                break\n"
+                    "            if int(act) != label:\n                mistakes += 1\n"})),
 )
+
+# correct answers written another way: the checks must accept them
+RIGHT: dict[str, str] = {
+    # a while loop, counting the remaining steps from how many were taken
+    "while_loop": _MISTAKES_SIG + """\
+    counts = []
+    for i in range(n_episodes):
+        obs, _ = env.reset(seed=seed + i)
+        policy.reset(seed + i)
+        steps, wrong, done = 0, 0, False
+        while steps < horizon and not done:
+            action = policy.act(obs)
+            wrong += int(action != expert.label(obs))
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            done = terminated or truncated
+            if terminated and not info["success"]:
+                wrong += horizon - steps
+        counts.append(wrong)
+    return sum(counts) / len(counts)
+""",
+    # the mistakes first, per step, then the absorbing lava as a padding of the episode's list
+    "per_step_list": _MISTAKES_SIG + """\
+    import numpy as np
+
+    per_episode = []
+    for i in range(n_episodes):
+        obs, info = env.reset(seed=seed + i)
+        policy.reset(seed + i)
+        flags = []
+        for _ in range(horizon):
+            a = policy.act(obs)
+            flags.append(a != expert.label(obs))
+            obs, _, terminated, truncated, info = env.step(a)
+            if terminated or truncated:
+                if terminated and not info["success"]:
+                    flags += [True] * (horizon - len(flags))
+                break
+        per_episode.append(np.sum(flags))
+    return float(np.mean(per_episode))
+""",
+}
