@@ -4,7 +4,7 @@ One ``Exercise`` per nbgrader autograder-test cell. Its ``points`` equal that
 cell's points in ``solutions/`` (a test asserts it), so ``course-il grade`` and
 ``nbgrader autograde`` hand out the same points. An exercise is all-or-nothing,
 like an nbgrader test cell: its visible and (for grading) hidden cases must all
-pass. ``course-il grade --list`` prints this table (``course_il.commands.grade``); ``docs/exercises.md``
+pass. ``course-il grade --list`` prints this table (``autograder.commands.grade``); ``docs/exercises.md``
 documents the signatures.
 """
 

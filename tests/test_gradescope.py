@@ -134,7 +134,7 @@ def test_the_bundle_holds_setup_run_autograder_the_wheel_and_only_its_reference(
         assert [n for n in names if n.startswith("reference/")] == [f"reference/{NB}"]  # no other solution
         inner = zipfile.ZipFile(zf.open(wheel))
         files = inner.namelist()
-    assert "autograder/grading/gradescope.py" in files and "course_il/cli.py" in files
+    assert "autograder/grading/gradescope.py" in files and "course_il/cli.py" in files and "autograder/cli.py" in files
     assert not any("solutions" in f or f.endswith(".ipynb") for f in files)
     # torch first (the Makefile's pin, overridable), then the kit from the wheel in the zip
     assert 'TORCH_SPEC="${TORCH_SPEC:-torch==2.13.0}"' in setup
