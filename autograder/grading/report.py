@@ -30,6 +30,11 @@ def _status(r: Any) -> str:
     return "not done" if r.summary.startswith("not done") else r.status
 
 
+def _summary(r: Any) -> str:
+    """The table's one line: for an exercise not done yet, what is missing (where to write it follows below)."""
+    return r.summary.split(": write ")[0] if r.summary.startswith("not done") else r.summary
+
+
 def _text(r: Any, text: str) -> str:
     """A message as a terminal shows it: where to write an exercise not done yet, by notebook and function."""
     return in_terminal(text, r.exercise.notebook, r.exercise.functions)
@@ -39,7 +44,7 @@ def score_rows(result: NotebookResult) -> list[dict[str, Any]]:
     """One row per exercise (``exercise``, ``points``, ``score``, ``status``) and a ``total`` row,
     for ``course_il.evaluate.format_table``."""
     rows: list[dict[str, Any]] = [
-        {"exercise": r.exercise.id, "points": r.max_score, "score": r.score, "status": _clip(_text(r, r.summary), _SUMMARY_WIDTH)}
+        {"exercise": r.exercise.id, "points": r.max_score, "score": r.score, "status": _clip(_summary(r), _SUMMARY_WIDTH)}
         for r in result.results
     ]
     pct = 100.0 * result.score / result.max_score if result.max_score else 0.0
