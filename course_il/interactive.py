@@ -33,7 +33,7 @@ import numpy as np
 from torch import nn
 
 from course_il.data import Dataset
-from course_il.recipe import FAST, FULL, Recipe
+from course_il.recipe import FAST, FULL, Recipe, pick
 from course_il.rollout import Trajectory, _check_action, _info_value
 
 ShouldIntervene = Callable[[np.ndarray, dict], bool]
@@ -106,13 +106,13 @@ DAGGER_FAST = DaggerRecipe.from_recipe(FAST, n_demos=5, n_steps=300, batch_size=
 """The fast profile (COURSE_IL_FAST=1)."""
 
 
-def dagger_profile(fast: bool | None = None) -> DaggerRecipe:
-    """``DAGGER_FAST`` or ``DAGGER_FULL`` (``fast=None``: :func:`course_il.fast_mode`)."""
-    if fast is None:
-        from course_il import fast_mode
+DAGGER_DEFAULT = DAGGER_FULL.replace(name="default", train_seeds=(0, 1, 2))
+"""The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
 
-        fast = fast_mode()
-    return DAGGER_FAST if fast else DAGGER_FULL
+def dagger_profile(fast: bool | str | None = None) -> DaggerRecipe:
+    """``DAGGER_FAST``, ``DAGGER_DEFAULT`` or ``DAGGER_FULL``: ``fast`` is a profile name (fast, default, full), a bool
+    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
+    return pick(fast, DAGGER_FAST, DAGGER_DEFAULT, DAGGER_FULL)
 
 
 def make_fit(loss_fn: Callable | None = None, n_steps: int = 300, batch_size: int = 128, lr: float = 3e-3,
@@ -372,6 +372,6 @@ class InteractiveResult:
         return int(sum(h.get("n_interventions", 0) for h in self.history))
 
 
-__all__ = ["DAGGER_FAST", "DAGGER_FULL", "DaggerRecipe", "Drive", "InteractiveResult", "LabelCounter",
+__all__ = ["DAGGER_DEFAULT", "DAGGER_FAST", "DAGGER_FULL", "DaggerRecipe", "Drive", "InteractiveResult", "LabelCounter",
            "ShouldIntervene", "constant_beta", "dagger_profile", "decaying_beta", "drive", "expert_demos",
            "labels_everywhere", "make_dataset", "make_fit"]

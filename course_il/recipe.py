@@ -6,6 +6,7 @@ integration checks and the tests all read their budget from here::
 
     from course_il.recipe import profile
     R = profile()            # FAST under COURSE_IL_FAST=1 (CI, nbgrader), FULL otherwise
+    R = profile("default")   # or by name: fast, default (make demo), full (the report)
     R.n_demos, R.n_steps, R.hidden
 
 A later head adds its own fields by subclassing, in its own module::
@@ -123,19 +124,50 @@ class Recipe:
 
 
 FULL = Recipe()
-"""The full profile: what ``course-il reproduce`` and a notebook run by default."""
+"""The full profile: the report's five seeds (``course-il reproduce --full``), and a notebook run by default."""
+
+DEFAULT = FULL.replace(name="default", train_seeds=(0, 1, 2), n_eval=60)
+"""The default profile of ``course-il reproduce`` (``make demo``): the full budget per run, on three seeds and
+fewer evaluation episodes, so the whole lecture fits in one sitting."""
 
 FAST = Recipe(name="fast", n_demos=40, n_steps=1500, train_seeds=(0, 1, 2), n_eval=40)
 """The fast profile (COURSE_IL_FAST=1): CI, nbgrader's execution, a quick look."""
 
+PROFILES = ("fast", "default", "full")
+"""The profiles every head defines, smallest first."""
 
-def profile(fast: bool | None = None) -> Recipe:
-    """``FAST`` or ``FULL``; ``fast=None`` asks :func:`course_il.fast_mode` (``COURSE_IL_FAST``)."""
-    if fast is None:
+
+def profile_name(kind: bool | str | None = None) -> str:
+    """The profile a caller asked for, as one of :data:`PROFILES`.
+
+    ``None`` reads the environment: ``COURSE_IL_PROFILE`` (fast, default or full) if set, else "fast" under
+    :func:`course_il.fast_mode` (``COURSE_IL_FAST``, nbgrader) and "full" otherwise (a notebook's own run).
+    ``True`` / ``False`` are the older ``fast`` flag: "fast" / "full".
+    """
+    if kind is None:
+        import os
+
         from course_il import fast_mode
 
-        fast = fast_mode()
-    return FAST if fast else FULL
+        named = os.environ.get("COURSE_IL_PROFILE", "").strip().lower()
+        if named and named not in PROFILES:
+            raise ValueError(f"COURSE_IL_PROFILE={named!r} is not a profile: use one of {', '.join(PROFILES)}")
+        kind = named or ("fast" if fast_mode() else "full")
+    if isinstance(kind, bool):
+        return "fast" if kind else "full"
+    if kind not in PROFILES:
+        raise ValueError(f"unknown profile {kind!r}: use one of {', '.join(PROFILES)}")
+    return kind
 
 
-__all__ = ["FAST", "FULL", "Recipe", "profile"]
+def pick(kind: bool | str | None, fast: R, default: R, full: R) -> R:
+    """The recipe of the profile ``kind`` (see :func:`profile_name`) among a head's three."""
+    return {"fast": fast, "default": default, "full": full}[profile_name(kind)]
+
+
+def profile(kind: bool | str | None = None) -> Recipe:
+    """``FAST``, ``DEFAULT`` or ``FULL``: see :func:`profile_name` for what ``kind=None`` reads."""
+    return pick(kind, FAST, DEFAULT, FULL)
+
+
+__all__ = ["DEFAULT", "FAST", "FULL", "PROFILES", "Recipe", "pick", "profile", "profile_name"]

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from course_il.evaluate import format_table, wilson_interval
-from course_il.recipe import Recipe, profile
+from course_il.recipe import PROFILES, Recipe, profile
 
 HEADS_COLUMNS = ["head", "env", "data", "success [95% CI]", "worst seed", "modes", "train s", "ms/action"]
 
@@ -40,6 +40,9 @@ class Claim:
     """None: the claim did not run (``measured["error"]`` says why)"""
     summary: str
     """one line for the terminal table"""
+    points_right: bool | None = None
+    """the measured numbers point the way the claim says (the expressive head above MSE, DAgger above
+    behavior cloning), whether or not they reach its thresholds: what the fast profile can show"""
 
 
 @dataclass
@@ -50,12 +53,22 @@ class Context:
     recipe: Recipe
     """the profile's budget, with ``--seeds`` applied to ``train_seeds``"""
     out_dir: Path
-    fast: bool = False
+    profile: str = "full"
+    """fast, default or full (:data:`course_il.recipe.PROFILES`): each head picks its recipe by it"""
     sections: list[str] = field(default_factory=list)
     """markdown sections of the report, in order"""
     heads: list[dict] = field(default_factory=list)
     """rows of the heads table (``HEADS_COLUMNS``): see :func:`head_row`"""
     _exercises: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.profile not in PROFILES:
+            raise ValueError(f"unknown profile {self.profile!r}: use one of {', '.join(PROFILES)}")
+
+    @property
+    def fast(self) -> bool:
+        """The fast profile: CI's, a quick look; its numbers point the way without reaching every threshold."""
+        return self.profile == "fast"
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -152,23 +165,158 @@ def _not_run(ids: Sequence[str], goals: dict[str, str], reason: str) -> list[Cla
     return [Claim(cid, goals.get(cid, ""), {"error": reason}, None, f"not run: {reason}") for cid in ids]
 
 
-def _holds_word(holds: bool | None) -> str:
-    return "not run" if holds is None else ("yes" if holds else "NO")
+def holds_word(claim: Claim, profile: str = "full") -> str:
+    """The table's word for a claim: yes, NO, not run, or, in the fast profile, "indicative (fast profile)"
+    for a claim whose numbers point the right way without reaching its thresholds."""
+    if claim.holds is None:
+        return "not run"
+    if claim.holds:
+        return "yes"
+    return "indicative (fast profile)" if profile == "fast" and claim.points_right else "NO"
+
+
+TOUR = "expert_tour"
+"""the expert tour's name among the experiments' timings"""
+JOB_GROUPS: tuple[tuple[str, ...], ...] = (("gmm_highway", "diffusion_heads", "diffusion_vs_gmm"),)
+"""experiments that reuse each other's trained policies (in-process caches): one worker runs them in this order"""
+COST_HINT = {"pusht_heads": 6.0, "compounding_and_dagger": 3.0, "diffusion_heads": 3.0, "diffusion_vs_gmm": 2.0,
+             "binned_heads": 2.0, "gmm_obstacle": 1.5, "gmm_highway": 1.5}
+"""relative cost of an experiment (1 when not listed): the longest jobs start first"""
+
+
+@dataclass
+class Outcome:
+    """What one experiment gave: its claims, its report sections and heads rows, its time and printed log."""
+
+    name: str
+    claims: list[Claim]
+    sections: list[str]
+    heads: list[dict]
+    seconds: float
+    log: str = ""
+
+
+def _run_experiment(name: str, ctx: Context, impl: Path) -> list[Claim]:
+    """One experiment's claims; a failure in the implementations under test becomes "not run" claims."""
+    from course_il.exercises import ExerciseLoadError, student_line
+
+    experiments, experiment_claims, goals = registry()
+    ids = experiment_claims[name]
+    try:
+        return experiments[name](ctx)
+    except ExerciseLoadError as exc:
+        reason = str(exc).splitlines()[0]
+    except NotImplementedError as exc:
+        reason = f"{exc or 'an exercise is not done yet'} (NotImplementedError): complete the exercise in {impl}/ first"
+    except Exception as exc:  # a bug in the implementations under test must not stop the other experiments
+        where = student_line(exc)
+        reason = f"{type(exc).__name__}: {exc}" + (f" in {where.notebook}, {where.location}: {where.line.strip()}" if where else "")
+    print(f"  not run: {reason}")
+    return _not_run(ids, goals, reason)
+
+
+def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profile_name: str,
+            capture: bool = False) -> list[Outcome]:
+    """Run the experiments of ``job`` in order in this process (sharing one ``Context``, so loaded exercises
+    and trained policies are reused); ``capture`` keeps what they print in each ``Outcome.log``."""
+    import contextlib
+    import io
+
+    import torch
+
+    torch.set_num_threads(1)  # small MLPs: one thread is fastest and never stalls a neighbour
+    ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, profile=profile_name)
+    outcomes = []
+    for name in job:
+        n_sections, n_heads = len(ctx.sections), len(ctx.heads)
+        buffer = io.StringIO()
+        started = time.perf_counter()
+        with contextlib.redirect_stdout(buffer) if capture else contextlib.nullcontext():
+            if name == TOUR:
+                from course_il.tour import TABLE_COLUMNS, expert_tour
+
+                print("== Expert tour: the environments and their demonstrators ==", flush=True)
+                tour_rows = expert_tour(out_dir=out_dir, fast=ctx.fast)
+                ctx.sections.append("## The environments and their scripted experts\n\n"
+                                    + format_table(tour_rows, TABLE_COLUMNS, markdown=True) + "\n\n"
+                                    + "\n".join(f"![{p.stem}]({p.name})" for p in sorted(out_dir.glob("tour_*.png")))
+                                    + "\n")
+                claims: list[Claim] = []
+            else:
+                print(f"== {name} ({recipe.name} profile, seeds {','.join(map(str, recipe.train_seeds))}, "
+                      f"implementations from {impl}/) ==", flush=True)
+                claims = _run_experiment(name, ctx, impl)
+        outcomes.append(Outcome(name, claims, ctx.sections[n_sections:], ctx.heads[n_heads:],
+                                time.perf_counter() - started, buffer.getvalue()))
+    return outcomes
+
+
+def _worker_init() -> None:
+    import os
+
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    os.environ["OMP_NUM_THREADS"] = "1"
+
+
+def plan_jobs(names: Sequence[str]) -> list[tuple[str, ...]]:
+    """The experiments ``names`` as jobs for the workers, longest first: each of :data:`JOB_GROUPS`
+    (its members among ``names``) is one job, every other experiment a job of its own."""
+    jobs, grouped = [], set()
+    for group in JOB_GROUPS:
+        members = tuple(n for n in group if n in names)
+        if members:
+            jobs.append(members)
+            grouped.update(members)
+    jobs += [(n,) for n in names if n not in grouped]
+    return sorted(jobs, key=lambda job: -sum(COST_HINT.get(n, 1.0) for n in job))
+
+
+def run_jobs(names: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profile_name: str,
+             jobs: int = 1) -> dict[str, Outcome]:
+    """Every experiment of ``names``: in this process with ``jobs=1`` (printing as it goes), else in ``jobs``
+    worker processes of one torch thread each, each experiment's log printed when it ends."""
+    if jobs <= 1 or len(names) <= 1:
+        return {o.name: o for o in run_job(names, impl, recipe, out_dir, profile_name)}
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    planned = plan_jobs(names)
+    outcomes: dict[str, Outcome] = {}
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(planned)), mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init)
+    try:
+        futures = {pool.submit(run_job, job, impl, recipe, out_dir, profile_name, True): job for job in planned}
+        print(f"running {len(names)} experiments in {min(jobs, len(planned))} worker processes (one torch thread "
+              "each); each one's output follows when it ends", flush=True)
+        for future in as_completed(futures):
+            for outcome in future.result():
+                print(outcome.log.rstrip("\n"))
+                print(f"   ({outcome.name}: {outcome.seconds:.0f} s)", flush=True)
+                outcomes[outcome.name] = outcome
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    return outcomes
 
 
 def reproduce(impl: str | Path | None = None, out_dir: str | Path = "results", fast: bool = False,
               json_path: str | Path | None = None, only: list[str] | None = None,
-              tour: bool = True, seeds: Sequence[int] | None = None) -> list[Claim]:
+              tour: bool = True, seeds: Sequence[int] | None = None, profile_name: str | None = None,
+              jobs: int = 1) -> list[Claim]:
     """Run the experiments, print the claims table, write the report (and JSON).
 
+    ``profile_name``: fast, default or full (``fast=True`` is "fast"; neither: "full"). ``jobs``: worker
+    processes (one torch thread each) that run the experiments side by side.
     ``impl=None``: ``solutions/`` when it exists (an instructor's copy), else the
     student's ``notebooks/`` — and it says which.
     """
     import torch
 
-    from course_il.exercises import ExerciseLoadError, student_line
-
     torch.set_num_threads(1)  # small MLPs: one thread is fastest and never stalls a neighbour
+    kind = profile_name or ("fast" if fast else "full")
+    if kind not in PROFILES:
+        raise ValueError(f"unknown profile {kind!r}: use one of {', '.join(PROFILES)}")
     if impl is None:
         impl = Path("solutions") if Path("solutions").is_dir() else Path("notebooks")
         print(f"implementations: {impl}/" + ("" if impl.name == "solutions" else
@@ -179,77 +327,65 @@ def reproduce(impl: str | Path | None = None, out_dir: str | Path = "results", f
     out_dir.mkdir(parents=True, exist_ok=True)
     if json_path is not None:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-    recipe = profile(fast)
+    recipe = profile(kind)
     if seeds is not None:
         recipe = recipe.with_seeds(seeds)
-    ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, fast=fast)
-    experiments, experiment_claims, goals = registry()
+    experiments, _, _ = registry()
+    # the tour opens a whole run; --only runs just what it names (the tour too if it is named)
+    names = ([TOUR] if tour and (not only or TOUR in only) else []) + [n for n in experiments if not only or n in only]
     started = time.perf_counter()
-
-    if tour:
-        from course_il.tour import TABLE_COLUMNS, expert_tour
-
-        print("== Expert tour: the environments and their demonstrators ==")
-        tour_rows = expert_tour(out_dir=out_dir, fast=fast)
-        ctx.sections.append("## The environments and their scripted experts\n\n"
-                            + format_table(tour_rows, TABLE_COLUMNS, markdown=True) + "\n\n"
-                            + "\n".join(f"![{p.stem}]({p.name})" for p in sorted(out_dir.glob("tour_*.png"))) + "\n")
-
-    claims: list[Claim] = []
-    for name, experiment in experiments.items():
-        if only and name not in only:
-            continue
-        print(f"== {name} ({recipe.name} profile, seeds {','.join(map(str, recipe.train_seeds))}, "
-              f"implementations from {impl}/) ==", flush=True)
-        ids = experiment_claims[name]
-        try:
-            claims += experiment(ctx)
-        except ExerciseLoadError as exc:
-            reason = str(exc).splitlines()[0]
-            print(f"  not run: {reason}")
-            claims += _not_run(ids, goals, reason)
-        except NotImplementedError as exc:
-            reason = f"{exc or 'an exercise is not done yet'} (NotImplementedError): complete the exercise in {impl}/ first"
-            print(f"  not run: {reason}")
-            claims += _not_run(ids, goals, reason)
-        except Exception as exc:  # a bug in the implementations under test must not stop the other experiments
-            where = student_line(exc)
-            reason = f"{type(exc).__name__}: {exc}" + (f" in {where.notebook}, {where.location}: {where.line.strip()}" if where else "")
-            print(f"  not run: {reason}")
-            claims += _not_run(ids, goals, reason)
+    outcomes = run_jobs(names, impl, recipe, out_dir, kind, jobs)
     elapsed = time.perf_counter() - started
+    ordered = [outcomes[n] for n in names]  # the report in the registry's order, however the workers finished
+    claims = [c for o in ordered for c in o.claims]
+    heads = [row for o in ordered for row in o.heads]
+    sections = [sec for o in ordered for sec in o.sections]
 
     ran = [c for c in claims if c.holds is not None]
     not_run = len(claims) - len(ran)
-    rows = [{"claim": c.id, "holds": _holds_word(c.holds), "measured (95% CI)": c.summary} for c in claims]
+    rows = [{"claim": c.id, "holds": holds_word(c, kind), "measured (95% CI)": c.summary} for c in claims]
     print()
     print(format_table(rows, ["claim", "holds", "measured (95% CI)"]))
     for c in claims:
         print(f"  {c.id}: {c.goal}")
-    if ctx.heads:
+    if heads:
         print()
-        print(format_table(ctx.heads, HEADS_COLUMNS))
-    tally = f"{sum(bool(c.holds) for c in ran)}/{len(ran)} claims that ran hold" + (f", {not_run} not run" if not_run else "")
-    print(f"\n{tally} ({recipe.name} profile, {elapsed:.0f} s); report: {out_dir / 'report.md'}")
+        print(format_table(heads, HEADS_COLUMNS))
+    timing = [{"experiment": o.name, "seconds": round(o.seconds), "claims": ", ".join(c.id for c in o.claims)}
+              for o in ordered]
+    print("\nwhere the time goes (seconds per experiment, in its worker):")
+    print(format_table(timing, ["experiment", "seconds", "claims"]))
+    indicative = sum(holds_word(c, kind).startswith("indicative") for c in ran)
+    tally = (f"{sum(bool(c.holds) for c in ran)}/{len(ran)} claims that ran hold"
+             + (f", {indicative} indicative" if indicative else "") + (f", {not_run} not run" if not_run else ""))
+    print(f"\n{tally} ({recipe.name} profile, {elapsed:.0f} s wall clock, {jobs} worker{'s' if jobs > 1 else ''}); "
+          f"report: {out_dir / 'report.md'}")
 
     report = ["# course_il: the lecture's claims, reproduced", "",
-              f"Implementations: `{impl}/`. Profile: {recipe.name} ({recipe.describe()}). "
+              f"Implementations: `{impl}/`. Profile: {recipe.name} ({recipe.describe()}; each head's own budget "
+              "is in its section). "
               f"Training seeds: {', '.join(map(str, recipe.train_seeds))}. Time: {elapsed:.0f} s. {tally}.", "",
               format_table([{"claim": c.id, "goal": c.goal, "measured (95% CI)": c.summary,
-                             "holds": {None: "not run", True: "yes", False: "**no**"}[c.holds]} for c in claims],
+                             "holds": {"yes": "yes", "NO": "**no**"}.get(holds_word(c, kind), holds_word(c, kind))}
+                            for c in claims],
                            ["claim", "goal", "measured (95% CI)", "holds"], markdown=True), ""]
-    if ctx.heads:
+    if heads:
         report += ["## Policy heads side by side", "",
                    "Success pooled over the training seeds with its 95 % Wilson interval, the worst seed, "
                    "the modes the episodes took, training seconds per seed and milliseconds per action "
                    "(batched evaluation, per episode and step).", "",
-                   format_table(ctx.heads, HEADS_COLUMNS, markdown=True), ""]
-    report += ctx.sections
+                   format_table(heads, HEADS_COLUMNS, markdown=True), ""]
+    report += sections
+    report += ["## Where the time goes", "", f"Wall clock {elapsed:.0f} s with {jobs} worker process(es); "
+               "seconds per experiment in its worker:", "",
+               format_table(timing, ["experiment", "seconds", "claims"], markdown=True), ""]
     (out_dir / "report.md").write_text("\n".join(report) + "\n")
     if json_path is not None:
         payload = {"profile": recipe.name, "impl": str(impl), "seeds": list(recipe.train_seeds),
-                   "seconds": round(elapsed, 1), "heads": ctx.heads,
-                   "claims": {c.id: {"goal": c.goal, "measured": c.measured, "holds": c.holds} for c in claims}}
+                   "seconds": round(elapsed, 1), "jobs": jobs,
+                   "experiments": {o.name: round(o.seconds, 1) for o in ordered}, "heads": heads,
+                   "claims": {c.id: {"goal": c.goal, "measured": c.measured, "holds": c.holds,
+                                     "points_right": c.points_right, "word": holds_word(c, kind)} for c in claims}}
         Path(json_path).write_text(json.dumps(payload, indent=2, default=_json_default) + "\n")
     return claims
 
@@ -264,5 +400,5 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-__all__ = ["Claim", "Context", "HEADS_COLUMNS", "eval_seed", "fmt_rate", "fmt_worst", "head_row", "pooled",
+__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "eval_seed", "holds_word", "plan_jobs", "run_job", "run_jobs", "fmt_rate", "fmt_worst", "head_row", "pooled",
            "pooled_high", "rate", "registry", "reproduce"]

@@ -33,7 +33,7 @@ def test_fast_profile_runs_and_reports(tmp_path: Path) -> None:
     from course_il.recipe import FAST
 
     root = Path(__file__).resolve().parents[1]
-    ctx = Context(impl=root / "solutions", recipe=FAST.with_seeds((0,)), out_dir=tmp_path, fast=True)
+    ctx = Context(impl=root / "solutions", recipe=FAST.with_seeds((0,)), out_dir=tmp_path, profile="fast")
     (claim,) = pusht.pusht_heads(ctx)
     assert claim.id == "C8-PushT" and claim.holds in (True, False)
     assert set(pusht.HEADS) <= set(claim.measured)

@@ -56,3 +56,27 @@ def test_a_head_adds_its_own_fields():
         HeadRecipe.from_recipe(FAST, n_components=0)
     with pytest.raises(ValueError, match="has no field bins"):
         HeadRecipe.from_recipe(FAST, bins=3)
+
+
+def test_three_profiles_by_name_flag_or_environment(monkeypatch):
+    from course_il.policies.gmm import GMM_DEFAULT, GMM_FAST, GMM_FULL, gmm_profile
+    from course_il.recipe import DEFAULT, FAST, FULL, PROFILES, profile, profile_name
+
+    assert PROFILES == ("fast", "default", "full")
+    assert (profile("fast"), profile("default"), profile("full")) == (FAST, DEFAULT, FULL)
+    assert (gmm_profile("fast"), gmm_profile("default"), gmm_profile("full")) == (GMM_FAST, GMM_DEFAULT, GMM_FULL)
+    assert profile(True) is FAST and profile(False) is FULL  # the older fast flag
+    assert len(DEFAULT.train_seeds) >= 3 and len(FULL.train_seeds) >= 5
+    monkeypatch.delenv("COURSE_IL_FAST", raising=False)
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    monkeypatch.delenv("COURSE_IL_PROFILE", raising=False)
+    assert profile_name() == "full"  # a notebook's own run
+    monkeypatch.setenv("COURSE_IL_FAST", "1")
+    assert profile_name() == "fast"
+    monkeypatch.setenv("COURSE_IL_PROFILE", "default")
+    assert profile_name() == "default" and gmm_profile() is GMM_DEFAULT
+    monkeypatch.setenv("COURSE_IL_PROFILE", "quick")
+    with pytest.raises(ValueError, match="COURSE_IL_PROFILE='quick' is not a profile: use one of fast, default, full"):
+        profile()
+    with pytest.raises(ValueError, match="unknown profile 'medium'"):
+        profile("medium")

@@ -8,23 +8,28 @@ import pytest
 from course_il.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENTS = ("bc_mode_averaging", "bc_highway", "gmm_obstacle", "gmm_highway", "binned_heads", "diffusion_heads",
+               "diffusion_vs_gmm", "compounding_and_dagger", "pusht_heads")
 
 
 def _claims(path: Path) -> dict:
     payload = json.loads(path.read_text())
-    assert set(payload) >= {"claims", "profile", "impl", "seeds", "heads"}
+    assert set(payload) >= {"claims", "profile", "impl", "seeds", "heads", "experiments", "jobs"}
+    assert all(isinstance(s, float) and s >= 0 for s in payload["experiments"].values())
     for cid, claim in payload["claims"].items():
-        assert set(claim) == {"goal", "measured", "holds"}, cid
+        assert set(claim) == {"goal", "measured", "holds", "points_right", "word"}, cid
         assert claim["holds"] in (True, False, None) and claim["goal"]
+        assert claim["word"] in ("yes", "NO", "not run", "indicative (fast profile)")
     return payload["claims"]
 
 
 def test_stub_notebooks_mark_claims_not_run(tmp_path, capsys):
     out = tmp_path / "results"
     code = main(["reproduce", "--fast", "--no-tour", "--impl", str(ROOT / "notebooks"), "--out", str(out),
-                 "--json", str(tmp_path / "claims.json")])
+                 "--json", str(tmp_path / "claims.json"), "--jobs", "1"])
     assert code == 0
     claims = _claims(tmp_path / "claims.json")
+    assert set(json.loads((tmp_path / "claims.json").read_text())["experiments"]) == set(EXPERIMENTS)
     assert set(claims) >= {"C1", "C1b"}
     for cid in ("C1", "C1b", "C1-Highway"):
         assert claims[cid]["holds"] is None  # not run: neither "yes" nor "NO"
@@ -56,7 +61,7 @@ def test_default_implementations_are_the_notebooks_without_solutions(tmp_path, m
 
     shutil.copytree(ROOT / "notebooks", tmp_path / "notebooks")
     monkeypatch.chdir(tmp_path)
-    assert main(["reproduce", "--fast", "--no-tour", "--only", "bc_mode_averaging", "--out", "results"]) == 0
+    assert main(["reproduce", "--fast", "--no-tour", "--only", "bc_mode_averaging", "--out", "results", "--jobs", "1"]) == 0
     out = capsys.readouterr().out
     assert "implementations: notebooks/ (your own code" in out
 
@@ -76,7 +81,8 @@ def test_unknown_experiment_is_a_clear_error(tmp_path, capsys):
 def test_reference_solutions_reproduce_c1_and_c1b(tmp_path):
     out = tmp_path / "results"
     code = main(["reproduce", "--fast", "--no-tour", "--impl", str(ROOT / "solutions"), "--out", str(out),
-                 "--only", "bc_mode_averaging", "--seeds", "20,21,22", "--json", str(tmp_path / "claims.json")])
+                 "--only", "bc_mode_averaging", "--seeds", "20,21,22", "--json", str(tmp_path / "claims.json"),
+                 "--jobs", "1"])
     assert code == 0
     claims = _claims(tmp_path / "claims.json")
     one = claims["C1"]["measured"]["one_demonstrator"]
@@ -95,3 +101,49 @@ def test_reference_solutions_reproduce_c1_and_c1b(tmp_path):
     assert "C1b" in report and "c1_action_field.png" in report
     assert "Worst seed" in report and "sides per fork" in report and "Policy heads side by side" in report
     assert (out / "c1_action_field.png").stat().st_size > 10_000 and (out / "c1_rollouts.png").exists()
+
+
+def test_worker_processes_give_the_same_claims_and_the_report_in_the_registrys_order(tmp_path):
+    """Stub notebooks: every experiment fails fast in its worker, so this runs the pool, not the training."""
+    runs = {}
+    for jobs in ("1", "2"):
+        out = tmp_path / jobs
+        assert main(["reproduce", "--fast", "--no-tour", "--impl", str(ROOT / "notebooks"), "--out", str(out),
+                     "--json", str(out / "claims.json"), "--jobs", jobs]) == 0
+        payload = json.loads((out / "claims.json").read_text())
+        runs[jobs] = ({cid: (c["holds"], c["measured"]) for cid, c in payload["claims"].items()},
+                      list(payload["claims"]), list(payload["experiments"]), payload["jobs"])
+    assert runs["1"][:3] == runs["2"][:3] and list(runs["2"][2]) == list(EXPERIMENTS)
+    assert (runs["1"][3], runs["2"][3]) == (1, 2)
+
+
+def test_jobs_follow_the_groups_that_share_trained_policies_longest_first():
+    from course_il.reproduce import JOB_GROUPS, plan_jobs
+
+    jobs = plan_jobs(list(EXPERIMENTS))
+    assert sorted(n for job in jobs for n in job) == sorted(EXPERIMENTS)
+    for group in JOB_GROUPS:
+        assert tuple(n for n in group if n in EXPERIMENTS) in jobs  # in one worker, in their order
+    assert jobs[0] == ("gmm_highway", "diffusion_heads", "diffusion_vs_gmm")
+    assert plan_jobs(["diffusion_vs_gmm", "bc_highway"]) == [("diffusion_vs_gmm",), ("bc_highway",)]
+
+
+def test_a_fast_claim_that_points_the_right_way_is_indicative_not_no():
+    from course_il.reproduce import Claim, holds_word
+
+    short = Claim("C2-GMM", "goal", {}, False, "GMM 60% vs K=1 10%", points_right=True)
+    wrong = Claim("C2-GMM", "goal", {}, False, "GMM 0% vs K=1 10%", points_right=False)
+    assert holds_word(short, "fast") == "indicative (fast profile)"
+    assert holds_word(short, "default") == holds_word(short, "full") == "NO"  # the claim's profiles: no excuse
+    assert holds_word(wrong, "fast") == "NO"
+    assert holds_word(Claim("x", "g", {}, True, "s"), "fast") == "yes"
+    assert holds_word(Claim("x", "g", {}, None, "s"), "fast") == "not run"
+
+
+def test_profile_options(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--fast", "--full", "--out", str(tmp_path)])
+    assert "not allowed with argument" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--jobs", "0", "--out", str(tmp_path)])
+    assert "--jobs takes a whole number >= 1" in capsys.readouterr().err

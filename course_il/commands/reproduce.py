@@ -12,8 +12,16 @@ notebooks (the reference solutions by default, or a student's notebooks) and
 check each claim: a table in the terminal, results/report.md with figures, and
 optionally JSON.
 
+Three profiles: the default one (make demo) holds every claim on three training
+seeds in one sitting; --full is the report's, on five seeds; --fast is a quick
+look whose numbers point the way without reaching every threshold (its table
+says "indicative (fast profile)" there). The experiments run side by side in
+--jobs worker processes (default: one per CPU core, at most 2), one torch thread
+each; the run ends with the seconds each experiment took.
+
 examples:
-  course-il reproduce                      # solutions/ (or notebooks/ without it), full profile
+  course-il reproduce                      # solutions/ (or notebooks/ without it), default profile
+  course-il reproduce --full               # the report's profile: five seeds
   course-il reproduce --seeds 10,11,12,13,14   # the same claims on training seeds nobody tuned on
   course-il reproduce --fast               # reduced data and training (COURSE_IL_FAST=1 does the same)
   course-il reproduce --impl notebooks/    # your own implementations
@@ -28,12 +36,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=_seeds, default=None, metavar="S,S,...",
                    help="training seeds to run every experiment on (default: the profile's, 0-4 in full)")
     p.add_argument("--out", default="results", metavar="DIR", help="where report.md and figures go (default: results)")
-    p.add_argument("--fast", action="store_true", help="reduced profile: less data, training and evaluation")
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--fast", action="store_true", help="fast profile: less data, training and evaluation (a quick look)")
+    size.add_argument("--full", action="store_true", help="full profile: the report's, five training seeds")
+    p.add_argument("--jobs", type=_jobs, default=None, metavar="N",
+                   help="worker processes running experiments side by side (default: CPU cores, at most 2)")
     p.add_argument("--json", metavar="FILE", help="also write the claims as JSON")
     p.add_argument("--only", action="append", metavar="EXPERIMENT",
                    help="run only this experiment (repeatable); see the list with --list")
     p.add_argument("--list", action="store_true", help="list the experiments and their claims, then exit")
     p.add_argument("--no-tour", action="store_true", help="skip the expert tour section")
+
+
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"--jobs takes a whole number >= 1 (e.g. 2), got {text!r}")
+    return n
 
 
 def _seeds(text: str) -> tuple[int, ...]:
@@ -49,7 +71,7 @@ def _seeds(text: str) -> tuple[int, ...]:
 def run(args: argparse.Namespace) -> int:
     from course_il.exercises import ExerciseLoadError
     from course_il import fast_mode
-    from course_il.reproduce import registry, reproduce
+    from course_il.reproduce import TOUR, registry, reproduce
 
     experiments, claims, _ = registry()
     if args.list:
@@ -57,14 +79,18 @@ def run(args: argparse.Namespace) -> int:
             print(f"{name:24s} {', '.join(claims[name])}")
         return 0
     if args.only:
-        unknown = [o for o in args.only if o not in experiments]
+        unknown = [o for o in args.only if o not in experiments and o != TOUR]
         if unknown:
-            print(f"course-il reproduce: unknown experiment {', '.join(unknown)}; known: {', '.join(experiments)}",
+            print(f"course-il reproduce: unknown experiment {', '.join(unknown)}; known: {TOUR}, {', '.join(experiments)}",
                   file=sys.stderr)
             return 2
     try:
-        reproduce(impl=args.impl, out_dir=args.out, fast=args.fast or fast_mode(), json_path=args.json,
-                  only=args.only, tour=not args.no_tour, seeds=args.seeds)
+        import os
+
+        kind = "fast" if args.fast or fast_mode() else "full" if args.full else "default"
+        jobs = args.jobs or max(1, min(2, os.cpu_count() or 1))
+        reproduce(impl=args.impl, out_dir=args.out, profile_name=kind, json_path=args.json,
+                  only=args.only, tour=not args.no_tour, seeds=args.seeds, jobs=jobs)
     except (FileNotFoundError, ExerciseLoadError) as exc:
         print(f"course-il reproduce: {exc}", file=sys.stderr)
         return 2

@@ -55,9 +55,9 @@ _HIGHWAY_DDPM: dict = {}
 
 
 def recipe(ctx: Context):
-    from course_il.policies.diffusion import DIFFUSION_FAST, DIFFUSION_FULL
+    from course_il.policies.diffusion import diffusion_profile
 
-    return (DIFFUSION_FAST if ctx.fast else DIFFUSION_FULL).with_seeds(ctx.seeds)
+    return diffusion_profile(ctx.profile).with_seeds(ctx.seeds)
 
 
 def _sides(result) -> str:
@@ -303,7 +303,7 @@ def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
     ex = ctx.exercises(NOTEBOOK)
     gex = ctx.exercises(GMM_NOTEBOOK)
     r = recipe(ctx)
-    g = gmm_profile(ctx.fast).with_seeds(ctx.seeds)
+    g = gmm_profile(ctx.profile).with_seeds(ctx.seeds)
     results: dict[str, list[dict]] = {}
     for k in C3_COMPONENTS:
         gk = g.replace(n_components=k)

@@ -215,7 +215,7 @@ def gmm_obstacle(ctx: Context) -> list[Claim]:
     from course_il.policies.gmm import gmm_profile
 
     ex = ctx.exercises(NOTEBOOK)
-    gmm = gmm_profile(ctx.fast).with_seeds(ctx.seeds)
+    gmm = gmm_profile(ctx.profile).with_seeds(ctx.seeds)
     single = gmm.replace(n_components=1)
     t = gmm.temperature
     settings = {f"GMM K={gmm.n_components}": (gmm, {"mode": "sample", "temperature": t}),
@@ -315,7 +315,7 @@ def gmm_highway(ctx: Context) -> list[Claim]:
     from course_il.train import train_bc
 
     ex = ctx.exercises(NOTEBOOK)
-    gmm = gmm_profile(ctx.fast).with_seeds(ctx.seeds)
+    gmm = gmm_profile(ctx.profile).with_seeds(ctx.seeds)
     runs, keep = [], {}
     for seed in gmm.train_seeds:
         run, trained, res = _run(HIGHWAY, "many", ex, gmm, seed, mode="sample", temperature=gmm.temperature)

@@ -44,7 +44,7 @@ import torch
 from torch import nn
 
 from course_il.policies.mlp import MLP, TorchAgent
-from course_il.recipe import FAST, FULL, Recipe
+from course_il.recipe import FAST, FULL, Recipe, pick
 
 LogitsFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """``logits_fn(obs (B, O), prev_bins long (B, d)) -> (B, N)``: dimension d's logits."""
@@ -251,13 +251,12 @@ BINNED_FULL = BinnedRecipe.from_recipe(FULL, n_steps=2000, hidden=128, depth=2, 
 BINNED_FAST = BinnedRecipe.from_recipe(FAST, n_steps=600, hidden=128, depth=2, lr=3e-3, n_bins=11, n_eval=20)
 
 
-def binned_recipe(fast: bool | None = None) -> BinnedRecipe:
-    """``BINNED_FAST`` or ``BINNED_FULL``; ``fast=None`` asks ``course_il.fast_mode()`` (COURSE_IL_FAST)."""
-    if fast is None:
-        from course_il import fast_mode
+BINNED_DEFAULT = BINNED_FULL.replace(name="default", train_seeds=(0, 1, 2))
 
-        fast = fast_mode()
-    return BINNED_FAST if fast else BINNED_FULL
+def binned_recipe(fast: bool | str | None = None) -> BinnedRecipe:
+    """``BINNED_FAST``, ``BINNED_DEFAULT`` or ``BINNED_FULL``: ``fast`` is a profile name (fast, default, full), a bool
+    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
+    return pick(fast, BINNED_FAST, BINNED_DEFAULT, BINNED_FULL)
 
 
 def nll_loss(policy: _BinnedPolicy, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
@@ -271,5 +270,5 @@ def binned_agent(policy: _BinnedPolicy, seed: int = 0, temperature: float = Binn
     return TorchAgent(policy, seed=seed, name=name, temperature=temperature)
 
 
-__all__ = ["AutoregressivePolicy", "BINNED_FAST", "BINNED_FULL", "BinnedRecipe", "FactorizedPolicy", "HEADS",
+__all__ = ["AutoregressivePolicy", "BINNED_DEFAULT", "BINNED_FAST", "BINNED_FULL", "BinnedRecipe", "FactorizedPolicy", "HEADS",
            "LogitsFn", "binned_agent", "binned_recipe", "nll_loss", "plugins"]

@@ -38,6 +38,7 @@ import torch
 from torch import nn
 
 from course_il.policies.diffusion import DiffusionRecipe
+from course_il.recipe import pick
 
 ChunkFn = Callable[..., tuple[torch.Tensor, torch.Tensor]]
 StepFn = Callable[..., tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]]
@@ -241,14 +242,14 @@ PUSHT_FAST = PUSHT_FULL.replace(name="pusht-fast", n_demos=40, n_steps=300, hidd
 """Fast mode (COURSE_IL_FAST=1): CI and nbgrader run notebook 07 with it; the numbers are not the claims'."""
 
 
-def pusht_profile(fast: bool | None = None) -> PushTRecipe:
-    """``PUSHT_FAST`` or ``PUSHT_FULL``; ``fast=None`` asks :func:`course_il.fast_mode`."""
-    if fast is None:
-        from course_il import fast_mode
+PUSHT_DEFAULT = PUSHT_FULL.replace(name="pusht-default", train_seeds=(0, 1, 2), n_eval=60)
+"""The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
 
-        fast = fast_mode()
-    return PUSHT_FAST if fast else PUSHT_FULL
+def pusht_profile(fast: bool | str | None = None) -> PushTRecipe:
+    """``PUSHT_FAST``, ``PUSHT_DEFAULT`` or ``PUSHT_FULL``: ``fast`` is a profile name (fast, default, full), a bool
+    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
+    return pick(fast, PUSHT_FAST, PUSHT_DEFAULT, PUSHT_FULL)
 
 
-__all__ = ["PUSHT_FAST", "PUSHT_FULL", "ChunkDataset", "ChunkedAgent", "PushTRecipe", "check_horizons",
+__all__ = ["PUSHT_DEFAULT", "PUSHT_FAST", "PUSHT_FULL", "ChunkDataset", "ChunkedAgent", "PushTRecipe", "check_horizons",
            "chunk_dataset", "pusht_profile"]

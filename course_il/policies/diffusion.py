@@ -34,7 +34,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from course_il.recipe import FAST, FULL, Recipe
+from course_il.recipe import FAST, FULL, Recipe, pick
 
 SAMPLERS = ("ddpm", "ddim")
 
@@ -311,13 +311,13 @@ DIFFUSION_FAST = DiffusionRecipe.from_recipe(FAST, name="diffusion-fast", hidden
 """The fast profile (COURSE_IL_FAST=1): CI and nbgrader run the notebook with it; the numbers are not the claims'."""
 
 
-def diffusion_profile(fast: bool | None = None) -> DiffusionRecipe:
-    """``DIFFUSION_FAST`` or ``DIFFUSION_FULL``; ``fast=None`` asks :func:`course_il.fast_mode`."""
-    if fast is None:
-        from course_il import fast_mode
+DIFFUSION_DEFAULT = DIFFUSION_FULL.replace(name="diffusion-default", train_seeds=(0, 1, 2))
+"""The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
 
-        fast = fast_mode()
-    return DIFFUSION_FAST if fast else DIFFUSION_FULL
+def diffusion_profile(fast: bool | str | None = None) -> DiffusionRecipe:
+    """``DIFFUSION_FAST``, ``DIFFUSION_DEFAULT`` or ``DIFFUSION_FULL``: ``fast`` is a profile name (fast, default, full), a bool
+    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
+    return pick(fast, DIFFUSION_FAST, DIFFUSION_DEFAULT, DIFFUSION_FULL)
 
 
 def make_diffusion_policy(ex: Any, obs_dim: int, act_dim: int, recipe: DiffusionRecipe, seed: int = 0,
@@ -330,5 +330,5 @@ def make_diffusion_policy(ex: Any, obs_dim: int, act_dim: int, recipe: Diffusion
                                           clip_denoised=recipe.clip_denoised, **kwargs)
 
 
-__all__ = ["DIFFUSION_FAST", "DIFFUSION_FULL", "SAMPLERS", "DiffusionPolicy", "DiffusionRecipe", "EpsNet",
+__all__ = ["DIFFUSION_DEFAULT", "DIFFUSION_FAST", "DIFFUSION_FULL", "SAMPLERS", "DiffusionPolicy", "DiffusionRecipe", "EpsNet",
            "TimestepEmbedding", "diffusion_bc_loss", "diffusion_profile", "make_diffusion_policy"]

@@ -41,7 +41,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from course_il.policies.mlp import MLP
-from course_il.recipe import FAST, FULL, Recipe
+from course_il.recipe import FAST, FULL, Recipe, pick
 
 LogProbFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 SampleFn = Callable[..., torch.Tensor]
@@ -236,13 +236,13 @@ GMM_FAST = GMMRecipe.from_recipe(FAST, name="gmm-fast", n_components=5, hidden=1
 """Fast mode (COURSE_IL_FAST=1): the notebook runs, the numbers are not the claims'."""
 
 
-def gmm_profile(fast: bool | None = None) -> GMMRecipe:
-    """``GMM_FAST`` or ``GMM_FULL``; ``fast=None`` asks :func:`course_il.fast_mode`."""
-    if fast is None:
-        from course_il import fast_mode
+GMM_DEFAULT = GMM_FULL.replace(name="gmm-default", train_seeds=(0, 1, 2), n_eval=60)
+"""The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
 
-        fast = fast_mode()
-    return GMM_FAST if fast else GMM_FULL
+def gmm_profile(fast: bool | str | None = None) -> GMMRecipe:
+    """``GMM_FAST``, ``GMM_DEFAULT`` or ``GMM_FULL``: ``fast`` is a profile name (fast, default, full), a bool
+    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
+    return pick(fast, GMM_FAST, GMM_DEFAULT, GMM_FULL)
 
 
 def gmm_policy_for_env(env_id: str, n_components: int = 5, hidden: int = 64, depth: int = 2, **kwargs) -> GMMPolicy:
@@ -257,5 +257,5 @@ def gmm_policy_for_env(env_id: str, n_components: int = 5, hidden: int = 64, dep
     return GMMPolicy(obs_dim, act_dim, n_components, hidden, depth, **kwargs)
 
 
-__all__ = ["ACT_MODES", "GMM_FAST", "GMM_FULL", "GMMPolicy", "GMMRecipe", "gmm_policy_for_env", "gmm_profile",
+__all__ = ["ACT_MODES", "GMM_DEFAULT", "GMM_FAST", "GMM_FULL", "GMMPolicy", "GMMRecipe", "gmm_policy_for_env", "gmm_profile",
            "nll_loss"]
