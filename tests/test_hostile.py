@@ -123,7 +123,7 @@ def test_a_hostile_submission_costs_only_its_exercise(ex: contract.Exercise, cas
     if case.name == "raises" and target(ex) in ex.get_check().stand_ins:
         # the raising function fails its own check, so this check runs with the grader's stand-in for it
         # (autograder.core.install_stand_ins): the raise costs that function's own exercise, not this one
-        r = grade_notebook(nb, timeout=NORMAL, exercise_ids=[ex.id]).results[0]
+        r = grade_notebook(nb, exercise_ids=[ex.id]).results[0]  # it trains in full: its own timeout
         assert (r.status, r.score) == ("passed", r.max_score), f"{r.status}: {r.summary}\n{r.message[:800]}"
         return
     known = _known()
