@@ -577,9 +577,12 @@ class _LinearEps:
         self.c = _f32(rng.normal(0, 1.0, size=(act_dim,)))
         self.T = T
         self.calls: list[list[float]] = []
+        self.t_kinds: list[dict[str, Any]] = []  # what t was: its type, dtype and shape
         self.outs: list[Any] = []
 
     def __call__(self, obs: torch.Tensor, x_t: torch.Tensor, t: Any) -> torch.Tensor:
+        self.t_kinds.append({"type": type_name(t), "dtype": str(t.dtype).replace("torch.", "") if isinstance(t, torch.Tensor)
+                             else None, "shape": list(t.shape) if isinstance(t, torch.Tensor) else None})
         t = torch.as_tensor(t)
         self.calls.append(plain(t.reshape(-1).double()))
         if t.ndim == 0:
@@ -627,6 +630,7 @@ def probe_ddpm_step(ddpm_step: Callable[..., Any], hidden: bool = False) -> dict
                 "noisy": _tensor_record(noisy) if err1 is None else {"type": "error", "error": err1},
                 "mean_with_alphas": _tensor_record(alt) if isinstance(alt, torch.Tensor) else {"type": "none"},
                 "model_t": model.calls[0] if model.calls else None,
+                "model_t_kind": model.t_kinds[0] if model.t_kinds else None,
                 "n_model_calls": len(model.calls),
                 "inputs_unchanged": all(torch.equal(a, b) for a, b in zip(before, (obs, x, z, betas, ac))),
             }
@@ -661,6 +665,14 @@ def judge_ddpm_step(data: dict[str, Any], expected: dict[str, Any] | None, hidde
             fail(f"{what}: eps_model was called with the wrong timestep", expected=f"t = {t} (for every row)",
                  got=f"t = {sorted(set(mt.tolist()))}", hint="call eps_model(obs, x_t, t_batch) with "
                  "t_batch = torch.full((B,), t, dtype=torch.long)")
+        kind = rec.get("model_t_kind") or {}
+        if kind.get("type") != "torch.Tensor" or kind.get("dtype") != "int64" or kind.get("shape") != [B]:
+            got = (f"{kind.get('type')} (not a tensor)" if kind.get("type") != "torch.Tensor" else
+                   f"a tensor of dtype {kind.get('dtype')} and shape {tuple(kind.get('shape') or ())}")
+            fail(f"{what}: eps_model must get the timestep as an int64 tensor with one entry per row",
+                 expected=f"t_batch: an int64 (torch.long) tensor of shape ({B},), all {t}", got=got,
+                 hint="t_batch = torch.full((B,), t, dtype=torch.long): a network embeds integer timesteps "
+                      "(an index into its table), per row")
         exp = expected["steps"][key]
         mean = np.asarray(rec["mean"]["values"]).reshape(B, D)
         noisy = np.asarray(rec["noisy"]["values"]).reshape(B, D)
@@ -839,9 +851,20 @@ def probe_ddpm_sample(ddpm_sample: Callable[..., Any], hidden: bool = False) -> 
             "repeat_values": repeat.get("values"), "other_values": other.get("values")}
 
 
+# a mixture with modes beyond +-1, as the kit's standardised actions have: x0_hat leaves [-1, 1] there, so a
+# sampler that clips x0_hat (an image-diffusion habit this contract does not have) cannot recover it
+_DDIM_WIDE: dict[str, dict[str, Any]] = {
+    "visible": {"weights": [0.5, 0.5], "means": [[-1.6, 1.3], [1.5, -1.7]], "std": 0.2, "B": 1600, "O": 2, "T": 50,
+                "seed": 23},
+    "hidden": {"weights": [0.4, 0.6], "means": [[1.8, 1.4], [-1.4, -1.9]], "std": 0.25, "B": 1600, "O": 2, "T": 40,
+               "seed": 24},
+}
+
+
 def probe_ddim_sample(ddim_sample: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """DDIM with the exact predictor: all T steps (must recover the mixture), the notebook's strided
-    ``ddim_steps`` (against the reference's result), 2 steps (the timesteps it visits), repeats."""
+    ``ddim_steps`` (against the reference's result), 2 steps (the timesteps it visits), repeats; and all T steps
+    on a mixture whose modes lie beyond +-1 (``wide``: unclipped, x0_hat leaves [-1, 1])."""
     mix = _MIXTURES["hidden" if hidden else "visible"]
     seed_a, seed_b = mix["gen_seeds"]
     T, n = mix["T"], mix["ddim_steps"]
@@ -850,7 +873,10 @@ def probe_ddim_sample(ddim_sample: Callable[..., Any], hidden: bool = False) -> 
     repeat = _run_sampler(ddim_sample, mix, seed_a, 11, "ddim", n)
     other = _run_sampler(ddim_sample, mix, seed_b, 10, "ddim", n)
     two = _run_sampler(ddim_sample, {**mix, "B": 8}, seed_a, 10, "ddim", 2)
+    wide_mix = _DDIM_WIDE["hidden" if hidden else "visible"]
+    wide = _run_sampler(ddim_sample, wide_mix, seed_a, 10, "ddim", wide_mix["T"])
     return {"mixture": {k: v for k, v in mix.items() if k != "gen_seeds"}, "full": full, "strided": strided,
+            "wide": {"mixture": wide_mix, **wide},
             "two_steps": {"calls": two["calls"], "type": two["type"], "shape": two.get("shape")},
             "repeat_values": repeat.get("values"), "other_values": other.get("values")}
 
@@ -1005,6 +1031,27 @@ def judge_ddim_sample(data: dict[str, Any], expected: dict[str, Any] | None, hid
         fail(f"{what}: from the same x_T the samples differ from the reference's; DDIM with eta = 0 is "
              "deterministic given x_T (no fresh noise in the steps)",
              expected=ref["values"][:4], got=data["strided"]["values"][:4], hint=hint)
+    _judge_ddim_wide(data["wide"], expected["wide"], hint)
+
+
+def _judge_ddim_wide(rec: dict[str, Any], ref: dict[str, Any], hint: str) -> None:
+    """All T steps on a mixture with modes beyond +-1: recovered, and nothing clipped to [-1, 1]."""
+    mix = rec["mixture"]
+    T = mix["T"]
+    what = (f"ddim_sample with n_steps={T} = T and the exact noise predictor of a mixture with modes at "
+            f"{mix['means']} (beyond +-1, as standardised actions are)")
+    _judge_sampler_basics(rec, mix, what, hint)
+    got, want = np.abs(np.asarray(rec.get("values") or [], dtype=np.float64)), np.abs(np.asarray(ref["values"]))
+    if got.size and want.size and got.max() <= 1.0 + 1e-6 < want.max():
+        fail(f"{what}: every sample lies in [-1, 1], while the reference's go to +-{want.max():.2f}: x0_hat (or "
+             "the result) is clipped to [-1, 1]", expected=f"samples near the modes {mix['means']}, e.g. {ref['values'][:4]}",
+             got=f"values up to +-{got.max():.2f}, e.g. {rec['values'][:4]}",
+             hint="do not clamp x0_hat (an image-diffusion habit): the kit's actions are standardised, not in "
+                  "[-1, 1]; x0_hat = (x - sqrt(1 - ab_t) eps) / sqrt(ab_t) as it is")
+    _judge_recovery(rec, mix, what, ref, True, hint)
+    if not allclose(rec["values"], ref["values"], rtol=1e-3, atol=1e-4):
+        fail(f"{what}: from the same x_T the samples differ from the reference's", expected=ref["values"][:4],
+             got=rec["values"][:4], hint=hint)
 
 
 def check_ddpm_sample(ddpm_sample: Callable[..., Any], hidden: bool = False) -> None:

@@ -98,6 +98,13 @@ CORPUS: tuple[Wrong, ...] = (
     _w("step_no_one_over_sqrt_alpha", _P, "1 / sqrt(alpha_t)", (") / (1 - beta).sqrt()", ")")),
     _w("step_eps_coefficient_no_sqrt", _P, "wrong posterior mean", ("beta / (1 - ab).sqrt() * eps", "beta / (1 - ab) * eps")),
     _w("step_ratio_upside_down", _P, "upside down", ("var = (1 - ab_prev) / (1 - ab) * beta", "var = (1 - ab) / (1 - ab_prev) * beta")),
+    # the contract hands eps_model t_batch = torch.full((B,), t, dtype=torch.long)
+    _w("step_float_timesteps", _P, "int64 tensor",
+       ("t_batch = torch.full((x_t.shape[0],), t, dtype=torch.long)", "t_batch = torch.full((x_t.shape[0],), float(t))")),
+    _w("step_int32_timesteps", _P, "int64 tensor",
+       ("t_batch = torch.full((x_t.shape[0],), t, dtype=torch.long)",
+        "t_batch = torch.full((x_t.shape[0],), t, dtype=torch.int32)")),
+    _w("step_python_int_timestep", _P, "int64 tensor", ("eps = eps_model(obs, x_t, t_batch)", "eps = eps_model(obs, x_t, t)")),
     # ---------------------------------------------------------------- ddpm_sample
     _w("ddpm_forward_order", _D, "run forwards", ("reversed(range(betas.shape[0]))", "range(betas.shape[0])")),
     _w("ddpm_alphas_for_alphas_cumprod", _D, "cumulative product",
@@ -124,8 +131,49 @@ CORPUS: tuple[Wrong, ...] = (
     _w("ddim_stops_before_t0", _I, "last step must be at t = 0",
        ("torch.linspace(T - 1, 0, n_steps)", "torch.linspace(T - 1, T // n_steps, n_steps)")),
     _w("ddim_adds_fresh_noise", _I, "deterministic given x_T",
-       ("x = ab_next.sqrt() * x0_hat + (1 - ab_next).sqrt() * eps              # no fresh noise: eta = 0",
+       ("x = ab_next.sqrt() * x0_hat + (1 - ab_next).sqrt() * eps              # eta = 0: no noise",
         "x = ab_next.sqrt() * x0_hat + (1 - ab_next).sqrt() * eps + 0.02 * torch.randn(x.shape, generator=generator)")),
     _w("ddim_global_rng", _I, "global random generator",
        ("x = torch.randn((B, act_dim), generator=generator)", "x = torch.randn((B, act_dim))")),
+    # x0_hat is not clipped: the kit's standardised actions go beyond +-1
+    _w("ddim_clips_x0_hat", _I, "clipped to [-1, 1]",
+       ("x0_hat = (x - (1 - ab).sqrt() * eps) / ab.sqrt()", "x0_hat = ((x - (1 - ab).sqrt() * eps) / ab.sqrt()).clamp(-1, 1)")),
+    _w("ddim_clips_the_samples", _I, "every sample lies in [-1, 1]", ("    return x", "    return x.clamp(-1.0, 1.0)")),
 )
+
+# correct ddpm_step and ddim_sample written another way (whole cells): the checks must accept them
+RIGHT_STEPS: dict[str, dict[str, str]] = {
+    # the posterior mean from the predicted x0 (diffusers' form), t_batch from ones
+    "ddpm_step_via_x0": {_P: '''
+import torch
+
+
+def ddpm_step(eps_model, obs, x_t, t, betas, alphas_cumprod, noise):
+    t_batch = t * torch.ones(x_t.shape[0], dtype=torch.long)
+    eps = eps_model(obs, x_t, t_batch)
+    ab = alphas_cumprod[t]
+    ab_prev = alphas_cumprod[t - 1] if t > 0 else torch.tensor(1.0)
+    alpha = 1 - betas[t]
+    x0 = (x_t - (1 - ab).sqrt() * eps) / ab.sqrt()                   # not clipped
+    mean = ab_prev.sqrt() * betas[t] / (1 - ab) * x0 + alpha.sqrt() * (1 - ab_prev) / (1 - ab) * x_t
+    if t == 0:
+        return mean
+    return mean + ((1 - ab_prev) / (1 - ab) * betas[t]).sqrt() * noise
+'''},
+    # DDIM's update written on x and eps directly, the timesteps as Python ints
+    "ddim_eps_form": {_I: '''
+import torch
+
+
+def ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None):
+    T, B = len(alphas_cumprod), obs.shape[0]
+    steps = [int(v) for v in torch.linspace(T - 1, 0, n_steps).round().long()]
+    x = torch.randn((B, act_dim), generator=generator)
+    for t, nxt in zip(steps, steps[1:] + [None]):
+        ab = alphas_cumprod[t]
+        ab_next = alphas_cumprod[nxt] if nxt is not None else torch.tensor(1.0)
+        eps = eps_model(obs, x, torch.full((B,), t, dtype=torch.long))
+        x = (ab_next / ab).sqrt() * x + ((1 - ab_next).sqrt() - (ab_next * (1 - ab) / ab).sqrt()) * eps
+    return x
+'''},
+}
