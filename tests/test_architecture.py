@@ -171,6 +171,22 @@ def test_no_import_cycles(graph) -> None:
     assert not cycles, "import cycles:\n" + "\n".join(_describe(c, graph) for c in cycles)
 
 
+def test_the_grading_options_are_declared_once() -> None:
+    # every grading front end declares --timeout, --memory-mb, ... through autograder.grading.options.add_option
+    from autograder.grading.options import OPTIONS
+
+    flags = {flag for names, _ in OPTIONS.values() for flag in names}
+    declared = []
+    for name, path in modules(ROOT).items():
+        if name == "autograder.grading.options" or not name.startswith("autograder"):  # the library's own --jobs
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", "") in ("add_argument", "addoption"):
+                declared += [f"{name}:{node.lineno} {a.value}" for a in node.args
+                             if isinstance(a, ast.Constant) and a.value in flags]
+    assert declared == []
+
+
 def test_the_docs_state_the_rule_the_test_checks() -> None:
     text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
     rule = next(line for line in text.splitlines() if line.startswith("Never imported"))

@@ -455,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
     add_option(p, "timeout", required=True, metavar="S|ID=S",
                help="as course-il grade --timeout: S for every exercise, ID=S for one (repeated)")
     add_option(p, "memory-mb", required=True, default=None, metavar=None, help=None)
-    p.add_argument("--reference", type=Path, default=None)
+    add_option(p, "reference", metavar=None, help=None)
     p.add_argument("--budget", type=float, default=RUN_BUDGET_SECONDS)
     args = parser.parse_args(argv)
     try:
