@@ -671,6 +671,7 @@ def run_in_process(
     if stubs:  # one sentence, not a traceback through the checks
         raise ExerciseNotDone(stubs)
     expected = expected_for(notebook, check.name, case) if check.uses_expected else None
+    _VERDICTS.clear()  # a kernel's functions change between check cells: judge the helpers afresh
     with warnings.catch_warnings(), contextlib.redirect_stderr(sys.stdout):
         warnings.simplefilter("ignore")
         try:
