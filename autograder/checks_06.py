@@ -260,7 +260,7 @@ _DAGGER_CASES = {
     "visible": {"map": "lava_corridor", "max_steps": 40, "slip": 0.0, "epsilon": 0.3, "n_demos": 2,
                 "betas": [0.7, 0.3, 0.0], "episodes_per_round": 3, "seed": 3},
     "hidden": {"map": "cliff", "max_steps": 14, "slip": 0.1, "epsilon": 0.2, "n_demos": 3,
-               "betas": [1.0, 0.6, 0.0, 0.0], "episodes_per_round": 3, "seed": 11},
+               "betas": [1.0, 0.6, 0.4, 0.0], "episodes_per_round": 3, "seed": 11},
 }
 
 
@@ -430,6 +430,21 @@ def _judge_history_rounds(name: str, hist: list, want: list[dict[str, float]], e
 
 def _judge_beta_mixture(rounds: list[list[dict[str, Any]]], betas: list[float]) -> None:
     """0 < beta < 1: the expert drives each step with probability beta, independently (not a coin per episode)."""
+    # all the episodes of all such rounds with one driver each: improbable for a mixture per step (short episodes
+    # make a single round weak evidence; the rounds together are strong)
+    mixed = [(beta, [ep for ep in eps if ep["steps"]]) for beta, eps in zip(betas, rounds) if 0.0 < beta < 1.0]
+    singles = [len({st["driver"] for st in ep["steps"]}) == 1 for _, eps in mixed for ep in eps]
+    p_all = math.prod(beta ** len(ep["steps"]) + (1 - beta) ** len(ep["steps"]) for beta, eps in mixed for ep in eps)
+    drivers = {st["driver"] for _, eps in mixed for ep in eps for st in ep["steps"]}
+    if singles and all(singles) and len(drivers) == 2 and p_all < 1e-4:
+        fail(f"with beta strictly between 0 and 1 (rounds {[i for i, b in enumerate(betas) if 0 < b < 1]}) the expert "
+             f"must drive each step with probability beta, but each of the {len(singles)} episodes had one driver "
+             "throughout: a coin per episode instead of a mixture per step",
+             expected="the expert and the learner alternating within each episode, step by step",
+             got=f"{sum(1 for _, eps in mixed for ep in eps if ep['steps'][0]['driver'] == 'expert')} episodes by the "
+                 "expert alone, the others by the learner alone",
+             hint="drive(env, policy, expert, seed, beta=beta) draws who drives at every step; pass it "
+                  "beta_schedule(i) itself, and do not draw once per episode who drives it")
     for i, (beta, eps) in enumerate(zip(betas, rounds)):
         if not 0.0 < beta < 1.0:
             continue

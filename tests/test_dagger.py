@@ -90,7 +90,7 @@ def test_probe_data_show_both_drivers_and_real_mistakes_of_the_learner() -> None
     ex = load(SOLUTION, list(CHECKS))
     data = checks_06.probe_dagger(ex.dagger, hidden=True)
     rounds = data["segments"][1:]
-    assert {s["driver"] for s in rounds[0]["steps"]} == {"expert"} and {s["driver"] for s in rounds[2]["steps"]} == {"learner"}
+    assert {s["driver"] for s in rounds[0]["steps"]} == {"expert"} and {s["driver"] for s in rounds[3]["steps"]} == {"learner"}
     hg = checks_06.probe_hg_dagger(ex.hg_dagger)["main"]
     drivers = {s["driver"] for s in hg["steps"]}
     assert drivers == {"expert", "learner"} and hg["interventions"] >= 2
