@@ -32,14 +32,14 @@ Notebook 08's teleoperation, in two floors:
 
 Why anywidget: one pip package (with its JupyterLab 4 extension prebuilt in
 the wheel, no build step and no second package for events), a canvas and
-key/mouse handlers in 150 lines of plain JavaScript, and binary frames (JPEG)
-sent as message buffers: the loop reaches well over 20 frames a second in the
-kernel and in Chromium (``benchmarks/teleop.py``).
+key/mouse handlers in about 130 lines of plain JavaScript, and binary frames
+(raw RGB bytes, drawn with ``putImageData``) sent as message buffers: the loop
+reaches well over 20 frames a second in the kernel and in Chromium
+(``benchmarks/teleop.py``).
 """
 
 from __future__ import annotations
 
-import io
 import threading
 import time
 from collections.abc import Callable
@@ -475,13 +475,18 @@ class TeleopSession:
                 + (f" · {s['driver']} drives" if s["driver"] else "") + (f" · {s['message']}" if s["message"] else ""))
 
 
-def encode_frame(frame: np.ndarray, quality: int = 80) -> bytes:
-    """(H, W, 3) uint8 -> JPEG bytes (a 512 x 512 PushT frame: about 30 kB in 3 ms)."""
-    from PIL import Image
+def shrink_frame(frame: np.ndarray, factor: int = 1) -> np.ndarray:
+    """(H, W, 3) uint8 -> (H // f, W // f, 3) uint8, each pixel the mean of an f x f block (C-contiguous).
 
-    buf = io.BytesIO()
-    Image.fromarray(frame).save(buf, format="JPEG", quality=quality)
-    return buf.getvalue()
+    The widget sends frames as raw RGB bytes: drawing them in the browser needs
+    no image decoding (a JPEG costs a busy JupyterLab page 20-90 ms, which caps
+    it near 11 frames a second on these machines; raw bytes draw in under 1 ms).
+    """
+    if factor == 1:
+        return np.ascontiguousarray(frame)
+    h, w = (frame.shape[0] // factor) * factor, (frame.shape[1] // factor) * factor
+    blocks = frame[:h, :w].reshape(h // factor, factor, w // factor, factor, 3).astype(np.uint16)
+    return (blocks.sum(axis=(1, 3)) // (factor * factor)).astype(np.uint8)
 
 
 
@@ -518,23 +523,28 @@ function render({ model, el }) {
   el.appendChild(root);
   const ctx = canvas.getContext("2d");
 
-  let frames = 0, t0 = performance.now(), drawing = false, next = null;
-  const draw = (buf) => {
-    drawing = true;
-    createImageBitmap(new Blob([buf], { type: "image/jpeg" })).then((bmp) => {
-      ctx.drawImage(bmp, 0, 0, canvas.width, canvas.height);
-      bmp.close();
-      frames += 1;
-      const now = performance.now();
-      if (now - t0 >= 1000) {
-        const fps = (1000 * frames) / (now - t0);
-        root.dataset.fps = fps.toFixed(1);
-        model.send({ type: "fps", value: fps });
-        frames = 0; t0 = now;
-      }
-      drawing = false;
-      if (next !== null) { const b = next; next = null; draw(b); }
-    });
+  // frames drawn per second, over windows of a second while frames flow (a pause between episodes restarts it)
+  let frames = 0, t0 = performance.now(), last = 0, image = null;
+  const draw = (msg, buf) => {
+    // raw RGB rows (H, W, 3), drawn with putImageData: no image decoding, which costs a busy page 20-90 ms
+    const src = new Uint8Array(buf.buffer, buf.byteOffset, buf.byteLength);
+    if (canvas.width !== msg.w || canvas.height !== msg.h) { canvas.width = msg.w; canvas.height = msg.h; image = null; }
+    if (image === null) image = ctx.createImageData(msg.w, msg.h);
+    const dst = image.data;
+    for (let i = 0, j = 0; i < src.length; i += 3, j += 4) {
+      dst[j] = src[i]; dst[j + 1] = src[i + 1]; dst[j + 2] = src[i + 2]; dst[j + 3] = 255;
+    }
+    ctx.putImageData(image, 0, 0);
+    const now = performance.now();
+    if (now - last > 500) { frames = 0; t0 = now; }
+    last = now;
+    frames += 1;
+    if (now - t0 >= 1000) {
+      const fps = (1000 * (frames - 1)) / (now - t0);
+      root.dataset.fps = fps.toFixed(1);
+      model.send({ type: "fps", value: fps });
+      frames = 1; t0 = now;
+    }
   };
   model.on("msg:custom", (msg, buffers) => {
     if (msg.status !== undefined) {
@@ -543,7 +553,7 @@ function render({ model, el }) {
     }
     if (msg.type === "frame" && buffers.length) {
       root.dataset.frames = String(Number(root.dataset.frames || 0) + 1);
-      if (drawing) next = buffers[0]; else draw(buffers[0]);  // never queue more than one frame
+      draw(msg, buffers[0]);
     }
   });
 
@@ -582,7 +592,7 @@ export default { render };
 
 _CSS = """
 .course-il-teleop { font-family: var(--jp-ui-font-family, sans-serif); font-size: 13px; }
-.course-il-teleop .teleop-canvas { border: 1px solid #999; display: block; image-rendering: auto; outline: none; }
+.course-il-teleop .teleop-canvas { border: 1px solid #999; display: block; max-width: 100%; height: auto; outline: none; }
 .course-il-teleop .teleop-canvas:focus { border-color: #1976d2; box-shadow: 0 0 0 2px #90caf9; }
 .course-il-teleop .teleop-bar { margin: 4px 0; display: flex; gap: 4px; }
 .course-il-teleop .teleop-status { font-family: var(--jp-code-font-family, monospace); margin: 2px 0; }
@@ -617,15 +627,17 @@ def _widget_class() -> type:
         status = traitlets.Unicode("").tag(sync=True)
 
         def __init__(self, env_id: str, learner: Any = None, seed: int = 0, fps: float | None | str = "env",
-                     record: bool = True, css_width: int | None = None, quality: int = 80, **kwargs: Any) -> None:
+                     record: bool = True, css_width: int | None = None, **kwargs: Any) -> None:
             session = TeleopSession(env_id, learner=learner, seed=seed, fps=fps, on_frame=self._send_frame)
             session.env.reset(seed=episode_seed(seed, 0))
             h, w = session.env.render().shape[:2]
+            # PushT's 512 x 512 table is sent at 256 x 256 and shown at 512: a quarter of the bytes
+            shrink = 2 if min(h, w) >= 400 else 1
             scale = 2.0 if h < 200 and w < 1000 else 1.0  # ObstacleAvoid and the Highway are strips: show them larger
-            super().__init__(frame_width=w, frame_height=h, css_width=int(css_width or w * scale),
+            super().__init__(frame_width=w // shrink, frame_height=h // shrink, css_width=int(css_width or w * scale),
                              help=session.controls.help, status=session.status_text(), **kwargs)
             self.session = session
-            self.quality = quality
+            self.shrink = shrink
             self.browser_fps: float | None = None
             self.n_frames_sent = 0
             self.result: Any = None
@@ -692,8 +704,10 @@ def _widget_class() -> type:
             self.send({"type": "status", "status": self.session.status_text(), "state": self.session.status()})
 
         def _send_frame(self, session: TeleopSession, obs: np.ndarray, info: dict) -> None:
-            jpeg = encode_frame(session.env.render(), self.quality)
-            self.send({"type": "frame", "status": session.status_text(), "state": session.status()}, buffers=[jpeg])
+            frame = shrink_frame(session.env.render(), self.shrink)
+            h, w = frame.shape[:2]
+            self.send({"type": "frame", "w": w, "h": h, "status": session.status_text(), "state": session.status()},
+                      buffers=[frame.tobytes()])
             self.n_frames_sent += 1
 
         def _on_msg(self, _widget: Any, content: dict, buffers: list) -> None:
@@ -728,4 +742,4 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = ["CONTROLS", "HUMAN", "EpisodeAborted", "HumanExpert", "InputState", "KeyboardControls",
-           "PointerControls", "TeleopSession", "TeleopWidget", "controls_for", "encode_frame"]
+           "PointerControls", "TeleopSession", "TeleopWidget", "controls_for", "shrink_frame"]

@@ -13,7 +13,7 @@ import pytest
 from course_il.experts import make_expert
 from course_il.rollout import FnAgent, episode_seed, rollout
 from course_il.teleop import (CONTROLS, HUMAN, EpisodeAborted, InputState, KeyboardControls, PointerControls,
-                              TeleopSession, controls_for)
+                              TeleopSession, controls_for, shrink_frame)
 
 OBSTACLE, HIGHWAY, PUSHT = "course_il/ObstacleAvoid-v0", "course_il/Highway-v0", "course_il/PushT-v0"
 SOLUTIONS = Path(__file__).resolve().parents[1] / "solutions"
@@ -266,7 +266,7 @@ def test_widget_maps_browser_messages_to_the_session() -> None:
     w = TeleopWidget(PUSHT, record=False)
     sent: list = []
     w.send = lambda content, buffers=None: sent.append((content, buffers))
-    assert (w.frame_width, w.frame_height) == (512, 512) and "pointer" in w.help
+    assert (w.frame_width, w.frame_height) == (256, 256) and "pointer" in w.help
     w._on_msg(w, {"type": "pointer", "x": 0.25, "y": 0.5, "pressed": True}, [])
     assert w.session.inputs.pointer == (0.25, 0.5) and w.session.inputs.pressed
     w._on_msg(w, {"type": "pointer", "x": None, "y": None, "pressed": False}, [])
@@ -281,8 +281,21 @@ def test_widget_maps_browser_messages_to_the_session() -> None:
     assert w.browser_fps == 24.5
     w._send_frame(w.session, None, {})
     content, buffers = sent[-1]
-    assert content["type"] == "frame" and buffers[0][:2] == b"\xff\xd8"  # a JPEG
-    assert content["state"]["episodes"] == 0
+    assert content["type"] == "frame" and (content["w"], content["h"]) == (256, 256)  # sent at half size
+    assert len(buffers[0]) == 256 * 256 * 3 and content["state"]["episodes"] == 0
+    full = w.session.env.render()
+    np.testing.assert_array_equal(np.frombuffer(buffers[0], np.uint8).reshape(256, 256, 3), shrink_frame(full, 2))
+    assert w.css_width == 512
+
+
+def test_shrink_frame_averages_blocks() -> None:
+    frame = np.zeros((4, 6, 3), np.uint8)
+    frame[0, 0] = 200  # one bright pixel of a 2 x 2 block
+    frame[2:, 4:] = 100
+    out = shrink_frame(frame, 2)
+    assert out.shape == (2, 3, 3) and out.dtype == np.uint8 and out.flags.c_contiguous
+    assert out[0, 0, 0] == 50 and out[1, 2, 1] == 100 and out[0, 1, 0] == 0
+    np.testing.assert_array_equal(shrink_frame(frame, 1), frame)
 
 
 def test_widget_records_in_its_thread() -> None:
