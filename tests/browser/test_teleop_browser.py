@@ -93,6 +93,10 @@ def _wait(predicate, timeout: float, what: str, poll: float = 0.1):
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
+def _close(action, target, tol: float = 0.03) -> bool:
+    return action is not None and all(abs(a - t) < tol for a, t in zip(action, target))
+
+
 def _run_all(page) -> None:
     page.click(".lm-MenuBar-itemLabel:text-is('Run')", timeout=10_000)  # the menu bar's Run menu
     page.click(".lm-Menu-itemLabel:text-is('Run All Cells')", timeout=10_000)
@@ -145,7 +149,10 @@ def _drive(page, url: str, notebook: Path, seen: dict, screenshots: Path | None)
     targets = [(0.3, 0.35), (0.7, 0.4), (0.55, 0.75)]
     for fx, fy in targets:
         page.mouse.move(box["x"] + fx * box["width"], box["y"] + fy * box["height"], steps=5)
-        time.sleep(0.8)
+        # the env steps with this target once the pointer's message is in (the status comes with each frame)
+        _wait(lambda: _close(_status(pusht).get("action"), (2 * fx - 1, 2 * fy - 1)), 10,
+              f"PushT's target to be the pointer's place {fx, fy}")
+        time.sleep(0.5)
     seen["pusht_status"] = _status(pusht)
     seen["pusht_pointer"], seen["pusht_targets"] = targets[-1], targets
     _wait(lambda: pusht.get_attribute("data-fps"), 10, "PushT's frame rate")
@@ -238,8 +245,8 @@ def test_notebook_08_widgets_in_chromium(tmp_path) -> None:
     FPS_RESULT.parent.mkdir(parents=True, exist_ok=True)
     FPS_RESULT.write_text(json.dumps(rates, indent=1))
     print(f"browser frame rates (load average {load:.1f} on {os.cpu_count()} cores): {rates}")
-    assert seen["obstacle_fps"] >= 8.0, rates  # the env's own rate, 10 a second
     if load < (os.cpu_count() or 1):  # on a machine that other jobs saturate, the rate is theirs to set
+        assert seen["obstacle_fps"] >= 8.0, rates  # the env's own rate, 10 a second
         assert min(seen["pusht_fps"], seen["highway_fps"]) >= 20.0, rates
 
 
