@@ -65,7 +65,7 @@ def time_batch(folder: Path, jobs: int) -> tuple[float, float]:
 
     book = folder.parent / f"grades-{jobs}.csv"
     book.unlink(missing_ok=True)
-    cmd = [sys.executable, "-m", "course_il", "grade", str(folder / "*" / "01_*.ipynb"), "--jobs", str(jobs),
+    cmd = [sys.executable, "-m", "autograder.cli", "grade", str(folder / "*" / "01_*.ipynb"), "--jobs", str(jobs),
            "--csv", str(book)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
