@@ -586,6 +586,7 @@ function render({ model, el }) {
   canvas.addEventListener("pointerleave", (e) => pointer(e, false));
   canvas.addEventListener("contextmenu", (e) => e.preventDefault());
   model.on("change:status", () => { status.textContent = model.get("status"); });
+  model.send({ type: "ready" });  // a frame sent before this view existed was lost: ask for the current one
 }
 export default { render };
 """
@@ -729,6 +730,9 @@ def _widget_class() -> type:
                 self._send_status()
             elif kind == "fps":
                 self.browser_fps = float(content.get("value", 0.0))
+            elif kind == "ready" and self.session.state != "running" and self.session.info:
+                # a new view: the picture the episode waits on (the env is not stepping, so it can render here)
+                self._send_frame(self.session, None, self.session.info)
 
     return TeleopWidget
 

@@ -279,6 +279,13 @@ def test_widget_maps_browser_messages_to_the_session() -> None:
     assert "nothing to discard" in sent[-1][0]["status"]
     w._on_msg(w, {"type": "fps", "value": 24.5}, [])
     assert w.browser_fps == 24.5
+    n = len(sent)
+    w._on_msg(w, {"type": "ready"}, [])  # running: the loop's next frame will come, nothing is sent now
+    assert len(sent) == n
+    w.session.pause()
+    w.session.info = {"coverage": 0.1, "mode": "none"}
+    w._on_msg(w, {"type": "ready"}, [])  # waiting: a new view gets the current picture at once
+    assert sent[-1][0]["type"] == "frame" and len(sent) == n + 1
     w._send_frame(w.session, None, {})
     content, buffers = sent[-1]
     assert content["type"] == "frame" and (content["w"], content["h"]) == (256, 256)  # sent at half size
@@ -314,3 +321,42 @@ def test_widget_records_in_its_thread() -> None:
     d = w.dataset()
     assert (d.act[: d.episode_lengths()[0]] == np.array([1, 0], np.float32)).all()
     assert w.n_frames_sent >= len(w.drives[0].trajectory)
+
+
+@pytest.mark.requires_solutions("06_dagger")
+def test_the_widget_runs_an_hg_dagger_round_in_its_thread() -> None:
+    """Notebook 08's DRIVE path: hg_dagger in the widget's thread, the person at the keys, the result kept."""
+    pytest.importorskip("anywidget", reason="the widget needs anywidget: pip install 'course_il[teleop]'")
+    from course_il.exercises import load
+    from course_il.interactive import expert_demos, make_fit
+    from course_il.policies import policy_for_env
+    from course_il.teleop import TeleopWidget
+
+    import torch
+
+    ex = load(SOLUTIONS / "06_dagger.ipynb", ["hg_dagger"])
+    w = TeleopWidget(HIGHWAY, record=False, fps=None)
+    w.session.env = gym.make(HIGHWAY, render_mode="rgb_array", max_steps=40, max_episode_steps=40)
+    w.session.autostart = True
+    sent: list = []
+    w.send = lambda content, buffers=None: sent.append(content["type"])
+
+    def person(session, obs, info):  # holds the space bar for steps 10 to 19 of each episode
+        session.inputs.keys = {" "} if 10 <= session.step < 20 else set()
+        w._send_frame(session, obs, info)
+
+    w.session.on_frame = person
+    demos = expert_demos(gym.make(HIGHWAY), make_expert(HIGHWAY, "patient"), 1, seed=0)
+    policy = policy_for_env(HIGHWAY, hidden=16, depth=1, seed=0)
+
+    def mse(policy, obs, act):
+        return torch.nn.functional.mse_loss(policy(obs), act)
+
+    w.run_in_background(lambda: ex.hg_dagger(w.env, w.human, policy, make_fit(mse, n_steps=5, batch_size=32, seed=0),
+                                             demos, 1, 2, w.human.should_intervene, 8))
+    w._thread.join(60)
+    assert w.error is None and w.result is not None
+    h = w.result.history[0]
+    assert h["n_interventions"] == 2 and h["n_labels"] == 20 == w.human.n_labels  # ten steps in each episode
+    np.testing.assert_array_equal(w.result.dataset.act[len(demos):], np.zeros((20, 2), np.float32))  # straight on
+    assert sent.count("frame") >= 2 * 20
