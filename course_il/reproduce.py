@@ -193,6 +193,9 @@ class Outcome:
     sections: list[str]
     heads: list[dict]
     seconds: float
+    """wall clock in its worker"""
+    cpu_seconds: float = 0.0
+    """CPU time of its worker process (what the experiment costs, whatever else the machine runs)"""
     log: str = ""
 
 
@@ -230,7 +233,7 @@ def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profi
     for name in job:
         n_sections, n_heads = len(ctx.sections), len(ctx.heads)
         buffer = io.StringIO()
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         with contextlib.redirect_stdout(buffer) if capture else contextlib.nullcontext():
             if name == TOUR:
                 from course_il.tour import TABLE_COLUMNS, expert_tour
@@ -247,7 +250,7 @@ def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profi
                       f"implementations from {impl}/) ==", flush=True)
                 claims = _run_experiment(name, ctx, impl)
         outcomes.append(Outcome(name, claims, ctx.sections[n_sections:], ctx.heads[n_heads:],
-                                time.perf_counter() - started, buffer.getvalue()))
+                                time.perf_counter() - started, time.process_time() - cpu, buffer.getvalue()))
     return outcomes
 
 
@@ -291,7 +294,7 @@ def run_jobs(names: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, pr
         for future in as_completed(futures):
             for outcome in future.result():
                 print(outcome.log.rstrip("\n"))
-                print(f"   ({outcome.name}: {outcome.seconds:.0f} s)", flush=True)
+                print(f"   ({outcome.name}: {outcome.seconds:.0f} s, {outcome.cpu_seconds:.0f} s of CPU)", flush=True)
                 outcomes[outcome.name] = outcome
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
@@ -351,10 +354,12 @@ def reproduce(impl: str | Path | None = None, out_dir: str | Path = "results", f
     if heads:
         print()
         print(format_table(heads, HEADS_COLUMNS))
-    timing = [{"experiment": o.name, "seconds": round(o.seconds), "claims": ", ".join(c.id for c in o.claims)}
-              for o in ordered]
-    print("\nwhere the time goes (seconds per experiment, in its worker):")
-    print(format_table(timing, ["experiment", "seconds", "claims"]))
+    timing = [{"experiment": o.name, "seconds": round(o.seconds), "CPU s": round(o.cpu_seconds),
+               "claims": ", ".join(c.id for c in o.claims)} for o in ordered]
+    timing.append({"experiment": "total", "seconds": round(elapsed), "CPU s": round(sum(o.cpu_seconds for o in ordered)),
+                   "claims": f"wall clock, {jobs} worker{'s' if jobs > 1 else ''}"})
+    print("\nwhere the time goes (wall clock and CPU seconds per experiment, in its worker):")
+    print(format_table(timing, ["experiment", "seconds", "CPU s", "claims"]))
     indicative = sum(holds_word(c, kind).startswith("indicative") for c in ran)
     tally = (f"{sum(bool(c.holds) for c in ran)}/{len(ran)} claims that ran hold"
              + (f", {indicative} indicative" if indicative else "") + (f", {not_run} not run" if not_run else ""))
@@ -378,12 +383,13 @@ def reproduce(impl: str | Path | None = None, out_dir: str | Path = "results", f
     report += sections
     report += ["## Where the time goes", "", f"Wall clock {elapsed:.0f} s with {jobs} worker process(es); "
                "seconds per experiment in its worker:", "",
-               format_table(timing, ["experiment", "seconds", "claims"], markdown=True), ""]
+               format_table(timing, ["experiment", "seconds", "CPU s", "claims"], markdown=True), ""]
     (out_dir / "report.md").write_text("\n".join(report) + "\n")
     if json_path is not None:
         payload = {"profile": recipe.name, "impl": str(impl), "seeds": list(recipe.train_seeds),
                    "seconds": round(elapsed, 1), "jobs": jobs,
-                   "experiments": {o.name: round(o.seconds, 1) for o in ordered}, "heads": heads,
+                   "experiments": {o.name: round(o.seconds, 1) for o in ordered},
+                   "experiments_cpu": {o.name: round(o.cpu_seconds, 1) for o in ordered}, "heads": heads,
                    "claims": {c.id: {"goal": c.goal, "measured": c.measured, "holds": c.holds,
                                      "points_right": c.points_right, "word": holds_word(c, kind)} for c in claims}}
         Path(json_path).write_text(json.dumps(payload, indent=2, default=_json_default) + "\n")

@@ -392,11 +392,15 @@ def binned_heads(ctx: Context) -> list[Claim]:
         Claim("C4", GOALS["C4"], {"inconsistent": inc, "success": {"autoregressive": ar_s, "factorized": fa_s},
                                   "recipe": recipe.describe()}, c4_holds,
               f"inconsistent AR {fmt_rate(inc['autoregressive'])} vs factorized {fmt_rate(inc['factorized'])}; "
-              f"success AR {fmt_rate(ar_s)} (worst {fmt_worst(ar_s)}) vs factorized {fmt_rate(fa_s)}"),
+              f"success AR {fmt_rate(ar_s)} (worst {fmt_worst(ar_s)}) vs factorized {fmt_rate(fa_s)}",
+              points_right=inc["autoregressive"]["ci95"][1] < inc["factorized"]["ci95"][0]
+              and ar_s["rate"] >= fa_s["rate"]),
         Claim("C4-Obstacle", GOALS["C4-Obstacle"], {"autoregressive": ob_a, "factorized": ob_f,
                                                     "recipe": recipe.describe()},
               ob_a["rate"] >= 0.90 and ob_f["rate"] >= 0.90,
-              f"AR {fmt_rate(ob_a)} (worst {fmt_worst(ob_a)}), factorized {fmt_rate(ob_f)} (worst {fmt_worst(ob_f)})"),
+              f"AR {fmt_rate(ob_a)} (worst {fmt_worst(ob_a)}), factorized {fmt_rate(ob_f)} (worst {fmt_worst(ob_f)})",
+              # above the 30 % that C1 calls MSE's failure on the same data
+              points_right=min(ob_a["ci95"][0], ob_f["ci95"][0]) > 0.30),
     ]
 
 

@@ -167,9 +167,10 @@ def bc_mode_averaging(ctx: Context) -> list[Claim]:
     return [
         Claim("C1", GOALS["C1"], {"one_demonstrator": one, "many_demonstrators": many},
               one["rate"] >= 0.90 and many["rate"] <= 0.30,
-              f"one {fmt_rate(one)} (worst {fmt_worst(one)}) vs many {fmt_rate(many)} (worst {fmt_worst(many)})"),
+              f"one {fmt_rate(one)} (worst {fmt_worst(one)}) vs many {fmt_rate(many)} (worst {fmt_worst(many)})",
+              points_right=many["ci95"][1] < one["ci95"][0]),
         Claim("C1b", GOALS["C1b"], {"many_demonstrators_4x_width": wide}, wide["rate"] <= 0.30,
-              f"4x width {fmt_rate(wide)} (worst {fmt_worst(wide)})"),
+              f"4x width {fmt_rate(wide)} (worst {fmt_worst(wide)})", points_right=wide["ci95"][1] < one["ci95"][0]),
     ]
 
 
@@ -203,7 +204,8 @@ def bc_highway(ctx: Context) -> list[Claim]:
                   {"one_demonstrator": one, "many_demonstrators": many, "experts": experts},
                   one["rate"] >= 0.90 and many["rate"] <= 0.30 and experts_ok,
                   f"one {fmt_rate(one)} (worst {fmt_worst(one)}) vs many {fmt_rate(many)} (worst {fmt_worst(many)}); "
-                  f"experts {'all 100%' if experts_ok else 'NOT all 100%'}")]
+                  f"experts {'all 100%' if experts_ok else 'NOT all 100%'}",
+                  points_right=experts_ok and many["ci95"][1] < one["ci95"][0])]
 
 
 class _StyleAgent:

@@ -112,7 +112,7 @@ def _c5(ctx: Context, R: Any, ex05: Any, ex06: Any) -> tuple[Claim, dict]:
     summary = (f"slope BC {b['slope']:.2f} [{b['slope_ci95'][0]:.2f}, {b['slope_ci95'][1]:.2f}] (worst {b['worst_seed_slope']:.2f}, "
                f"seed {b['worst_seed']}) vs DAgger {d['slope']:.2f} [{d['slope_ci95'][0]:.2f}, {d['slope_ci95'][1]:.2f}] "
                f"(worst {d['worst_seed_slope']:.2f}, seed {d['worst_seed']})")
-    return Claim("C5", GOALS["C5"], m, holds, summary), m
+    return Claim("C5", GOALS["C5"], m, holds, summary, points_right=b["slope"] > d["slope"]), m
 
 
 # ====================================================================== C6 / C7: Highway
@@ -229,7 +229,9 @@ def _c6_c7(hw: dict) -> tuple[Claim, Claim]:
                                     "bc_by_labels": bc_by_n, "per_seed": seeds, "per_seed_holds": ok}, c6_holds,
                f"target {100 * target:.0f}%: DAgger final {fmt_rate(dagger_final)} (worst {fmt_worst(dagger_final)}), "
                f"labels to target {labels_d} vs BC {labels_b} (BC tried up to {seeds[0]['bc_max_labels']}); "
-               f"{sum(ok)}/{len(ok)} seeds hold")
+               f"{sum(ok)}/{len(ok)} seeds hold",
+               points_right=dagger_final["rate"] > _bc_with_as_many_labels(bc_by_n, np.mean([d["labels_total"] for d in
+                                                                                           hw["dagger"]]))["rate"])
     unsafe_d = sum(d["n_unsafe"] for d in hw["dagger"])
     unsafe_h = sum(h["n_unsafe"] for h in hw["hg"])
     labels_dt = float(np.mean([d["labels_total"] for d in hw["dagger"]]))
@@ -239,8 +241,16 @@ def _c6_c7(hw: dict) -> tuple[Claim, Claim]:
                                     "labels_hg": labels_ht, "unsafe_dagger": unsafe_d, "unsafe_hg": unsafe_h,
                                     "interventions_hg": sum(h["n_interventions"] for h in hw["hg"])}, c7_holds,
                f"HG-DAgger {fmt_rate(hg_final)} (worst {fmt_worst(hg_final)}) with {labels_ht:.0f} labels, "
-               f"{unsafe_h} unsafe vs DAgger {fmt_rate(dagger_final)} with {labels_dt:.0f} labels, {unsafe_d} unsafe")
+               f"{unsafe_h} unsafe vs DAgger {fmt_rate(dagger_final)} with {labels_dt:.0f} labels, {unsafe_d} unsafe",
+               points_right=labels_ht < labels_dt and unsafe_h <= unsafe_d
+               and hg_final["rate"] >= dagger_final["rate"] - 0.15)
     return c6, c7
+
+
+def _bc_with_as_many_labels(bc_by_n: dict, labels: float) -> dict:
+    """Behavior cloning's pooled result with the most labels that are no more than ``labels`` (else its fewest)."""
+    within = [n for n in bc_by_n if n <= labels]
+    return bc_by_n[max(within) if within else min(bc_by_n)]
 
 
 # ====================================================================== figures and report

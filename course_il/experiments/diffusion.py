@@ -184,7 +184,10 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
     share_s = "-" if share is None else f"{100 * share:.0f}%"
     return [Claim("C2-diffusion", GOALS["C2-diffusion"], measured, holds,
                   f"DDPM {fmt_rate(ddpm)} (worst {fmt_worst(ddpm)}), left {share_s}; DDIM-{r.ddim_steps} "
-                  f"{fmt_rate(ddim)} (worst {fmt_worst(ddim)})")]
+                  f"{fmt_rate(ddim)} (worst {fmt_worst(ddim)})",
+                  # above the 30 % at which C1 calls MSE's averaging a failure on the same data, both ways round
+                  points_right=max(ddpm["ci95"][0], ddim["ci95"][0]) > 0.30 and share is not None
+                  and 0.0 < share < 1.0)]
 
 
 def fork_state(demos) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -339,7 +342,8 @@ def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
         + format_table(rows, list(rows[0]), markdown=True)
         + f"\n\nDiffusion {vs_best} the best mixture ({best_name}).\n")
     return [Claim("C3", GOALS["C3"], {"rates": rates, "best_gmm": best_name}, holds,
-                  f"diffusion {fmt_rate(diff)} vs GMM K=2 {fmt_rate(k2)}; {vs_best} best {best_name} {fmt_rate(best)}")]
+                  f"diffusion {fmt_rate(diff)} vs GMM K=2 {fmt_rate(k2)}; {vs_best} best {best_name} {fmt_rate(best)}",
+                  points_right=diff["rate"] > k2["rate"])]
 
 
 def _train_loop():

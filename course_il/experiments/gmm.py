@@ -121,6 +121,28 @@ def _free_offset(ax, xy: tuple[float, float], text: str, fontsize: float,
     return dx, dy
 
 
+def weight_on_modes(policy, obs: np.ndarray, demo_actions: np.ndarray, axis: int = 1) -> dict[str, float]:
+    """Where the mixture's weight sits at ``obs``: on the demonstrated modes or between them.
+
+    The demonstrated actions at nearby states are split into two modes by the sign of action ``axis``
+    (ObstacleAvoid's lateral speed: one way round or the other); a component whose mean lies within half
+    the distance between the modes' centres of one of them is on that mode. Returns ``{"on_modes",
+    "between", "modes_found"}``: summed weights, and how many modes hold a component of weight >= 0.1."""
+    demo_actions = np.asarray(demo_actions, dtype=np.float64)
+    upper, lower = demo_actions[demo_actions[:, axis] > 0], demo_actions[demo_actions[:, axis] <= 0]
+    if not len(upper) or not len(lower):
+        raise ValueError("weight_on_modes needs demonstrated actions on both sides (both ways round)")
+    centres = np.stack([upper.mean(0), lower.mean(0)])
+    radius = 0.5 * float(np.linalg.norm(centres[0] - centres[1]))
+    with torch.no_grad():
+        logits, means, _ = policy(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
+    w, m = torch.softmax(logits, -1)[0].numpy(), means[0].numpy()
+    dist = np.linalg.norm(m[:, None, :] - centres[None, :, :], axis=-1)  # (K, 2)
+    near = dist.min(1) <= radius
+    held = [bool(np.any((dist[:, j] <= radius) & (dist[:, j] == dist.min(1)) & (w >= 0.1))) for j in range(2)]
+    return {"on_modes": float(w[near].sum()), "between": float(w[~near].sum()), "modes_found": int(sum(held))}
+
+
 def plot_mixture(ax, policy, obs: np.ndarray, demo_actions: np.ndarray | None = None,
                  lim=((0.25, 0.65), (-0.5, 0.5)), labels=("forward speed (action 0)", "lateral speed (action 1)"),
                  style_actions: dict[str, np.ndarray] | None = None):
@@ -266,7 +288,7 @@ def gmm_obstacle(ctx: Context) -> list[Claim]:
     holds = g["rate"] >= 0.95 and both_ways and k1["rate"] <= 0.30
     return [Claim("C2-GMM", GOALS["C2-GMM"], {"gmm": g, "k1": k1, "recipe": gmm.describe(), "temperature": t}, holds,
                   f"GMM {fmt_rate(g)} (worst {fmt_worst(g)}), sides {_fmt_sides(g_sides)}; "
-                  f"K=1 {fmt_rate(k1)} (worst {fmt_worst(k1)})")]
+                  f"K=1 {fmt_rate(k1)} (worst {fmt_worst(k1)})", points_right=g["ci95"][0] > k1["ci95"][1])]
 
 
 def _obstacle_figures(ctx: Context, results: dict, g_name: str) -> list:
@@ -358,7 +380,7 @@ def gmm_highway(ctx: Context) -> list[Claim]:
     holds = g["rate"] >= 0.85 and len(styles_seen) == 3 and mse["rate"] <= 0.30
     return [Claim("C2-GMM-Highway", GOALS["C2-GMM-Highway"], {"gmm": g, "modes": modes, "mse": mse}, holds,
                   f"GMM {fmt_rate(g)} (worst {fmt_worst(g)}), styles seen {len(styles_seen)}/3; "
-                  f"MSE {fmt_rate(mse)} (worst {fmt_worst(mse)})")]
+                  f"MSE {fmt_rate(mse)} (worst {fmt_worst(mse)})", points_right=g["ci95"][0] > mse["ci95"][1])]
 
 
 def highway_decision(demos) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:

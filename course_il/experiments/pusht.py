@@ -277,7 +277,8 @@ def pusht_heads(ctx: Context) -> list[Claim]:
     measured["recipe"] = r.describe()
     others = ", ".join(f"{h} {fmt_cov(rates[h])}" for h in HEADS if h != "diffusion")
     return [Claim("C8-PushT", GOALS["C8-PushT"], measured, holds,
-                  f"diffusion max coverage {fmt_cov(diff)} (worst seed {diff['worst_seed_mean']:.2f}); {others}")]
+                  f"diffusion max coverage {fmt_cov(diff)} (worst seed {diff['worst_seed_mean']:.2f}); {others}",
+                  points_right=diff["mean"] > rates["MSE"]["mean"] if "MSE" in rates else None)]
 
 
 def _bar_figure(ctx: Context, rates: dict, r) -> Any:
