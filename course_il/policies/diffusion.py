@@ -306,9 +306,11 @@ DIFFUSION_FULL = DiffusionRecipe.from_recipe(FULL, name="diffusion-full", hidden
                                              n_eval=50)
 """The diffusion head's full budget (``course-il reproduce``, the notebook); see docs/exercises.md."""
 
-DIFFUSION_FAST = DiffusionRecipe.from_recipe(FAST, name="diffusion-fast", hidden=256, depth=3, n_steps=1000, lr=3e-3,
-                                             n_demos=40, n_eval=10, train_seeds=(0,), T=20, ddim_steps=5)
-"""The fast profile (COURSE_IL_FAST=1): CI and nbgrader run the notebook with it; the numbers are not the claims'."""
+DIFFUSION_FAST = DiffusionRecipe.from_recipe(FAST, name="diffusion-fast", hidden=256, depth=3, n_steps=3000, lr=3e-3,
+                                             n_demos=40, n_eval=20, train_seeds=(0,), T=20, ddim_steps=5)
+"""The fast profile (COURSE_IL_FAST=1): CI and nbgrader run the notebook with it. Its numbers point the way
+without reaching the claims' thresholds: calibrated on ObstacleAvoid, seeds 0-2, 20 episodes each, DDPM
+70 % and DDIM-5 55 % (MSE: 0 %); 1000 steps gave DDPM 0 %."""
 
 
 DIFFUSION_DEFAULT = DIFFUSION_FULL.replace(name="diffusion-default", train_seeds=(0, 1, 2))
