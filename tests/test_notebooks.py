@@ -60,12 +60,57 @@ def test_solution_notebook_executes(path, tmp_path, monkeypatch, request):
     stderr = [o.get("text", "") for c in nb.cells if c.cell_type == "code"
               for o in c.get("outputs", []) if o.get("output_type") == "stream" and o.get("name") == "stderr"]
     assert not any(s.strip() for s in stderr), f"{path.name} wrote to stderr (nbgrader zeroes such test cells): {stderr[:2]}"
+    _assert_it_shows_its_point(path.stem, nb)
     # tables printed by the notebooks keep their columns (a long agent name does not push its row out)
     for cell in nb.cells:
         text = "".join(o.get("text", "") for o in cell.get("outputs", []) if o.get("output_type") == "stream")
         rows = [line for line in text.splitlines() if line.rstrip().endswith("}") and "{'" in line]
         if "seeded episodes ended" in text and rows:
             assert len({line.index("{'") for line in rows}) == 1, text
+
+
+# What each notebook must show, in the profile it ran (the fast one here), from the numbers it measured and
+# kept with course_il.measured.show_measured: (name, what must hold, how to say it failed)
+POINTS = {
+    "02_gaussian_mixtures": [
+        ("mixture_vs_gaussian", lambda m: m["mixture"] > m["gaussian"], "the mixture does not beat one Gaussian"),
+    ],
+    "04_diffusion": [
+        ("diffusion_vs_mse", lambda m: max(m["ddpm"], m["ddim"]) > m["mse"], "diffusion does not beat MSE"),
+        ("diffusion_vs_mse", lambda m: 0.0 < m["ddpm_left_share"] < 1.0, "diffusion goes round one way only"),
+    ],
+    "06_dagger": [
+        ("corridor_dagger_vs_bc", lambda m: m["dagger"] > m["bc_as_many_labels"],
+         "DAgger does not beat behavior cloning with as many labels on the corridor"),
+        ("highway_dagger_vs_bc", lambda m: m["dagger"] > m["bc_as_many_labels"],
+         "DAgger does not beat behavior cloning with as many labels on the Highway"),
+        ("highway_dagger_vs_bc", lambda m: m["hg_dagger_labels"] < m["dagger_labels"],
+         "HG-DAgger does not need fewer labels than DAgger"),
+    ],
+}
+
+
+def _assert_it_shows_its_point(stem: str, nb) -> None:
+    from course_il.measured import measured_in
+
+    measured = measured_in(nb)
+    for name, holds, problem in POINTS.get(stem, []):
+        assert name in measured, f"{stem}: the notebook did not measure {name!r} (show_measured)"
+        assert holds(measured[name]), f"{stem} in fast mode: {problem}: {name} = {measured[name]}"
+
+
+def test_measured_numbers_are_kept_in_the_output_and_read_back() -> None:
+    from course_il.measured import MIME, measured_in, show_measured
+
+    nb = {"cells": [{"cell_type": "code", "outputs": [
+        {"output_type": "display_data", "data": {"text/plain": "measured x: a 1", MIME: {"name": "x", "a": 1.0}}},
+        {"output_type": "stream", "name": "stdout", "text": "measured y: b 2\n"}]},
+        {"cell_type": "markdown", "source": "text"}]}
+    assert measured_in(nb) == {"x": {"a": 1.0}}  # a plain print is not a measurement
+    assert show_measured("z", rate=0.5, n=3) == {"rate": 0.5, "n": 3.0}  # outside a kernel: printed
+    with pytest.raises(ValueError, match="needs a name and at least one number"):
+        show_measured("z")
+    assert all(stem in {p.stem for p in SOLUTIONS} for stem in POINTS) or not SOLUTIONS
 
 
 @pytest.mark.requires_solutions
