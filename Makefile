@@ -38,12 +38,16 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/course-il reproduce
 
+# two pytest workers (one per core, each test on one torch thread); the tests that share nbgrader course
+# directories, and the grading tests that measure time, each run in one worker (tests/conftest.py)
+PYTEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup tests
 
 # make test plus the full corpus matrices (every hostile case on every exercise: about 10 more minutes)
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q --exhaustive tests
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --exhaustive tests
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

@@ -69,10 +69,24 @@ def pytest_configure(config: pytest.Config) -> None:
     )
 
 
+# make test runs two pytest-xdist workers with --dist loadgroup. The tests of one group run in one worker:
+# those reading a session's nbgrader course directories (built once per worker that asks), and the grading
+# tests that measure time against deadlines, which a neighbour's training would otherwise slow.
+XDIST_GROUPS = {
+    "nbgrader_course": ("test_nbgrader_feedback", "test_nbgrader_notebooks", "test_nbgrader_roundtrip",
+                        "test_notebooks", "test_gmm_grading"),
+    "grading_clock": ("test_batch", "test_sandbox", "test_timeouts", "test_hostile"),
+}
+_GROUP_OF = {module: group for group, modules in XDIST_GROUPS.items() for module in modules}
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     nbgrader = importlib.util.find_spec("nbgrader") is not None
     exhaustive = config.getoption("--exhaustive")
     for item in items:
+        group = _GROUP_OF.get(item.path.stem)
+        if group and not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(group))
         if not exhaustive and item.get_closest_marker("exhaustive"):
             item.add_marker(pytest.mark.skip(reason="part of the full matrix: run with --exhaustive (make test-all)"))
         if not nbgrader and item.get_closest_marker("requires_nbgrader"):
