@@ -740,6 +740,22 @@ def _widget_class() -> type:
     return TeleopWidget
 
 
+class MissingWidget:
+    """Stands in for :class:`TeleopWidget` where anywidget (the ``teleop`` extra) is not installed: it records
+    nothing and says so, so that notebook 08 still runs on the scripted experts."""
+
+    def __init__(self, env_id: str, *args: Any, **kwargs: Any) -> None:
+        self.env_id = resolve_env_id(env_id)
+        self.drives: list[Drive] = []
+        self.n_episodes = 0
+
+    def __repr__(self) -> str:
+        return f"(no {self.env_id} widget here: it needs anywidget, pip install 'course_il[teleop]')"
+
+    def dataset(self, human_only: bool = False) -> Dataset:
+        raise ImportError(repr(self))
+
+
 def __getattr__(name: str) -> Any:
     if name == "TeleopWidget":  # built on first use: anywidget is the optional teleop extra
         cls = _widget_class()
@@ -749,4 +765,4 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = ["CONTROLS", "HUMAN", "EpisodeAborted", "HumanExpert", "InputState", "KeyboardControls",
-           "PointerControls", "TeleopSession", "TeleopWidget", "controls_for", "shrink_frame"]
+           "MissingWidget", "PointerControls", "TeleopSession", "TeleopWidget", "controls_for", "shrink_frame"]

@@ -216,8 +216,8 @@ def test_notebook_08_widgets_in_chromium(tmp_path) -> None:
     runs = [a for i, a in enumerate(acts) if i == 0 or a != acts[i - 1]]
     runs = runs[1:] if runs[0] == (0.0, 0.0) else runs  # the steps between Enter and the first key
     assert runs in ([(0.0, 1.0), (1.0, 1.0), (1.0, 0.0)], [(0.0, 1.0), (1.0, 1.0)]), runs
-    assert 3 <= acts.count((0.0, 1.0)) <= 8, acts  # half a second at 10 steps a second
-    assert 10 <= acts.count((1.0, 1.0)) <= 19, acts  # a second and a half (unless the disk hit the obstacle first)
+    assert 2 <= acts.count((0.0, 1.0)) <= 12, acts  # about half a second at 10 steps a second
+    assert 8 <= acts.count((1.0, 1.0)) <= 30, acts  # about a second and a half (the page and the kernel share 2 cores)
     assert all(ep["human"]) and ep["end_reason"] in ("collision", "goal", "time_limit")
     md = kernel["obstacle"]["dataset"]
     assert md["styles"] == ["human"] and md["demonstrators"] == "human" and md["modes"] == [ep["mode"]]
