@@ -527,7 +527,7 @@ function render({ model, el }) {
   const ctx = canvas.getContext("2d");
 
   // frames drawn per second, over windows of a second while frames flow (a pause between episodes restarts it)
-  let frames = 0, t0 = performance.now(), last = 0, image = null;
+  let frames = 0, t0 = performance.now(), last = 0, image = null, runFrames = 0, runStart = 0;
   const draw = (msg, buf) => {
     // raw RGB rows (H, W, 3), drawn with putImageData: no image decoding, which costs a busy page 20-90 ms
     const src = new Uint8Array(buf.buffer, buf.byteOffset, buf.byteLength);
@@ -539,9 +539,12 @@ function render({ model, el }) {
     }
     ctx.putImageData(image, 0, 0);
     const now = performance.now();
-    if (now - last > 500) { frames = 0; t0 = now; }
+    if (now - last > 500) { frames = 0; t0 = now; runFrames = 0; runStart = now; }
     last = now;
     frames += 1;
+    runFrames += 1;
+    // the mean rate since frames began to flow: what a burst of delayed frames cannot inflate
+    if (now - runStart >= 1000) root.dataset.runFps = ((1000 * (runFrames - 1)) / (now - runStart)).toFixed(1);
     if (now - t0 >= 1000) {
       const fps = (1000 * (frames - 1)) / (now - t0);
       root.dataset.fps = fps.toFixed(1);

@@ -155,8 +155,8 @@ def _drive(page, url: str, notebook: Path, seen: dict, screenshots: Path | None)
         time.sleep(0.5)
     seen["pusht_status"] = _status(pusht)
     seen["pusht_pointer"], seen["pusht_targets"] = targets[-1], targets
-    _wait(lambda: pusht.get_attribute("data-fps"), 10, "PushT's frame rate")
-    seen["pusht_fps"] = float(pusht.get_attribute("data-fps"))
+    _wait(lambda: pusht.get_attribute("data-run-fps"), 10, "PushT's frame rate")
+    seen["pusht_fps"] = float(pusht.get_attribute("data-run-fps"))
     if screenshots:
         pusht.screenshot(path=str(screenshots / "teleop_pusht.png"))
     pusht.locator("button.teleop-pause").click()
@@ -174,7 +174,7 @@ def _drive(page, url: str, notebook: Path, seen: dict, screenshots: Path | None)
     if screenshots:
         obstacle.screenshot(path=str(screenshots / "teleop_obstacle.png"))
     time.sleep(max(0.0, 1.5 - (time.time() - t0)))
-    seen["obstacle_fps"] = float(obstacle.get_attribute("data-fps") or 0)  # a window while the disk moves
+    seen["obstacle_fps"] = float(obstacle.get_attribute("data-run-fps") or 0)  # the mean while the disk moves
     page.keyboard.up("ArrowUp")  # then right alone, into the obstacle
     _wait(lambda: _status(obstacle).get("episodes", 0) >= 1, 60, "the ObstacleAvoid episode to end")
     page.keyboard.up("ArrowRight")
@@ -191,7 +191,7 @@ def _drive(page, url: str, notebook: Path, seen: dict, screenshots: Path | None)
     if screenshots:
         again.screenshot(path=str(screenshots / "teleop_highway.png"))
     time.sleep(0.6)
-    seen["highway_fps"] = float(again.get_attribute("data-fps") or 0)
+    seen["highway_fps"] = float(again.get_attribute("data-run-fps") or 0)
     page.keyboard.up("ArrowLeft")
     page.keyboard.up(" ")
     _wait(lambda: _status(again).get("episodes", 0) >= 1, 60, "the Highway episode to end")
