@@ -686,8 +686,11 @@ def _widget_class() -> type:
             def main() -> None:
                 try:
                     self.result = fn()
-                except EpisodeAborted:
-                    pass
+                except EpisodeAborted:  # Reset or stop() inside a run of run_in_background: the run is over
+                    if self.session.state != "stopped":
+                        self.error = RuntimeError("the run was reset before it ended: run the cell that starts it again")
+                        self.session.message = "run ended by Reset: run its cell again"
+                        self._send_status()
                 except BaseException as exc:  # shown in the status line and kept for the next cell to raise
                     self.error = exc
                     self.session.message = f"stopped by {type(exc).__name__}: {exc}"
