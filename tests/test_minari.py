@@ -173,3 +173,22 @@ def test_collect_format_minari(capsys) -> None:
     assert "already exists" in capsys.readouterr().err
     assert cli.main(["collect", "Highway", "-n", "2", "--format", "minari", "--out", "demos.npz", "-q"]) == 2
     assert "--out is a Minari dataset id such as course_il/highway/" in capsys.readouterr().err
+
+
+def test_a_teleoperated_dataset_round_trips() -> None:
+    """The person's episodes (notebook 08's widget) are driven episodes: they replay, and keep style 'human'."""
+    from course_il.teleop import TeleopSession
+
+    def on_frame(session, obs, info):
+        session.inputs.keys = {"ArrowRight"} if session.step % 6 else {"ArrowRight", "ArrowUp"}
+
+    session = TeleopSession("ObstacleAvoid", fps=None, on_frame=on_frame, autostart=True)
+    session.run(n_episodes=2)
+    mine = session.dataset()
+    mine.to_minari("course_il/obstacleavoid/human-v0")
+    back = Dataset.from_minari("course_il/obstacleavoid/human-v0")
+    np.testing.assert_array_equal(back.act, mine.act)
+    assert back.metadata["styles"] == ["human", "human"] and back.metadata["modes"] == mine.metadata["modes"]
+    with pytest.raises(DatasetError, match="has no seed|does not replay"):
+        # the person's segments of a takeover alone are not whole driven episodes
+        Dataset(mine.obs[1:], mine.act[1:], mine.episode_ends - 1, dict(mine.metadata)).to_minari("course_il/obstacleavoid/cut-v0")

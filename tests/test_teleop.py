@@ -360,3 +360,16 @@ def test_the_widget_runs_an_hg_dagger_round_in_its_thread() -> None:
     assert h["n_interventions"] == 2 and h["n_labels"] == 20 == w.human.n_labels  # ten steps in each episode
     np.testing.assert_array_equal(w.result.dataset.act[len(demos):], np.zeros((20, 2), np.float32))  # straight on
     assert sent.count("frame") >= 2 * 20
+
+
+def test_reset_ends_a_background_run_with_a_message() -> None:
+    pytest.importorskip("anywidget", reason="the widget needs anywidget: pip install 'course_il[teleop]'")
+    from course_il.teleop import TeleopWidget
+
+    w = TeleopWidget(OBSTACLE, record=False, fps=50.0)
+    w.send = lambda content, buffers=None: None
+    w.run_in_background(lambda: w.session.run_episode())  # waits for Start: the person presses Reset instead
+    time.sleep(0.2)
+    w._on_msg(w, {"type": "button", "name": "reset"}, [])
+    w._thread.join(5)
+    assert w.result is None and isinstance(w.error, RuntimeError) and "run the cell that starts it again" in str(w.error)
