@@ -706,9 +706,15 @@ def _widget_class() -> type:
             self._spawn(fn)
 
         def stop(self, timeout: float = 5.0) -> None:
+            """End the episode loop (an episode being driven is not recorded) and wait for the thread."""
             self.session.stop()
             if self._thread is not None:
                 self._thread.join(timeout)
+
+        def close(self) -> None:
+            """Stop the loop, then close the widget (``Widget.close_all()`` and a re-run cell's old widget)."""
+            self.stop(timeout=1.0)
+            super().close()
 
         def _send_status(self) -> None:
             self.send({"type": "status", "status": self.session.status_text(), "state": self.session.status()})

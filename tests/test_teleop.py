@@ -373,3 +373,15 @@ def test_reset_ends_a_background_run_with_a_message() -> None:
     w._on_msg(w, {"type": "button", "name": "reset"}, [])
     w._thread.join(5)
     assert w.result is None and isinstance(w.error, RuntimeError) and "run the cell that starts it again" in str(w.error)
+
+
+def test_closing_the_widget_ends_its_thread() -> None:
+    pytest.importorskip("anywidget", reason="the widget needs anywidget: pip install 'course_il[teleop]'")
+    from course_il.teleop import TeleopWidget
+
+    w = TeleopWidget(HIGHWAY)  # its loop waits for Start
+    w.send = lambda content, buffers=None: None
+    time.sleep(0.2)
+    assert w.running
+    w.close()
+    assert not w.running and w.session.state == "stopped"
