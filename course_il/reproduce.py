@@ -55,6 +55,9 @@ class Context:
     out_dir: Path
     profile: str = "full"
     """fast, default or full (:data:`course_il.recipe.PROFILES`): each head picks its recipe by it"""
+    seeds_given: tuple[int, ...] | None = None
+    """the training seeds of ``--seeds``, which every head then uses; None: each head's profile's own
+    (``gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)``)"""
     sections: list[str] = field(default_factory=list)
     """markdown sections of the report, in order"""
     heads: list[dict] = field(default_factory=list)
@@ -219,7 +222,7 @@ def _run_experiment(name: str, ctx: Context, impl: Path) -> list[Claim]:
 
 
 def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profile_name: str,
-            capture: bool = False) -> list[Outcome]:
+            capture: bool = False, seeds: tuple[int, ...] | None = None) -> list[Outcome]:
     """Run the experiments of ``job`` in order in this process (sharing one ``Context``, so loaded exercises
     and trained policies are reused); ``capture`` keeps what they print in each ``Outcome.log``."""
     import contextlib
@@ -228,7 +231,7 @@ def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profi
     import torch
 
     torch.set_num_threads(1)  # small MLPs: one thread is fastest and never stalls a neighbour
-    ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, profile=profile_name)
+    ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, profile=profile_name, seeds_given=seeds)
     outcomes = []
     for name in job:
         n_sections, n_heads = len(ctx.sections), len(ctx.heads)
@@ -246,8 +249,8 @@ def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profi
                                     + "\n")
                 claims: list[Claim] = []
             else:
-                print(f"== {name} ({recipe.name} profile, seeds {','.join(map(str, recipe.train_seeds))}, "
-                      f"implementations from {impl}/) ==", flush=True)
+                which = ",".join(map(str, seeds)) if seeds is not None else "of each head's recipe"
+                print(f"== {name} ({profile_name} profile, seeds {which}, implementations from {impl}/) ==", flush=True)
                 claims = _run_experiment(name, ctx, impl)
         outcomes.append(Outcome(name, claims, ctx.sections[n_sections:], ctx.heads[n_heads:],
                                 time.perf_counter() - started, time.process_time() - cpu, buffer.getvalue()))
@@ -275,11 +278,11 @@ def plan_jobs(names: Sequence[str]) -> list[tuple[str, ...]]:
 
 
 def run_jobs(names: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profile_name: str,
-             jobs: int = 1) -> dict[str, Outcome]:
+             jobs: int = 1, seeds: tuple[int, ...] | None = None) -> dict[str, Outcome]:
     """Every experiment of ``names``: in this process with ``jobs=1`` (printing as it goes), else in ``jobs``
     worker processes of one torch thread each, each experiment's log printed when it ends."""
     if jobs <= 1 or len(names) <= 1:
-        return {o.name: o for o in run_job(names, impl, recipe, out_dir, profile_name)}
+        return {o.name: o for o in run_job(names, impl, recipe, out_dir, profile_name, seeds=seeds)}
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -288,7 +291,7 @@ def run_jobs(names: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, pr
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(planned)), mp_context=multiprocessing.get_context("spawn"),
                                initializer=_worker_init)
     try:
-        futures = {pool.submit(run_job, job, impl, recipe, out_dir, profile_name, True): job for job in planned}
+        futures = {pool.submit(run_job, job, impl, recipe, out_dir, profile_name, True, seeds): job for job in planned}
         print(f"running {len(names)} experiments in {min(jobs, len(planned))} worker processes (one torch thread "
               "each); each one's output follows when it ends", flush=True)
         for future in as_completed(futures):
@@ -337,7 +340,7 @@ def reproduce(impl: str | Path | None = None, out_dir: str | Path = "results", f
     # the tour opens a whole run; --only runs just what it names (the tour too if it is named)
     names = ([TOUR] if tour and (not only or TOUR in only) else []) + [n for n in experiments if not only or n in only]
     started = time.perf_counter()
-    outcomes = run_jobs(names, impl, recipe, out_dir, kind, jobs)
+    outcomes = run_jobs(names, impl, recipe, out_dir, kind, jobs, None if seeds is None else tuple(seeds))
     elapsed = time.perf_counter() - started
     ordered = [outcomes[n] for n in names]  # the report in the registry's order, however the workers finished
     claims = [c for o in ordered for c in o.claims]

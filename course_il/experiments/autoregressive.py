@@ -286,7 +286,7 @@ def plot_bins_sweep(rows: list[dict[str, Any]], axes=None):
 def _recipe(ctx: Context):
     from course_il.policies.autoregressive import binned_recipe
 
-    return binned_recipe(ctx.profile).with_seeds(ctx.seeds)
+    return binned_recipe(ctx.profile).with_seeds(ctx.seeds_given)
 
 
 def _run_env(ctx: Context, env_id: str, recipe, ex, with_decisions: bool) -> dict[str, Any]:

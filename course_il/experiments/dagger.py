@@ -309,7 +309,7 @@ def _figures(ctx: Context, c5: dict, hw: dict) -> list:
 def compounding_and_dagger(ctx: Context) -> list[Claim]:
     from course_il.interactive import dagger_profile
 
-    R = dagger_profile(ctx.profile).with_seeds(ctx.seeds)
+    R = dagger_profile(ctx.profile).with_seeds(ctx.seeds_given)
     ex05 = ctx.exercises("05_covariate_shift")
     ex06 = ctx.exercises("06_dagger")
     t0 = time.perf_counter()

@@ -57,7 +57,7 @@ _HIGHWAY_DDPM: dict = {}
 def recipe(ctx: Context):
     from course_il.policies.diffusion import diffusion_profile
 
-    return diffusion_profile(ctx.profile).with_seeds(ctx.seeds)
+    return diffusion_profile(ctx.profile).with_seeds(ctx.seeds_given)
 
 
 def _sides(result) -> str:
@@ -306,7 +306,7 @@ def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
     ex = ctx.exercises(NOTEBOOK)
     gex = ctx.exercises(GMM_NOTEBOOK)
     r = recipe(ctx)
-    g = gmm_profile(ctx.profile).with_seeds(ctx.seeds)
+    g = gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)
     results: dict[str, list[dict]] = {}
     for k in C3_COMPONENTS:
         gk = g.replace(n_components=k)

@@ -177,14 +177,29 @@ def plot_mixture(ax, policy, obs: np.ndarray, demo_actions: np.ndarray | None = 
     return ax
 
 
+_TRAINED: dict = {}
+"""GMM policies trained in this process, by (env, mix, exercises, recipe, seed): C2-GMM-Highway's and C3's
+K = 5 runs are one training (reproduce.JOB_GROUPS keeps both experiments in one worker)"""
+
+
 def train_gmm(env_id: str, mix: str, ex, recipe, seed: int, **changes):
-    """One GMM policy trained with the kit's ``train_loop`` on ``mix`` demos: a ``TrainedPolicy``."""
+    """One GMM policy trained with the kit's ``train_loop`` on ``mix`` demos: a ``TrainedPolicy``.
+
+    The same arguments give the same policy, so a second call returns the first one's (trained once per
+    process); evaluating it does not change it."""
+    recipe = recipe.replace(**changes) if changes else recipe
+    key = (env_id, mix, id(ex), recipe, seed)
+    if key not in _TRAINED:
+        _TRAINED[key] = (_train_gmm(env_id, mix, ex, recipe, seed), ex)  # ex kept alive: its id stays its own
+    return _TRAINED[key][0]
+
+
+def _train_gmm(env_id: str, mix: str, ex, recipe, seed: int):
     from course_il.data import collect_demos
     from course_il.experts import mixes
     from course_il.policies.gmm import nll_loss
     from course_il.train import train_bc, train_loop
 
-    recipe = recipe.replace(**changes) if changes else recipe
     demos = collect_demos(env_id, mixes(env_id)[mix], recipe.n_demos, seed=seed, progress=False)
 
     def make_policy(obs_dim: int, act_dim: int, r) -> torch.nn.Module:
@@ -237,7 +252,7 @@ def gmm_obstacle(ctx: Context) -> list[Claim]:
     from course_il.policies.gmm import gmm_profile
 
     ex = ctx.exercises(NOTEBOOK)
-    gmm = gmm_profile(ctx.profile).with_seeds(ctx.seeds)
+    gmm = gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)
     single = gmm.replace(n_components=1)
     t = gmm.temperature
     settings = {f"GMM K={gmm.n_components}": (gmm, {"mode": "sample", "temperature": t}),
@@ -337,7 +352,7 @@ def gmm_highway(ctx: Context) -> list[Claim]:
     from course_il.train import train_bc
 
     ex = ctx.exercises(NOTEBOOK)
-    gmm = gmm_profile(ctx.profile).with_seeds(ctx.seeds)
+    gmm = gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)
     runs, keep = [], {}
     for seed in gmm.train_seeds:
         run, trained, res = _run(HIGHWAY, "many", ex, gmm, seed, mode="sample", temperature=gmm.temperature)

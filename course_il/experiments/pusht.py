@@ -56,7 +56,7 @@ GOALS = {
 def recipe(ctx: Context):
     from course_il.policies.chunked import pusht_profile
 
-    return pusht_profile(ctx.profile).with_seeds(ctx.seeds)
+    return pusht_profile(ctx.profile).with_seeds(ctx.seeds_given)
 
 
 def make_env(render_mode: str | None = None):
