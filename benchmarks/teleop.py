@@ -74,7 +74,7 @@ def bench(seconds: float = 1.0, browser: bool = False) -> list[dict]:
     if BROWSER_RESULT.is_file():
         for r in json.loads(BROWSER_RESULT.read_text()):
             rows.append({"where": "browser", "env": r["env"],
-                         "driver": f"person, asked {r['asked']:.0f}/s (load {r.get('load', '?')})",
+                         "driver": f"person, asked {r['asked']:.0f}/s (kernel {r.get('kernel')}/s, load {r.get('load', '?')})",
                          "fps": round(r["fps"], 1), "frame kB": None, "met": r["fps"] >= GOAL_FPS})
     else:
         rows.append({"where": "browser", "env": "-", "driver": "not measured: python benchmarks/teleop.py --browser "

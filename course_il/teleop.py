@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -309,6 +310,7 @@ class TeleopSession:
         self.info: dict = {}
         self.message = ""
         self._next_t = 0.0
+        self._tick_times: deque[float] = deque(maxlen=31)  # when the last steps were taken: the achieved rate
 
     # ------------------------------------------------------------ controls a person uses
 
@@ -408,6 +410,7 @@ class TeleopSession:
                 time.sleep(self._next_t - now)
         self.step += 1
         self.driver = "learner"
+        self._tick_times.append(time.perf_counter())
 
     def _human_step(self, action: np.ndarray) -> None:
         self.driver = HUMAN
@@ -451,6 +454,14 @@ class TeleopSession:
                             modes=[d.trajectory.mode for d in pick], successes=[d.trajectory.success for d in pick],
                             end_reasons=[d.trajectory.end_reason for d in pick], source="teleop takeovers")
 
+    @property
+    def steps_per_second(self) -> float | None:
+        """The rate of the last 30 steps (None before two steps, or after a pause of more than a second)."""
+        t = self._tick_times
+        if len(t) < 2 or time.perf_counter() - t[-1] > 1.0:
+            return None
+        return (len(t) - 1) / (t[-1] - t[0])
+
     def status(self) -> dict:
         """The live status line's data: episode counter, step, who drives, coverage / success, mode."""
         name, value = _live_value(self.env_id, self.info)
@@ -463,6 +474,7 @@ class TeleopSession:
             "success_rate": float(np.mean(successes)) if successes else None,
             "last": None if last is None else {"success": last.success, "mode": last.mode, "end_reason": last.end_reason},
             "human_steps": self.n_human_steps,
+            "steps_per_second": None if self.steps_per_second is None else round(self.steps_per_second, 1),
             "action": None if self.last_action is None else [round(float(x), 3) for x in np.atleast_1d(self.last_action)],
             "message": self.message,
         }

@@ -93,6 +93,13 @@ def _wait(predicate, timeout: float, what: str, poll: float = 0.1):
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
+def _rates(seen: dict) -> list[dict]:
+    """Frames drawn per second in the browser, and the kernel's steps per second at the same moment."""
+    return [{"env": env, "asked": asked, "fps": seen[f"{key}_fps"], "kernel": seen.get(f"{key}_kernel")}
+            for env, key, asked in (("PushT", "pusht", ASKED_FPS), ("ObstacleAvoid", "obstacle", 10.0),
+                                    ("Highway", "highway", ASKED_FPS))]
+
+
 def _close(action, target, tol: float = 0.03) -> bool:
     return action is not None and all(abs(a - t) < tol for a, t in zip(action, target))
 
@@ -157,6 +164,7 @@ def _drive(page, url: str, notebook: Path, seen: dict, screenshots: Path | None)
     seen["pusht_pointer"], seen["pusht_targets"] = targets[-1], targets
     _wait(lambda: pusht.get_attribute("data-run-fps"), 10, "PushT's frame rate")
     seen["pusht_fps"] = float(pusht.get_attribute("data-run-fps"))
+    seen["pusht_kernel"] = _status(pusht).get("steps_per_second")
     if screenshots:
         pusht.screenshot(path=str(screenshots / "teleop_pusht.png"))
     pusht.locator("button.teleop-pause").click()
@@ -175,6 +183,7 @@ def _drive(page, url: str, notebook: Path, seen: dict, screenshots: Path | None)
         obstacle.screenshot(path=str(screenshots / "teleop_obstacle.png"))
     time.sleep(max(0.0, 1.5 - (time.time() - t0)))
     seen["obstacle_fps"] = float(obstacle.get_attribute("data-run-fps") or 0)  # the mean while the disk moves
+    seen["obstacle_kernel"] = _status(obstacle).get("steps_per_second")
     page.keyboard.up("ArrowUp")  # then right alone, into the obstacle
     _wait(lambda: _status(obstacle).get("episodes", 0) >= 1, 60, "the ObstacleAvoid episode to end")
     page.keyboard.up("ArrowRight")
@@ -192,6 +201,7 @@ def _drive(page, url: str, notebook: Path, seen: dict, screenshots: Path | None)
         again.screenshot(path=str(screenshots / "teleop_highway.png"))
     time.sleep(0.6)
     seen["highway_fps"] = float(again.get_attribute("data-run-fps") or 0)
+    seen["highway_kernel"] = _status(again).get("steps_per_second")
     page.keyboard.up("ArrowLeft")
     page.keyboard.up(" ")
     _wait(lambda: _status(again).get("episodes", 0) >= 1, 60, "the Highway episode to end")
@@ -236,9 +246,7 @@ def test_notebook_08_widgets_in_chromium(tmp_path) -> None:
     assert any(tuple(a) != (0.5, 0.0) for a, h in zip(ep["act"], human) if not h)  # the learner's own actions
 
     # frame rates: the env's own 10 / s for ObstacleAvoid, 30 / s asked of PushT and the Highway
-    rates = [{"env": "PushT", "asked": ASKED_FPS, "fps": seen["pusht_fps"]},
-             {"env": "ObstacleAvoid", "asked": 10.0, "fps": seen["obstacle_fps"]},
-             {"env": "Highway", "asked": ASKED_FPS, "fps": seen["highway_fps"]}]
+    rates = _rates(seen)
     load = os.getloadavg()[0]
     for r in rates:
         r["load"] = round(load, 2)
@@ -260,9 +268,7 @@ def measure_browser_fps(out: Path = FPS_RESULT) -> list[dict]:
         return []
     with tempfile.TemporaryDirectory() as tmp:
         seen = drive_notebook(Path(tmp), screenshots=None)
-    rates = [{"env": "PushT", "asked": ASKED_FPS, "fps": seen["pusht_fps"]},
-             {"env": "ObstacleAvoid", "asked": 10.0, "fps": seen["obstacle_fps"]},
-             {"env": "Highway", "asked": ASKED_FPS, "fps": seen["highway_fps"]}]
+    rates = _rates(seen)
     for r in rates:
         r["load"] = round(os.getloadavg()[0], 2)
     out.parent.mkdir(parents=True, exist_ok=True)
