@@ -20,7 +20,7 @@ export OMP_WAIT_POLICY ?= PASSIVE
 export MPLBACKEND ?= Agg
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test test-all bench notebooks install clean
+.PHONY: demo test test-all test-browser bench notebooks install clean
 
 install: $(STAMP)
 
@@ -30,7 +30,7 @@ $(STAMP): pyproject.toml
 	@$(BIN)/python -m pip install --quiet $(TORCH_PIP_ARGS) "$(TORCH_SPEC)" 2>&1 | grep -v "is ignored: it is neither" || true
 	@$(BIN)/python -m pip install --quiet numpy 2>&1 | grep -v "is ignored: it is neither" || true
 	@$(BIN)/python -c "import torch" || { echo "torch did not install: check TORCH_SPEC=$(TORCH_SPEC)"; exit 1; }
-	@$(BIN)/python -m pip install --quiet -e '.[dev,instructor]' 2>&1 | grep -v "is ignored: it is neither" || true
+	@$(BIN)/python -m pip install --quiet -e '.[dev,instructor,minari,teleop]' 2>&1 | grep -v "is ignored: it is neither" || true
 	@$(BIN)/python -c "import course_il, autograder, gymnasium, pymunk, nbgrader" || { echo "installing the kit failed: see pip's output above"; exit 1; }
 	@rm -f $(VENV)/.installed-*
 	@touch $(STAMP)
@@ -48,6 +48,12 @@ test: $(STAMP)
 # make test plus the full corpus matrices (every hostile case on every exercise: about 10 more minutes)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup --exhaustive tests
+
+# notebook 08's teleoperation widget in JupyterLab, driven by Playwright in the system's Chromium
+# (apt-get install -y chromium; Playwright's own browsers are never downloaded); skips, saying why, without it
+test-browser: $(STAMP)
+	@$(BIN)/python -m pip install --quiet -e '.[teleop,browser]' 2>&1 | grep -v "is ignored: it is neither" || true
+	COURSE_IL_BROWSER=1 $(BIN)/python -m pytest -q -rs tests/browser
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

@@ -41,6 +41,7 @@ SECTIONS = [
     "diffusion",  # diffusion (notebook 04): training seconds to the threshold, DDIM-10 vs DDPM-100 sampling speed
     "dagger",  # DAgger / HG-DAgger (notebook 06): seconds per run, labels, unsafe events, final success
     "grading",  # course-il grade --jobs 1/2: notebooks of 01 graded per minute, where the seconds go
+    "teleop",  # notebook 08's teleoperation widget: frames per second in the kernel (and in the browser, if measured)
     "reproduce",  # course-il reproduce --fast in two workers: seconds per experiment, total against its goal
 ]
 

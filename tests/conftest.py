@@ -72,9 +72,11 @@ def pytest_configure(config: pytest.Config) -> None:
 # make test runs two pytest-xdist workers with --dist loadgroup. The tests of one group run in one worker:
 # those reading a session's nbgrader course directories (built once per worker that asks), and the grading
 # tests that measure time against deadlines, which a neighbour's training would otherwise slow.
+# (measured on a loaded two-core machine: the 02-07 course directory's tests take about 10 minutes, notebook 01's
+# about 4, the rest of the suite about 30 between them: each course directory is a group, the rest balances)
 XDIST_GROUPS = {
-    "nbgrader_course": ("test_nbgrader_feedback", "test_nbgrader_notebooks", "test_nbgrader_roundtrip",
-                        "test_notebooks", "test_gmm_grading"),
+    "nbgrader_01": ("test_nbgrader_feedback", "test_nbgrader_roundtrip"),
+    "nbgrader_02_07": ("test_nbgrader_notebooks", "test_notebooks", "test_gmm_grading"),
     "grading_clock": ("test_batch", "test_sandbox", "test_timeouts", "test_hostile"),
 }
 _GROUP_OF = {module: group for group, modules in XDIST_GROUPS.items() for module in modules}
