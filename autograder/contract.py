@@ -127,11 +127,14 @@ NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
                  "autograder.checks_06", "dagger_integration"),
     ),
     "07_pusht": tuple(
-        Exercise(f"07.{check}", "07_pusht", functions, points, f"test_{check}", "autograder.checks_07", check)
-        for check, functions, points in (
-            ("chunk_demos", ("chunk_demos",), 3),
-            ("receding_horizon_step", ("receding_horizon_step",), 3),
-            ("chunk_integration", ("chunk_demos", "receding_horizon_step"), 2),
+        Exercise(f"07.{check}", "07_pusht", functions, points, f"test_{check}", module, check)
+        for check, functions, points, module in (
+            ("chunk_demos", ("chunk_demos",), 3, "autograder.checks_07"),
+            ("receding_horizon_step", ("receding_horizon_step",), 3, "autograder.checks_07"),
+            ("chunk_integration", ("chunk_demos", "receding_horizon_step"), 2, "autograder.checks_07"),
+            # flow matching: its checks sit beside the chunks' (autograder/checks_07_flow.py)
+            ("flow_matching_loss", ("flow_matching_loss",), 3, "autograder.checks_07_flow"),
+            ("flow_sample", ("flow_sample",), 3, "autograder.checks_07_flow"),
         )
     ),
 }
