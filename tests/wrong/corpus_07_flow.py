@@ -9,7 +9,7 @@ cells that solve an exercise another way.
 
 from __future__ import annotations
 
-from wrong.corpus_07 import SOLUTION_07, Wrong, _references  # noqa: F401  (one reading of the solutions)
+from wrong.corpus_07 import SOLUTION_07, Wrong  # noqa: F401  (SOLUTION_07: the tests read it from here)
 
 
 def _w(name: str, cell: str, says: str, *edits: tuple[str, str]) -> Wrong:
