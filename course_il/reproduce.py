@@ -164,6 +164,13 @@ def registry() -> tuple[dict[str, Experiment], dict[str, tuple[str, ...]], dict[
     return experiments, claims, goals
 
 
+def not_in_fast() -> dict[str, str]:
+    """Experiments the fast profile leaves out, with the reason (each module's ``NOT_IN_FAST``)."""
+    from course_il.experiments import modules
+
+    return {name: why for module in modules() for name, why in getattr(module, "NOT_IN_FAST", {}).items()}
+
+
 def _not_run(ids: Sequence[str], goals: dict[str, str], reason: str) -> list[Claim]:
     return [Claim(cid, goals.get(cid, ""), {"error": reason}, None, f"not run: {reason}") for cid in ids]
 
@@ -248,6 +255,10 @@ def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profi
                                     + "\n".join(f"![{p.stem}]({p.name})" for p in sorted(out_dir.glob("tour_*.png")))
                                     + "\n")
                 claims: list[Claim] = []
+            elif ctx.fast and name in not_in_fast():
+                print(f"== {name}: not run in the fast profile: {not_in_fast()[name]} ==", flush=True)
+                _, experiment_claims, goals = registry()
+                claims = _not_run(experiment_claims[name], goals, f"not in the fast profile: {not_in_fast()[name]}")
             else:
                 which = ",".join(map(str, seeds)) if seeds is not None else "of each head's recipe"
                 print(f"== {name} ({profile_name} profile, seeds {which}, implementations from {impl}/) ==", flush=True)

@@ -34,6 +34,9 @@ def test_stub_notebooks_mark_claims_not_run(tmp_path, capsys):
     for cid in ("C1", "C1b", "C1-Highway"):
         assert claims[cid]["holds"] is None  # not run: neither "yes" nor "NO"
         assert "NotImplementedError" in claims[cid]["measured"]["error"]
+    for cid in ("C3", "C8-PushT"):  # left to the default profile, saying why, whatever the notebooks hold
+        assert claims[cid]["holds"] is None and claims[cid]["word"] == "not run"
+        assert claims[cid]["measured"]["error"].startswith("not in the fast profile: the fast budget is too small")
     printed = capsys.readouterr().out
     assert "not run" in printed and " NO " not in printed
     assert "0/0 claims that ran hold" in printed and "not run" in printed.splitlines()[-1]

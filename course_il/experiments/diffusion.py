@@ -356,3 +356,9 @@ EXPERIMENTS = {
     "diffusion_heads": (diffusion_heads, ("C2-diffusion",)),
     "diffusion_vs_gmm": (diffusion_vs_gmm, ("C3",)),
 }
+NOT_IN_FAST = {
+    "diffusion_vs_gmm": "the fast budget is too small for diffusion on the Highway (calibrated on seed 0: DDPM 0 % "
+                        "after 3000 steps on 40 demonstrations and after 4000 on 100, against 60 % at the full "
+                        "budget); run the default profile",
+}
+"""experiments the fast profile leaves out, and why: their numbers would point the wrong way"""

@@ -339,3 +339,10 @@ def _gifs(ctx: Context, r, diffusion_agent: Any) -> list:
 EXPERIMENTS = {
     "pusht_heads": (pusht_heads, ("C8-PushT",)),
 }
+NOT_IN_FAST = {
+    "pusht_heads": "the fast budget is too small for diffusion on PushT (calibrated on seeds 0-2: mean max coverage "
+                   "0.11 after 1500 steps on 100 demonstrations, MSE 0.33; after 3000 steps with 256 units 0.41 "
+                   "against MSE's 0.40 on seed 0); run the default profile",
+}
+"""experiments the fast profile leaves out, and why: their numbers would point the wrong way (notebook 07 still
+runs in fast mode: its exercises and the receding-horizon loop, not the claim)"""

@@ -240,9 +240,12 @@ def test_notebook_08_widgets_in_chromium(tmp_path) -> None:
     first = human.index(True)
     assert first >= 0.5 * ASKED_FPS and not any(human[:first])  # the learner drove first
     taken = [tuple(a) for a, h in zip(ep["act"], human) if h]
-    # space alone (straight on) for the moments before the left arrow is down and after it is up, else half left
-    assert set(taken) <= {(0.5, 0.0), (0.0, 0.0)} and taken.count((0.0, 0.0)) <= 4, taken
-    assert taken.count((0.5, 0.0)) >= 0.5 * ASKED_FPS, taken
+    # space alone (straight on) for the moments before the left arrow is down and after it is up, half left
+    # between: one run of each, in that order (how many steps each edge takes is the loaded machine's to set)
+    runs = [a for i, a in enumerate(taken) if i == 0 or a != taken[i - 1]]
+    assert runs in ([(0.5, 0.0)], [(0.0, 0.0), (0.5, 0.0)], [(0.5, 0.0), (0.0, 0.0)],
+                    [(0.0, 0.0), (0.5, 0.0), (0.0, 0.0)]), runs
+    assert taken.count((0.5, 0.0)) >= 0.5 * ASKED_FPS and taken.count((0.5, 0.0)) > taken.count((0.0, 0.0)), taken
     assert any(tuple(a) != (0.5, 0.0) for a, h in zip(ep["act"], human) if not h)  # the learner's own actions
 
     # frame rates: the env's own 10 / s for ObstacleAvoid, 30 / s asked of PushT and the Highway
