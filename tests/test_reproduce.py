@@ -108,15 +108,17 @@ def test_reference_solutions_reproduce_c1_and_c1b(tmp_path):
 
 def test_worker_processes_give_the_same_claims_and_the_report_in_the_registrys_order(tmp_path):
     """Stub notebooks: every experiment fails fast in its worker, so this runs the pool, not the training."""
+    SOME = ("pusht_heads", "bc_mode_averaging", "diffusion_vs_gmm", "gmm_obstacle")  # the last ends first
     runs = {}
     for jobs in ("1", "2"):
         out = tmp_path / jobs
+        only = [a for name in SOME for a in ("--only", name)]
         assert main(["reproduce", "--fast", "--no-tour", "--impl", str(ROOT / "notebooks"), "--out", str(out),
-                     "--json", str(out / "claims.json"), "--jobs", jobs]) == 0
+                     "--json", str(out / "claims.json"), "--jobs", jobs, *only]) == 0
         payload = json.loads((out / "claims.json").read_text())
         runs[jobs] = ({cid: (c["holds"], c["measured"]) for cid, c in payload["claims"].items()},
                       list(payload["claims"]), list(payload["experiments"]), payload["jobs"])
-    assert runs["1"][:3] == runs["2"][:3] and list(runs["2"][2]) == list(EXPERIMENTS)
+    assert runs["1"][:3] == runs["2"][:3] and runs["2"][2] == [n for n in EXPERIMENTS if n in SOME]
     assert (runs["1"][3], runs["2"][3]) == (1, 2)
 
 
