@@ -73,7 +73,7 @@ class EpsNet(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, hidden: int = 256, depth: int = 3, t_dim: int = 32):
         super().__init__()
         if min(obs_dim, act_dim, hidden, depth) < 1:
-            raise ValueError(f"EpsNet needs positive sizes, got obs_dim={obs_dim}, act_dim={act_dim}, "
+            raise ValueError(f"{type(self).__name__} needs positive sizes, got obs_dim={obs_dim}, act_dim={act_dim}, "
                              f"hidden={hidden}, depth={depth}")
         self.t_embed = TimestepEmbedding(t_dim)
         layers: list[nn.Module] = []

@@ -28,34 +28,19 @@ from typing import Any
 import torch
 from torch import nn
 
-from course_il.policies.diffusion import TimestepEmbedding
+from course_il.policies.diffusion import EpsNet
 
 TIME_SCALE = 1000.0
 """tau in [0, 1] is fed to the sinusoidal features as tau * 1000, the range the features resolve"""
 
 
-class VelocityNet(nn.Module):
+class VelocityNet(EpsNet):
     """``v_θ(obs, a_tau, tau)``: an MLP on [obs, a_tau, features of tau] -> velocity.
 
     Shapes: obs (B, O), a_tau (B, D), tau (B,) float in [0, 1] (a 0-dim tensor or a float is
-    broadcast over the batch) -> (B, D). ``depth`` hidden layers of ``hidden`` units with Mish, the
-    same trunk as the diffusion head's :class:`~course_il.policies.diffusion.EpsNet`.
+    broadcast over the batch) -> (B, D). The diffusion head's trunk (:class:`~course_il.policies.diffusion.EpsNet`:
+    ``depth`` hidden layers of ``hidden`` units with Mish, sinusoidal time features); only what it is fed differs.
     """
-
-    def __init__(self, obs_dim: int, act_dim: int, hidden: int = 256, depth: int = 3, t_dim: int = 32):
-        super().__init__()
-        if min(obs_dim, act_dim, hidden, depth) < 1:
-            raise ValueError(f"VelocityNet needs positive sizes, got obs_dim={obs_dim}, act_dim={act_dim}, "
-                             f"hidden={hidden}, depth={depth}")
-        self.t_embed = TimestepEmbedding(t_dim)
-        layers: list[nn.Module] = []
-        width = obs_dim + act_dim + t_dim
-        for _ in range(depth):
-            layers += [nn.Linear(width, hidden), nn.Mish()]
-            width = hidden
-        layers.append(nn.Linear(width, act_dim))
-        self.net = nn.Sequential(*layers)
-        self.obs_dim, self.act_dim = obs_dim, act_dim
 
     def forward(self, obs: torch.Tensor, a_tau: torch.Tensor, tau: torch.Tensor | float) -> torch.Tensor:
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
