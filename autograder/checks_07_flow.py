@@ -59,7 +59,7 @@ import torch
 from torch import nn
 
 from autograder.checks_04 import _isolated_rng  # the probes' forked, seeded torch RNG
-from autograder.core import Check, allclose, close, fail, plain, probe_seed, run_in_process, student_line, type_name
+from autograder.core import Check, allclose, close, fail, loss_record, plain, probe_seed, run_in_process, student_line, type_name
 
 NOTEBOOK = "07_pusht"
 
@@ -173,21 +173,8 @@ def _run_loss(flow_matching_loss: Callable[..., Any], case: dict[str, Any], gen_
             return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {_first(exc)}",
                     "where": student_line(exc), "call": model.calls[0] if model.calls else None,
                     "inputs_unchanged": all(torch.equal(a, b) for a, b in zip(before, (obs, act)))}
-    rec: dict[str, Any] = {"type": type_name(out), "n_calls": len(model.calls)}
-    if isinstance(out, torch.Tensor):
-        rec.update(shape=list(out.shape), requires_grad=bool(out.requires_grad),
-                   value=float(out.detach().reshape(-1)[0]) if out.numel() == 1 else None)
-        if out.requires_grad and out.numel() == 1:
-            try:
-                out.backward()
-                rec["grads"] = [p.grad is not None and bool(torch.any(p.grad != 0)) for p in model.parameters()]
-            except RuntimeError as exc:
-                rec["backward_error"] = _first(exc)
-    else:
-        try:
-            rec["value"] = float(out)
-        except (TypeError, ValueError):
-            rec["value"] = None
+    n_calls = len(model.calls)
+    rec = {**loss_record(out, model), "n_calls": n_calls}
     rec["call"] = model.calls[0] if model.calls else None
     rec["inputs_unchanged"] = all(torch.equal(a, b) for a, b in zip(before, (obs, act)))
     return rec

@@ -116,6 +116,31 @@ def type_name(value: Any) -> str:
     return f"{module}.{cls.__qualname__}"
 
 
+def loss_record(out: Any, model: Any) -> dict[str, Any]:
+    """What a student's loss function returned, as plain data for a judge: ``type``; for a tensor its
+    ``shape``, ``requires_grad`` and ``value`` (one element's), and after ``out.backward()`` which of
+    ``model``'s parameters got a non-zero gradient (``grads``) or the error it raised (``backward_error``);
+    for anything else ``value`` as a float, or None."""
+    import torch
+
+    rec: dict[str, Any] = {"type": type_name(out)}
+    if isinstance(out, torch.Tensor):
+        rec.update(shape=list(out.shape), requires_grad=bool(out.requires_grad),
+                   value=float(out.detach().reshape(-1)[0]) if out.numel() == 1 else None)
+        if out.requires_grad and out.numel() == 1:
+            try:
+                out.backward()
+                rec["grads"] = [p.grad is not None and bool(torch.any(p.grad != 0)) for p in model.parameters()]
+            except RuntimeError as exc:
+                rec["backward_error"] = str(exc).split("\n")[0]
+    else:
+        try:
+            rec["value"] = float(out)
+        except (TypeError, ValueError):
+            rec["value"] = None
+    return rec
+
+
 # ------------------------------------------------------------------ plain data
 
 
