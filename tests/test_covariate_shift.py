@@ -1,62 +1,17 @@
-"""Notebook 05 (covariate shift): the reference passes its checks, typical wrong answers are rejected
-by the right check with a message that names the mistake, and the notebook's pieces behave."""
+"""Notebook 05 (covariate shift): the notebook's pieces behave, and the checks see what they judge. (The
+reference passes its checks and typical wrong answers are rejected by the right check with a message that names
+the mistake: ``tests/test_wrong_answers.py``, over ``tests/wrong/corpus_05.py``.)"""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from autograder import checks_05
-from autograder.core import expected_for
 from course_il.exercises import load
-from wrong.build import ROOT, replace_cells
-from wrong.corpus_05 import CORPUS, RIGHT, Wrong
+from wrong.corpus_05 import SOLUTION
 
-NOTEBOOK = "05_covariate_shift"
-SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
 CHECKS = ("state_visitation", "expected_mistakes")
-
-
-def _judge(check_name: str, fn, case: str) -> None:
-    check = checks_05.CHECKS[check_name]
-    data = check.probe(fn, hidden=case == "hidden")
-    check.judge(data, expected_for(NOTEBOOK, check_name, case), case == "hidden")
-
-
-def test_corpus_has_at_least_three_wrong_answers_per_exercise() -> None:
-    for name in CHECKS:
-        assert sum(w.check == name for w in CORPUS) >= 3, name
-    assert len({w.name for w in CORPUS}) == len(CORPUS)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-def test_reference_passes_its_own_checks(case: str) -> None:
-    ex = load(SOLUTION, list(CHECKS))
-    for name in CHECKS:
-        _judge(name, ex[name], case)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
-def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-    ex = load(nb, list(CHECKS))
-    with pytest.raises(AssertionError) as exc:
-        _judge(wrong.check, ex[wrong.check], case)
-    message = str(exc.value)
-    assert wrong.says.lower() in message.lower(), message
-    assert "expected:" in message and "hint:" in message
-    other = next(c for c in CHECKS if c != wrong.check)
-    _judge(other, ex[other], case)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("name", list(RIGHT))
-def test_correct_expected_mistakes_written_differently_passes(name: str, case: str, tmp_path: Path) -> None:
-    ex = load(replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {"expected_mistakes": RIGHT[name]}), list(CHECKS))
-    _judge("expected_mistakes", ex.expected_mistakes, case)
 
 
 @pytest.mark.parametrize("case", ["visible", "hidden"])

@@ -1,5 +1,7 @@
-"""Notebook 06 (DAgger and intervention): the reference passes its checks, typical wrong answers are rejected
-by the right check with a message that names the mistake, and the integration check passes."""
+"""Notebook 06 (DAgger and intervention): the corpus has the issue's five mistakes of dagger, the probes see what
+the judges judge, and the integration check passes. (The reference passes its checks and typical wrong answers
+are rejected by the right check with a message that names the mistake: ``tests/test_wrong_answers.py``, over
+``tests/wrong/corpus_06.py``.)"""
 
 from __future__ import annotations
 
@@ -9,57 +11,17 @@ import pytest
 
 from autograder import checks_06
 from course_il.exercises import load
-from wrong.build import ROOT, replace_cells
-from wrong.corpus_06 import CORPUS, RIGHT, Wrong
+from wrong.build import replace_cells
+from wrong.corpus_06 import CORPUS, NOTEBOOK, SOLUTION
 
-NOTEBOOK = "06_dagger"
-SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
 CHECKS = ("dagger", "hg_dagger")
 
 
-def _judge(check_name: str, fn, case: str) -> None:
-    check = checks_06.CHECKS[check_name]
-    data = check.probe(fn, hidden=case == "hidden")
-    check.judge(data, None, case == "hidden")
-
-
-def test_corpus_has_at_least_three_wrong_answers_per_exercise() -> None:
-    for name in CHECKS:
-        assert sum(w.check == name for w in CORPUS) >= 3, name
-    assert len({w.name for w in CORPUS}) == len(CORPUS)
-    # the issue's five mistakes of dagger are all in the corpus
+def test_the_issues_five_mistakes_of_dagger_are_in_the_corpus() -> None:
+    # (its minimum per exercise and unique names: tests/test_wrong_answers.py)
     names = {w.name for w in CORPUS if w.check == "dagger"}
     assert {"labels_with_learner_actions", "replaces_the_dataset", "expert_regardless_of_beta", "never_retrains",
             "drops_the_demonstrations"} <= names
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-def test_reference_passes_its_own_checks(case: str) -> None:
-    ex = load(SOLUTION, list(CHECKS))
-    for name in CHECKS:
-        _judge(name, ex[name], case)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
-def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-    ex = load(nb, list(CHECKS))
-    with pytest.raises(AssertionError) as exc:
-        _judge(wrong.check, ex[wrong.check], case)
-    message = str(exc.value)
-    assert wrong.says.lower() in message.lower(), message
-    assert "expected:" in message and "hint:" in message
-    other = next(c for c in CHECKS if c != wrong.check)
-    _judge(other, ex[other], case)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("name", list(RIGHT))
-def test_correct_answers_written_differently_pass(name: str, case: str, tmp_path: Path) -> None:
-    cell, source = RIGHT[name]
-    ex = load(replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {cell: source}), list(CHECKS))
-    _judge(cell, ex[cell], case)
 
 
 @pytest.mark.parametrize("case", ["visible", "hidden"])

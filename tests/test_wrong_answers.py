@@ -1,135 +1,90 @@
-"""The grader can fail: every typical wrong answer is rejected by the check meant for it.
+"""The grader can fail: every typical wrong answer is rejected by the check meant for it, in every notebook.
 
-The corpus (``tests/wrong/corpus_01.py``) replaces one solution cell in a copy of
-the solutions notebook. The check for that exercise must fail with a message
-that names the mistake, and the check of the other exercise must still pass
-(so each check tests its own function, not its neighbour).
+Each corpus (``tests/wrong/corpus_*.py``, whose common names ``tests/wrong/__init__.py`` lists) edits one
+mistake into one solution cell of a copy of its ``solutions/`` notebook. The check for that exercise must fail,
+visible and hidden, with a message that names the mistake (its ``says``) and has expected and hint lines; where
+the corpus says so (``NEIGHBOURS``) the other exercises' checks still pass on the same notebook, so each check
+tests its own function, not its neighbour. Correct answers written another way (``RIGHT``) pass, and so does the
+reference. Test ids read ``<corpus>-<check>-<wrong answer>-<case>``, e.g. ``01-mse_bc_loss-sum_over_batch-visible``.
+
+The checks' other behaviour (front ends, random state, the references they judge with) is tested per checks
+module, in ``tests/test_checks_0N.py``, ``tests/test_covariate_shift.py`` and ``tests/test_dagger.py``.
 """
 
 from __future__ import annotations
 
-import logging
-import sys
-import warnings
+import importlib
 from pathlib import Path
+from types import ModuleType
 
 import pytest
-import torch
-from tqdm import tqdm
 
-from autograder import checks_01
-from autograder.core import expected_for
 from course_il.exercises import load
-from autograder.grading import grade_notebook
-from wrong.build import SOLUTION_01, replace_cells
-from wrong.corpus_01 import CORPUS, Wrong
+from wrong.build import Wrong, judge, replace_cells
 
-pytestmark = pytest.mark.requires_solutions  # the reference notebook is the corpus's base
-
-NOTEBOOK = "01_behavior_cloning"
-UNIT_CHECKS = ("mse_bc_loss", "fit")
+CASES = ("visible", "hidden")
+CORPORA: dict[str, ModuleType] = {
+    key: importlib.import_module(f"wrong.corpus_{key}") for key in ("01", "02", "03", "04", "05", "06", "07", "07_flow")
+}
 
 
-def _judge(check_name: str, fn, case: str) -> None:
-    check = checks_01.CHECKS[check_name]
-    data = check.probe(fn, hidden=case == "hidden")
-    check.judge(data, expected_for(NOTEBOOK, check_name, case), case == "hidden")
+def _functions(corpus: ModuleType) -> list[str]:
+    """The notebook functions the corpus's checks take, in order, each once."""
+    return list(dict.fromkeys(f for unit in corpus.UNITS for f in corpus.CHECKS[unit].functions))
 
 
-def test_corpus_has_at_least_three_wrong_answers_per_exercise() -> None:
-    for name in UNIT_CHECKS:
-        assert sum(w.check == name for w in CORPUS) >= 3, name
-    assert len({w.name for w in CORPUS}) == len(CORPUS)
+def _needs(corpus: ModuleType) -> pytest.MarkDecorator:
+    return pytest.mark.requires_solutions(corpus.NOTEBOOK)  # every case edits or runs the reference notebook
 
 
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
-def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION_01, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-    ex = load(nb, ["mse_bc_loss", "fit"])
+WRONG = [pytest.param(key, wrong, case, marks=_needs(corpus), id=f"{key}-{wrong.check}-{wrong.name}-{case}")
+         for key, corpus in CORPORA.items() for wrong in corpus.CORPUS for case in CASES]
+RIGHT = [pytest.param(key, name, case, marks=_needs(corpus), id=f"{key}-{name}-{case}")
+         for key, corpus in CORPORA.items() for name in corpus.RIGHT for case in CASES]
+REFERENCE = [pytest.param(key, case, marks=_needs(corpus), id=f"{key}-{case}")
+             for key, corpus in CORPORA.items() for case in CASES]
+
+
+@pytest.mark.parametrize("key", list(CORPORA))
+def test_corpus_has_its_minimum_of_wrong_answers_per_exercise_and_unique_names(key: str) -> None:
+    corpus = CORPORA[key]
+    for name in corpus.UNITS:
+        assert sum(w.check == name for w in corpus.CORPUS) >= corpus.MINIMUM, name
+    assert all(w.check in corpus.UNITS for w in corpus.CORPUS), [
+        w.name for w in corpus.CORPUS if w.check not in corpus.UNITS]
+    assert len({w.name for w in corpus.CORPUS}) == len(corpus.CORPUS)
+
+
+@pytest.mark.parametrize(("key", "wrong", "case"), WRONG)
+def test_wrong_answer_is_rejected_by_its_check(key: str, wrong: Wrong, case: str, tmp_path: Path) -> None:
+    corpus = CORPORA[key]
+    nb = replace_cells(corpus.SOLUTION, tmp_path / f"{corpus.NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
+    ex = load(nb, _functions(corpus))
     with pytest.raises(AssertionError) as exc:
-        _judge(wrong.check, ex[wrong.check], case)
+        judge(corpus, wrong.check, ex, case)
     message = str(exc.value)
     assert wrong.says.lower() in message.lower(), message
-    assert "expected:" in message and "hint:" in message  # what was expected, what came back, a hint
-    other = next(c for c in UNIT_CHECKS if c != wrong.check)
-    _judge(other, ex[other], case)  # the neighbouring exercise is untouched and passes
+    assert "expected:" in message and "hint:" in message, message  # what was expected, what came back, a hint
+    if corpus.NEIGHBOURS:
+        for other in corpus.UNITS:
+            if other != wrong.check:
+                judge(corpus, other, ex, case)  # the neighbouring exercises are untouched and pass
 
 
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-def test_reference_passes_its_own_checks(case: str) -> None:
-    ex = load(SOLUTION_01, ["mse_bc_loss", "fit"])
-    for name in UNIT_CHECKS:
-        _judge(name, ex[name], case)
+@pytest.mark.parametrize(("key", "name", "case"), RIGHT)
+def test_correct_answer_written_differently_passes(key: str, name: str, case: str, tmp_path: Path) -> None:
+    corpus = CORPORA[key]
+    cells = corpus.RIGHT[name]
+    ex = load(replace_cells(corpus.SOLUTION, tmp_path / f"{corpus.NOTEBOOK}.ipynb", cells), _functions(corpus))
+    judged = [unit for unit in corpus.UNITS if set(cells) & set(corpus.CHECKS[unit].functions)]
+    assert judged, f"{name}: no check in UNITS takes {sorted(cells)}"
+    for unit in judged:
+        judge(corpus, unit, ex, case)
 
 
-def test_in_process_checks_are_the_notebook_front_end(tmp_path: Path, capfd) -> None:
-    ref = load(SOLUTION_01, ["mse_bc_loss", "fit"])
-    # pytest records warnings itself, so they would never reach stderr here: record them too
-    # (nbgrader zeroes a test cell that writes to stderr, and a warning is printed there)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        checks_01.check_mse_bc_loss(ref.mse_bc_loss)
-        checks_01.check_fit(ref.fit, hidden=True)
-    out = capfd.readouterr()
-    assert "check_mse_bc_loss: all visible checks passed" in out.out
-    assert "check_fit: all hidden checks passed" in out.out
-    assert out.err == "" and [str(w.message) for w in caught] == []
-    wrong = next(w for w in CORPUS if w.name == "sum_over_batch")
-    bad = load(replace_cells(SOLUTION_01, tmp_path / "x.ipynb", {wrong.cell: wrong.source}), ["mse_bc_loss"])
-    with pytest.raises(AssertionError, match="summed over the batch"):
-        checks_01.check_mse_bc_loss(bad.mse_bc_loss)
-
-
-def test_a_fit_that_writes_to_stderr_and_warns_passes_in_process_with_a_clean_stderr(capfd) -> None:
-    ref = load(SOLUTION_01, ["fit"])
-
-    def noisy_fit(*args, **kwargs):  # a correct fit with a progress bar, a log line and a warning
-        for _ in tqdm(range(3), desc="fitting", disable=False):
-            pass
-        print("fit: starting", file=sys.stderr)
-        logging.getLogger("student").warning("logged to stderr")
-        warnings.warn("a warning from fit", UserWarning)
-        return ref.fit(*args, **kwargs)
-
-    print("the capture works", file=sys.stderr)
-    assert capfd.readouterr().err == "the capture works\n"  # so an empty err below means something
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        checks_01.check_fit(noisy_fit)
-    out = capfd.readouterr()
-    assert out.err == "" and [str(w.message) for w in caught] == []
-    assert "fit: starting" in out.out and "fitting" in out.out  # echoed to stdout: the student still sees it
-    assert "check_fit: all visible checks passed" in out.out
-    with warnings.catch_warnings(record=True) as caught:  # the caller's filters are back afterwards
-        warnings.simplefilter("always")
-        warnings.warn("after the check", UserWarning)
-    assert [str(w.message) for w in caught] == ["after the check"]
-
-
-def test_checks_leave_the_callers_random_state_alone() -> None:
-    ref = load(SOLUTION_01, ["fit"])
-    torch.manual_seed(123)
-    expected = torch.rand(3)
-    torch.manual_seed(123)
-    checks_01.check_fit(ref.fit)
-    assert torch.equal(torch.rand(3), expected)
-
-
-def test_check_rejects_a_non_function() -> None:
-    with pytest.raises(TypeError, match="pass the function itself"):
-        checks_01.check_fit("fit")
-
-
-@pytest.mark.slow
-def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
-    # one wrong answer per exercise through the real runner: score 0 on that exercise only
-    loss = next(w for w in CORPUS if w.name == "mean_over_all_elements")
-    fit = next(w for w in CORPUS if w.name == "no_zero_grad")
-    for wrong, bad_id, good_id in ((loss, "01.mse_bc_loss", "01.fit"), (fit, "01.fit", "01.mse_bc_loss")):
-        nb = replace_cells(SOLUTION_01, tmp_path / wrong.name / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-        result = grade_notebook(nb, exercise_ids=["01.mse_bc_loss", "01.fit"])
-        by_id = {r.exercise.id: r for r in result.results}
-        assert by_id[bad_id].score == 0 and by_id[bad_id].status == "failed"
-        assert wrong.says.lower() in by_id[bad_id].message.lower()
-        assert by_id[good_id].status == "passed" and by_id[good_id].score == by_id[good_id].max_score
+@pytest.mark.parametrize(("key", "case"), REFERENCE)
+def test_reference_passes_its_own_checks(key: str, case: str) -> None:
+    corpus = CORPORA[key]
+    ex = load(corpus.SOLUTION, _functions(corpus))
+    for name in corpus.UNITS:
+        judge(corpus, name, ex, case)

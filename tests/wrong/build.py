@@ -1,9 +1,12 @@
-"""Make modified copies of a notebook for tests: replace the source of cells by grade_id."""
+"""Make modified copies of a notebook for tests: replace the source of cells by grade_id; and ``Wrong``,
+the one type of a wrong-answer corpus entry (``tests/wrong/corpus_*.py``)."""
 
 from __future__ import annotations
 
 import copy
 import json
+from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -54,3 +57,49 @@ def apply_edits(name: str, cell: str, reference: str, edits: tuple[tuple[str, st
 def solved_release(dest: Path) -> Path:
     """The student release with the solutions pasted into its exercise cells: a perfect submission."""
     return replace_cells(RELEASE_01, dest, solution_sources())
+
+
+def solution_path(notebook: str) -> Path:
+    """``solutions/<notebook>.ipynb`` (not read here: module-level code must not read ``solutions/``)."""
+    return ROOT / "solutions" / f"{notebook}.ipynb"
+
+
+@cache
+def _reference_cells(solution: Path) -> dict[str, str]:
+    return solution_sources(solution)
+
+
+@dataclass(frozen=True)
+class Wrong:
+    """One typical wrong answer: the code of cell ``cell`` (its grade_id), which check ``check`` must reject with
+    a message that contains ``says`` (case-insensitive), so an answer rejected for the wrong reason fails its test.
+
+    The code is either written out whole (``code``) or the reference cell of ``solution`` with ``edits``, (old,
+    new) replacements that must each match, applied when ``source`` is first read (inside a test, never at import).
+    """
+
+    name: str
+    cell: str
+    check: str
+    says: str
+    code: str = ""
+    edits: tuple[tuple[str, str], ...] = ()
+    solution: Path | None = None
+
+    @property
+    def source(self) -> str:
+        if self.solution is None:
+            return self.code
+        return apply_edits(self.name, self.cell, _reference_cells(self.solution)[self.cell], self.edits)
+
+
+def judge(corpus, check: str, functions, case: str) -> None:
+    """Probe and judge the check ``check`` of ``corpus`` (a ``wrong.corpus_*`` module) as the grader does, on
+    ``functions`` (name -> function: a loaded notebook, or a dict), with the stored expected data where the
+    check uses it; ``AssertionError`` with the check's message when it fails."""
+    from autograder.core import expected_for
+
+    spec = corpus.CHECKS[check]
+    data = spec.probe(*(functions[f] for f in spec.functions), hidden=case == "hidden")
+    expected = expected_for(corpus.NOTEBOOK, check, case) if spec.uses_expected else None
+    spec.judge(data, expected, case == "hidden")

@@ -8,16 +8,16 @@ so a wrong answer rejected for the wrong reason fails the test.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from autograder import checks_01
+from wrong.build import Wrong, solution_path
 
-
-@dataclass(frozen=True)
-class Wrong:
-    name: str
-    cell: str
-    check: str
-    says: str
-    source: str
+NOTEBOOK = "01_behavior_cloning"
+SOLUTION = solution_path(NOTEBOOK)
+CHECKS = checks_01.CHECKS  # the checks that judge this corpus (autograder/checks_01.py)
+UNITS = ('mse_bc_loss', 'fit')  # the exercises' checks the corpus covers
+MINIMUM = 3  # wrong answers per check in UNITS, at least
+NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
+RIGHT: dict[str, dict[str, str]] = {}  # correct answers written another way: name -> {cell: code}
 
 
 _LOSS_SIG = "import torch\n\ndef mse_bc_loss(policy, obs, act):\n"

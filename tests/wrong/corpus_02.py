@@ -8,7 +8,17 @@ so a wrong answer rejected for the wrong reason fails the test.
 
 from __future__ import annotations
 
-from wrong.corpus_01 import Wrong
+from autograder import checks_02
+from wrong.build import Wrong, solution_path
+
+NOTEBOOK = "02_gaussian_mixtures"
+SOLUTION = solution_path(NOTEBOOK)
+CHECKS = checks_02.CHECKS  # the checks that judge this corpus (autograder/checks_02.py)
+UNITS = ('gmm_log_prob', 'gmm_sample')  # the exercises' checks the corpus covers
+MINIMUM = 5  # wrong answers per check in UNITS, at least
+NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
+RIGHT: dict[str, dict[str, str]] = {}  # correct answers written another way: name -> {cell: code}
+# (a sampler that draws differently: tests/test_checks_02.py, over 20 seeds)
 
 _LP_SIG = "import math\nimport torch\n\ndef gmm_log_prob(logits, means, log_stds, act):\n"
 _S_SIG = "import torch\n\ndef gmm_sample(logits, means, log_stds, generator=None):\n"

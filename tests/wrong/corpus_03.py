@@ -8,16 +8,15 @@ so a wrong answer rejected for the wrong reason fails the test.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from autograder import checks_03
+from wrong.build import Wrong, solution_path
 
-
-@dataclass(frozen=True)
-class Wrong:
-    name: str
-    cell: str
-    check: str
-    says: str
-    source: str
+NOTEBOOK = "03_autoregressive"
+SOLUTION = solution_path(NOTEBOOK)
+CHECKS = checks_03.CHECKS  # the checks that judge this corpus (autograder/checks_03.py)
+UNITS = ('discretize', 'ar_log_prob', 'ar_sample')  # the exercises' checks the corpus covers
+MINIMUM = 5  # wrong answers per check in UNITS, at least
+NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
 
 
 _DISC = "import torch\n\ndef discretize(act, low, high, n_bins):\n"
@@ -180,7 +179,8 @@ CORPUS: tuple[Wrong, ...] = (
                                                         "logits = logits_fn(obs, bins)": "logits = logits_fn(obs, bins.long())"})),
 )
 
-RIGHT: dict[str, str] = {
+# correct answers written another way, which the checks must accept: name -> {cell: code}
+_RIGHT_DISCRETIZE: dict[str, str] = {
     # discretize written another way: each must put a value on an inner edge low + i*w into bin i
     "bucketize_right": _DISC +
         "    w = (high - low) / n_bins\n"
@@ -196,3 +196,4 @@ RIGHT: dict[str, str] = {
         "    frac = (act - low) / (high - low)\n"
         "    return torch.clamp((frac * n_bins).floor(), min=0, max=n_bins - 1).to(torch.int64)\n",
 }
+RIGHT: dict[str, dict[str, str]] = {name: {"discretize": code} for name, code in _RIGHT_DISCRETIZE.items()}

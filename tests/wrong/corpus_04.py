@@ -9,41 +9,19 @@ wrong answer rejected for the wrong reason fails the test.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import cache
-from pathlib import Path
+from autograder import checks_04
+from wrong.build import Wrong, solution_path
 
-from wrong.build import apply_edits, solution_sources
-
-ROOT = Path(__file__).resolve().parents[2]
-SOLUTION_04 = ROOT / "solutions" / "04_diffusion.ipynb"
-RELEASE_04 = ROOT / "notebooks" / "04_diffusion.ipynb"
-
-
-@dataclass(frozen=True)
-class Wrong:
-    name: str
-    cell: str
-    check: str
-    says: str
-    edits: tuple[tuple[str, str], ...]
-
-    @property
-    def source(self) -> str:
-        return apply_edits(self.name, self.cell, _reference(self.cell), self.edits)
-
-
-@cache
-def _references() -> dict[str, str]:
-    return solution_sources(SOLUTION_04)
-
-
-def _reference(cell: str) -> str:
-    return _references()[cell]
+NOTEBOOK = "04_diffusion"
+SOLUTION = SOLUTION_04 = solution_path(NOTEBOOK)
+CHECKS = checks_04.CHECKS  # the checks that judge this corpus (autograder/checks_04.py)
+UNITS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample", "ddim_sample")
+MINIMUM = 3  # wrong answers per check in UNITS, at least
+NEIGHBOURS = False  # not asserted: ddpm_sample runs the notebook's ddpm_step (tests/test_checks_04.py)
 
 
 def _w(name: str, cell: str, says: str, *edits: tuple[str, str], check: str | None = None) -> Wrong:
-    return Wrong(name, cell, check or cell, says, tuple(edits))
+    return Wrong(name, cell, check or cell, says, edits=tuple(edits), solution=SOLUTION)
 
 
 _S, _Q, _L, _P, _D, _I = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample",
@@ -142,7 +120,7 @@ CORPUS: tuple[Wrong, ...] = (
 )
 
 # correct ddpm_step and ddim_sample written another way (whole cells): the checks must accept them
-RIGHT_STEPS: dict[str, dict[str, str]] = {
+RIGHT: dict[str, dict[str, str]] = {
     # the posterior mean from the predicted x0 (diffusers' form), t_batch from ones
     "ddpm_step_via_x0": {_P: '''
 import torch

@@ -7,7 +7,15 @@ must reject it and ``says`` a phrase its message must contain (case-insensitive)
 
 from __future__ import annotations
 
-from wrong.corpus_01 import Wrong
+from autograder import checks_05
+from wrong.build import Wrong, solution_path
+
+NOTEBOOK = "05_covariate_shift"
+SOLUTION = solution_path(NOTEBOOK)
+CHECKS = checks_05.CHECKS  # the checks that judge this corpus (autograder/checks_05.py)
+UNITS = ('state_visitation', 'expected_mistakes')  # the exercises' checks the corpus covers
+MINIMUM = 3  # wrong answers per check in UNITS, at least
+NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
 
 _VISIT_SIG = "import numpy as np\n\ndef state_visitation(trajectories, shape):\n"
 _MISTAKES_SIG = "def expected_mistakes(env, policy, expert, horizon, n_episodes, seed):\n"
@@ -120,7 +128,7 @@ CORPUS: tuple[Wrong, ...] = (
 )
 
 # correct answers written another way: the checks must accept them
-RIGHT: dict[str, str] = {
+_RIGHT_MISTAKES: dict[str, str] = {
     # a while loop, counting the remaining steps from how many were taken
     "while_loop": _MISTAKES_SIG + """\
     counts = []
@@ -160,3 +168,4 @@ RIGHT: dict[str, str] = {
     return float(np.mean(per_episode))
 """,
 }
+RIGHT: dict[str, dict[str, str]] = {name: {"expected_mistakes": code} for name, code in _RIGHT_MISTAKES.items()}

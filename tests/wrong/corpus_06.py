@@ -7,7 +7,15 @@ reject it and ``says`` a phrase its message must contain (case-insensitive).
 
 from __future__ import annotations
 
-from wrong.corpus_01 import Wrong
+from autograder import checks_06
+from wrong.build import Wrong, solution_path
+
+NOTEBOOK = "06_dagger"
+SOLUTION = solution_path(NOTEBOOK)
+CHECKS = checks_06.CHECKS  # the checks that judge this corpus (autograder/checks_06.py)
+UNITS = ('dagger', 'hg_dagger')  # the exercises' checks the corpus covers
+MINIMUM = 3  # wrong answers per check in UNITS, at least
+NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
 
 _DAGGER_SIG = "def dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round, beta_schedule, seed):\n"
 _HG_SIG = "def hg_dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round, should_intervene, seed):\n"
@@ -144,7 +152,7 @@ CORPUS: tuple[Wrong, ...] = (
 )
 
 # correct answers written another way: the checks must accept them
-RIGHT: dict[str, tuple[str, str]] = {
+_RIGHT: dict[str, tuple[str, str]] = {
     # one episode at a time: drive, label, aggregate; one retraining per round
     "dagger_per_episode_loop": ("dagger", _DAGGER_SIG + """\
     fit_fn(policy, demos)
@@ -208,3 +216,4 @@ RIGHT: dict[str, tuple[str, str]] = {
     return InteractiveResult(policy, dataset, n_labels, history)
 """),
 }
+RIGHT: dict[str, dict[str, str]] = {name: {cell: code} for name, (cell, code) in _RIGHT.items()}

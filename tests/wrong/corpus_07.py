@@ -10,37 +10,19 @@ cells that solve the exercise another way.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import cache
-from pathlib import Path
+from autograder import checks_07
+from wrong.build import Wrong, solution_path
 
-from wrong.build import apply_edits, solution_sources
-
-ROOT = Path(__file__).resolve().parents[2]
-SOLUTION_07 = ROOT / "solutions" / "07_pusht.ipynb"
-RELEASE_07 = ROOT / "notebooks" / "07_pusht.ipynb"
-
-
-@dataclass(frozen=True)
-class Wrong:
-    name: str
-    cell: str
-    check: str
-    says: str
-    edits: tuple[tuple[str, str], ...]
-
-    @property
-    def source(self) -> str:
-        return apply_edits(self.name, self.cell, _references()[self.cell], self.edits)
-
-
-@cache
-def _references() -> dict[str, str]:
-    return solution_sources(SOLUTION_07)
+NOTEBOOK = "07_pusht"
+SOLUTION = solution_path(NOTEBOOK)
+CHECKS = checks_07.CHECKS  # the checks that judge this corpus (autograder/checks_07.py)
+UNITS = ("chunk_demos", "receding_horizon_step")  # the exercises' checks the corpus covers
+MINIMUM = 5  # wrong answers per check in UNITS, at least
+NEIGHBOURS = False  # not asserted for this corpus
 
 
 def _w(name: str, cell: str, says: str, *edits: tuple[str, str]) -> Wrong:
-    return Wrong(name, cell, cell, says, tuple(edits))
+    return Wrong(name, cell, cell, says, edits=tuple(edits), solution=SOLUTION)
 
 
 _C, _R = "chunk_demos", "receding_horizon_step"
@@ -90,10 +72,10 @@ CORPUS: tuple[Wrong, ...] = (
        ("    B = obs.shape[0]\n", "    B = obs.shape[0]\n    stale = history.clone()\n"),
        ("chunk_fn(history[replan].reshape(n, -1))",
         "chunk_fn(torch.where(start[:, None, None], obs[:, None, :].expand_as(stale), stale)[replan].reshape(n, -1))")),
-    _w("history_newest_first", _R, "newest first",
+    _w("step_history_newest_first", _R, "newest first",
        ("shifted = torch.cat([history[:, 1:], obs[:, None, :]], dim=1)",
         "shifted = torch.cat([obs[:, None, :], history[:, :-1]], dim=1)")),
-    _w("history_flattened_dim_major", _R, "dimension by dimension",
+    _w("step_history_flattened_dim_major", _R, "dimension by dimension",
        ("chunk_fn(history[replan].reshape(n, -1))", "chunk_fn(history[replan].transpose(1, 2).reshape(n, -1))")),
     _w("history_not_flattened", _R, "flatten", ("chunk_fn(history[replan].reshape(n, -1))", "chunk_fn(history[replan])")),
     _w("counter_not_advanced", _R, "never advances", ("return action, history, plan, k + 1", "return action, history, plan, k")),

@@ -9,11 +9,19 @@ cells that solve an exercise another way.
 
 from __future__ import annotations
 
-from wrong.corpus_07 import SOLUTION_07, Wrong  # noqa: F401  (SOLUTION_07: the tests read it from here)
+from autograder import checks_07_flow
+from wrong.build import Wrong, solution_path
+
+NOTEBOOK = "07_pusht"
+SOLUTION = solution_path(NOTEBOOK)
+CHECKS = checks_07_flow.CHECKS  # the checks that judge this corpus (autograder/checks_07_flow.py)
+UNITS = ("flow_matching_loss", "flow_sample")  # the exercises' checks the corpus covers
+MINIMUM = 8  # wrong answers per check in UNITS, at least
+NEIGHBOURS = False  # not asserted for this corpus
 
 
 def _w(name: str, cell: str, says: str, *edits: tuple[str, str]) -> Wrong:
-    return Wrong(name, cell, cell, says, tuple(edits))
+    return Wrong(name, cell, cell, says, edits=tuple(edits), solution=SOLUTION)
 
 
 _L, _S = "flow_matching_loss", "flow_sample"
@@ -34,7 +42,7 @@ CORPUS: tuple[Wrong, ...] = (
     _w("target_a0_minus_a", _L, "a0 - a", (_RET, "return ((v - (a0 - act)) ** 2).reshape(B, -1).sum(-1).mean()")),
     _w("tau_not_broadcast", _L, "broadcast", (_T, "t = tau")),
     _w("tau_broadcast_for_actions_only", _L, "chunk", (_T, "t = tau[:, None]")),
-    _w("global_rng", _L, "global random generator",
+    _w("loss_global_rng", _L, "global random generator",
        (_A0, "a0 = torch.randn(act.shape)"), (_TAU, "tau = torch.rand((B,))")),
     _w("mean_over_all_elements", _L, "mean over all elements", (_RET, "return ((v - (act - a0)) ** 2).mean()")),
     _w("tau_drawn_per_element", _L, "per element",
@@ -64,7 +72,7 @@ CORPUS: tuple[Wrong, ...] = (
        (_LOOP, "for k, s in enumerate(torch.linspace(0, 1, n_steps).tolist()):"), (_TIME, "tau = torch.full((B,), s)")),
     _w("fresh_noise_per_step", _S, "fresh noise",
        (_STEP, "a = a + dt * v_model(obs, a, tau) + 0.1 * dt ** 0.5 * torch.randn(a.shape, generator=generator)")),
-    _w("global_rng", _S, "global random generator", (_START, "a = torch.randn((B, act_dim))")),
+    _w("sample_global_rng", _S, "global random generator", (_START, "a = torch.randn((B, act_dim))")),
     _w("starts_from_zeros", _S, "zeros", (_START, "a = torch.zeros((B, act_dim))")),
     _w("time_at_the_end_of_the_step", _S, "end of each step", (_TIME, "tau = torch.full((B,), (k + 1) / n_steps)")),
     _w("no_step_size", _S, "dt = 1 / n_steps", (_STEP, "a = a + v_model(obs, a, tau)")),

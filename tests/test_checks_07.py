@@ -1,11 +1,7 @@
-"""Notebook 07's grader can fail: every typical wrong answer is rejected by the check meant for it,
-and correct answers written another way pass.
-
-The corpus (``tests/wrong/corpus_07.py``) edits one mistake into one reference cell of
-``solutions/07_pusht.ipynb``. The check for that exercise must fail with a message that
-names the mistake (its ``says``), with expected/got/hint lines; the reference and the
-alternative answers pass every check, visible and hidden.
-"""
+"""Notebook 07's action-chunk checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): the
+integration check replays the expert and rejects a late chunk, the in-notebook front end prints what passed and
+leaves the random state alone, the probes take their seeds through the probe salt, histories are compared when
+each episode plans in a call of its own, and values a rounding error away fail with a message."""
 
 from __future__ import annotations
 
@@ -15,70 +11,29 @@ import pytest
 import torch
 
 from autograder import checks_07
-from autograder.core import expected_for
 from course_il.exercises import load
-from wrong.build import replace_cells
-from wrong.corpus_07 import CORPUS, RIGHT, SOLUTION_07, Wrong
+from wrong import corpus_07
+from wrong.build import judge, replace_cells
+from wrong.corpus_07 import CORPUS, NOTEBOOK, RIGHT, SOLUTION as SOLUTION_07
 
-pytestmark = pytest.mark.requires_solutions("07_pusht")
-NOTEBOOK = "07_pusht"
-UNIT_CHECKS = ("chunk_demos", "receding_horizon_step")
-
-
-def _judge(check_name: str, fn, case: str) -> None:
-    check = checks_07.CHECKS[check_name]
-    data = check.probe(fn, hidden=case == "hidden")
-    check.judge(data, expected_for(NOTEBOOK, check_name, case), case == "hidden")
-
-
-def test_corpus_has_at_least_five_wrong_answers_per_exercise() -> None:
-    for name in UNIT_CHECKS:
-        assert sum(w.check == name for w in CORPUS) >= 5, name
-    assert len({(w.check, w.name) for w in CORPUS}) == len(CORPUS)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-def test_reference_passes_its_own_checks(case: str) -> None:
-    ex = load(SOLUTION_07, list(UNIT_CHECKS))
-    for name in UNIT_CHECKS:
-        _judge(name, ex[name], case)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: f"{w.check}-{w.name}")
-def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION_07, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-    ex = load(nb, list(UNIT_CHECKS))
-    with pytest.raises(AssertionError) as exc:
-        _judge(wrong.check, ex[wrong.check], case)
-    message = str(exc.value)
-    assert wrong.says.lower() in message.lower(), message
-    assert "expected:" in message and "hint:" in message, message
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("name", list(RIGHT))
-def test_correct_answers_written_differently_pass(name: str, case: str, tmp_path: Path) -> None:
-    cells = RIGHT[name]
-    ex = load(replace_cells(SOLUTION_07, tmp_path / f"{name}.ipynb", cells), list(UNIT_CHECKS))
-    for check in cells:
-        _judge(check, ex[check], case)
+pytestmark = pytest.mark.requires_solutions(NOTEBOOK)
+UNITS = list(corpus_07.UNITS)
 
 
 def test_the_integration_check_replays_the_expert_and_rejects_a_late_chunk(tmp_path: Path) -> None:
-    ex = load(SOLUTION_07, list(UNIT_CHECKS))
+    ex = load(SOLUTION_07, UNITS)
     data = checks_07.probe_chunk_integration(ex.chunk_demos, ex.receding_horizon_step)
     checks_07.judge_chunk_integration(data, None)
     assert data["replay_max_coverage"] == data["demo_max_coverage"]  # deterministic: an exact replay
     late = next(w for w in CORPUS if w.name == "chunk_off_by_one")
-    bad = load(replace_cells(SOLUTION_07, tmp_path / "late.ipynb", {late.cell: late.source}), list(UNIT_CHECKS))
+    bad = load(replace_cells(SOLUTION_07, tmp_path / "late.ipynb", {late.cell: late.source}), UNITS)
     data = checks_07.probe_chunk_integration(bad.chunk_demos, ex.receding_horizon_step)
     with pytest.raises(AssertionError, match="drift off"):
         checks_07.judge_chunk_integration(data, None)
 
 
 def test_in_process_checks_are_the_notebook_front_end(capfd) -> None:
-    ex = load(SOLUTION_07, list(UNIT_CHECKS))
+    ex = load(SOLUTION_07, UNITS)
     checks_07.check_chunk_demos(ex.chunk_demos, hidden=True)
     checks_07.check_receding_horizon_step(ex.receding_horizon_step)
     out = capfd.readouterr()
@@ -88,7 +43,7 @@ def test_in_process_checks_are_the_notebook_front_end(capfd) -> None:
 
 
 def test_checks_leave_the_callers_random_state_alone() -> None:
-    ex = load(SOLUTION_07, list(UNIT_CHECKS))
+    ex = load(SOLUTION_07, UNITS)
     torch.manual_seed(123)
     expected = torch.rand(3)
     torch.manual_seed(123)
@@ -100,7 +55,7 @@ def test_checks_leave_the_callers_random_state_alone() -> None:
 def test_the_probes_take_their_seeds_through_probe_seed() -> None:
     from autograder import core
 
-    ex = load(SOLUTION_07, list(UNIT_CHECKS))
+    ex = load(SOLUTION_07, UNITS)
     plain_data = checks_07.probe_chunk_demos(ex.chunk_demos)
     core.set_probe_salt(12345)
     try:
@@ -122,13 +77,13 @@ def test_histories_are_checked_when_each_episode_plans_in_a_call_of_its_own(case
     ex = load(replace_cells(SOLUTION_07, tmp_path / f"{NOTEBOOK}.ipynb", {"receding_horizon_step": zero_padded}),
               ["receding_horizon_step"])
     with pytest.raises(AssertionError, match="padded with zeros"):
-        _judge("receding_horizon_step", ex.receding_horizon_step, case)
+        judge(corpus_07, "receding_horizon_step", ex, case)
 
 
 def test_values_a_rounding_away_fail_with_a_message_not_a_grader_error() -> None:
     """The right rows and actions, carried through arithmetic that moves them by a rounding error: an
     AssertionError that says so (a StopIteration in the judge used to be a grader error)."""
-    ex = load(SOLUTION_07, list(UNIT_CHECKS))
+    ex = load(SOLUTION_07, UNITS)
 
     def nudged_step(obs, history, plan, k, chunk_fn, action_horizon):
         action, history, plan, k = ex.receding_horizon_step(obs, history, plan, k, chunk_fn, action_horizon)
@@ -139,6 +94,7 @@ def test_values_a_rounding_away_fail_with_a_message_not_a_grader_error() -> None
         return x.double() * (1 + 1e-11), y
 
     with pytest.raises(AssertionError, match="not exactly the plan's values"):
-        _judge("receding_horizon_step", nudged_step, "visible")
+        judge(corpus_07, "receding_horizon_step", {"receding_horizon_step": nudged_step}, "visible")
     with pytest.raises(AssertionError, match="not exactly the input's values"):
-        _judge("chunk_demos", nudged_chunks, "visible")
+        judge(corpus_07, "chunk_demos", {"chunk_demos": nudged_chunks}, "visible")
+

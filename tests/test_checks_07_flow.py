@@ -1,68 +1,21 @@
-"""Notebook 07's flow-matching checks can fail: every typical wrong answer is rejected by the check meant for
-it, with a message that names the mistake, and correct answers written another way pass.
-
-The corpus (``tests/wrong/corpus_07_flow.py``) edits one mistake into one reference cell of
-``solutions/07_pusht.ipynb``. Also here: the exact velocity field the sampler's check drives it with is
-``E[a - a0 | a_tau]`` (against a Monte Carlo estimate), and Euler steps on it recover the mixture.
-"""
+"""Notebook 07's flow-matching checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): the exact
+velocity field the sampler's check drives it with is ``E[a - a0 | a_tau]`` (against a Monte Carlo estimate),
+Euler steps on it recover the mixture, the in-notebook front end prints what passed and leaves the random state
+alone, and the probes take their seeds through the probe salt, which the judge rebuilds under."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from autograder import checks_07_flow
-from autograder.core import expected_for
 from course_il.exercises import load
-from wrong.build import replace_cells
-from wrong.corpus_07_flow import CORPUS, RIGHT, SOLUTION_07, Wrong
+from wrong import corpus_07_flow
+from wrong.corpus_07_flow import NOTEBOOK, SOLUTION as SOLUTION_07
 
-pytestmark = pytest.mark.requires_solutions("07_pusht")
-NOTEBOOK = "07_pusht"
-CHECKS = ("flow_matching_loss", "flow_sample")
-
-
-def _judge(check_name: str, fn, case: str) -> None:
-    check = checks_07_flow.CHECKS[check_name]
-    data = check.probe(fn, hidden=case == "hidden")
-    check.judge(data, expected_for(NOTEBOOK, check_name, case), case == "hidden")
-
-
-def test_corpus_has_at_least_eight_wrong_answers_per_exercise() -> None:
-    for name in CHECKS:
-        assert sum(w.check == name for w in CORPUS) >= 8, name
-    assert len({(w.check, w.name) for w in CORPUS}) == len(CORPUS)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-def test_reference_passes_its_own_checks(case: str) -> None:
-    ex = load(SOLUTION_07, list(CHECKS))
-    for name in CHECKS:
-        _judge(name, ex[name], case)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: f"{w.check}-{w.name}")
-def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION_07, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-    ex = load(nb, [wrong.cell])
-    with pytest.raises(AssertionError) as exc:
-        _judge(wrong.check, ex[wrong.check], case)
-    message = str(exc.value)
-    assert wrong.says.lower() in message.lower(), message
-    assert "expected:" in message and "hint:" in message, message
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("name", list(RIGHT))
-def test_correct_answers_written_differently_pass(name: str, case: str, tmp_path: Path) -> None:
-    cells = RIGHT[name]
-    ex = load(replace_cells(SOLUTION_07, tmp_path / f"{name}.ipynb", cells), list(cells))
-    for check in cells:
-        _judge(check, ex[check], case)
+pytestmark = pytest.mark.requires_solutions(NOTEBOOK)
+UNITS = list(corpus_07_flow.UNITS)
 
 
 def test_the_exact_field_is_the_conditional_expectation_of_the_velocity() -> None:
@@ -98,7 +51,7 @@ def test_euler_on_the_exact_field_recovers_the_mixture_and_one_step_gives_its_me
 
 
 def test_in_process_checks_are_the_notebook_front_end(capfd) -> None:
-    ex = load(SOLUTION_07, list(CHECKS))
+    ex = load(SOLUTION_07, UNITS)
     checks_07_flow.check_flow_matching_loss(ex.flow_matching_loss, hidden=True)
     checks_07_flow.check_flow_sample(ex.flow_sample)
     out = capfd.readouterr()
@@ -108,7 +61,7 @@ def test_in_process_checks_are_the_notebook_front_end(capfd) -> None:
 
 
 def test_checks_leave_the_callers_random_state_alone() -> None:
-    ex = load(SOLUTION_07, list(CHECKS))
+    ex = load(SOLUTION_07, UNITS)
     torch.manual_seed(123)
     expected = torch.rand(3)
     torch.manual_seed(123)
@@ -120,7 +73,7 @@ def test_checks_leave_the_callers_random_state_alone() -> None:
 def test_the_probes_take_their_seeds_through_probe_seed_and_the_judge_rebuilds_under_the_salt() -> None:
     from autograder import core
 
-    ex = load(SOLUTION_07, list(CHECKS))
+    ex = load(SOLUTION_07, UNITS)
     plain_loss = checks_07_flow.probe_flow_matching_loss(ex.flow_matching_loss)
     plain_sample = checks_07_flow.probe_flow_sample(ex.flow_sample)
     with core.salted(12345):
@@ -132,3 +85,4 @@ def test_the_probes_take_their_seeds_through_probe_seed_and_the_judge_rebuilds_u
     assert sample["few"]["values"] != plain_sample["few"]["values"]
     with pytest.raises(AssertionError):  # salted data judged without the salt: the rebuilt draws differ
         checks_07_flow.judge_flow_matching_loss(loss, loss)
+

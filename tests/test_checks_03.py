@@ -1,10 +1,7 @@
-"""Notebook 03's grader can fail: every typical wrong answer is rejected by the check meant for it.
-
-The corpus (``tests/wrong/corpus_03.py``) replaces one solution cell in a copy of
-``solutions/03_autoregressive.ipynb``. The check for that exercise must fail with
-a message that names the mistake (and has expected / got / hint lines), and the
-checks of the other exercises must still pass on the same notebook.
-"""
+"""Notebook 03's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): the corpus has its
+undiscretize mistakes, the discretize probe hits the inner bin edges exactly, the in-notebook front end prints
+what passed and leaves the random state alone, the known joint model and the chi-square test the judges use are
+right, and the sandboxed grader gives the corpus's verdicts."""
 
 from __future__ import annotations
 
@@ -16,51 +13,16 @@ import pytest
 import torch
 
 from autograder import checks_03
-from autograder.core import expected_for
 from course_il.exercises import load
-from wrong.build import ROOT, replace_cells
-from wrong.corpus_03 import CORPUS, RIGHT, Wrong
+from wrong.build import replace_cells
+from wrong.corpus_03 import CORPUS, NOTEBOOK, SOLUTION
 
-NOTEBOOK = "03_autoregressive"
-SOLUTION = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
 FUNCTIONS = ["discretize", "undiscretize", "ar_log_prob", "ar_sample"]
-UNIT_CHECKS = ("discretize", "ar_log_prob", "ar_sample")
 
 
-def _judge(check_name: str, ex, case: str) -> None:
-    check = checks_03.CHECKS[check_name]
-    data = check.probe(*(ex[f] for f in check.functions), hidden=case == "hidden")
-    expected = expected_for(NOTEBOOK, check_name, case) if check.uses_expected else None
-    check.judge(data, expected, case == "hidden")
-
-
-def test_corpus_has_at_least_five_wrong_answers_per_exercise() -> None:
-    for name in UNIT_CHECKS:
-        assert sum(w.check == name for w in CORPUS) >= 5, name
+def test_corpus_has_at_least_five_wrong_answers_to_undiscretize() -> None:
+    # undiscretize has no check of its own: the discretize check judges it (its minimum is in test_wrong_answers)
     assert sum(w.cell == "undiscretize" for w in CORPUS) >= 5
-    assert len({w.name for w in CORPUS}) == len(CORPUS)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
-def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-    ex = load(nb, FUNCTIONS)
-    with pytest.raises(AssertionError) as exc:
-        _judge(wrong.check, ex, case)
-    message = str(exc.value)
-    assert wrong.says.lower() in message.lower(), message
-    assert "expected:" in message and "hint:" in message  # what was expected, what came back, a hint
-    for other in UNIT_CHECKS:
-        if other != wrong.check:
-            _judge(other, ex, case)  # the neighbouring exercises are untouched and pass
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("name", list(RIGHT))
-def test_correct_discretize_written_differently_passes(name: str, case: str, tmp_path: Path) -> None:
-    ex = load(replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {"discretize": RIGHT[name]}), FUNCTIONS)
-    _judge("discretize", ex, case)
 
 
 def test_the_discretize_probe_puts_values_exactly_on_inner_bin_edges() -> None:
@@ -71,13 +33,7 @@ def test_the_discretize_probe_puts_values_exactly_on_inner_bin_edges() -> None:
         assert np.array_equal(pos, np.arange(1, c["n_bins"])[:, None] * np.ones_like(low)[None, :])
 
 
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-def test_reference_passes_its_own_checks(case: str) -> None:
-    ex = load(SOLUTION, FUNCTIONS)
-    for name in UNIT_CHECKS:
-        _judge(name, ex, case)
-
-
+@pytest.mark.requires_solutions(NOTEBOOK)
 def test_in_process_checks_print_and_keep_stderr_clean(capfd) -> None:
     ref = load(SOLUTION, FUNCTIONS)
     with warnings.catch_warnings(record=True) as caught:
@@ -92,6 +48,7 @@ def test_in_process_checks_print_and_keep_stderr_clean(capfd) -> None:
     assert out.err == "" and [str(w.message) for w in caught] == []
 
 
+@pytest.mark.requires_solutions(NOTEBOOK)
 def test_checks_leave_the_callers_random_state_alone() -> None:
     ref = load(SOLUTION, ["ar_sample"])
     torch.manual_seed(123)
@@ -148,6 +105,7 @@ def test_a_correct_sampler_with_other_seeds_passes_the_statistical_test(hidden: 
             assert checks_03.chi2_test(counts[s], p[s])[1] >= checks_03.ALPHA_TOTAL / (2 * spec["C"])
 
 
+@pytest.mark.requires_solutions(NOTEBOOK)
 @pytest.mark.slow
 def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
     try:
@@ -168,3 +126,4 @@ def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
         for good in units:
             if good != bad_id:
                 assert by_id[good].status == "passed" and by_id[good].score == by_id[good].max_score
+

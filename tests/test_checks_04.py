@@ -1,10 +1,7 @@
-"""Notebook 04's grader can fail: every typical wrong answer is rejected by the check meant for it.
-
-The corpus (``tests/wrong/corpus_04.py``) edits one mistake into one reference cell
-of ``solutions/04_diffusion.ipynb``. The check for that exercise must fail with a
-message that names the mistake (its ``says``), with expected/got/hint lines; the
-reference passes every check; the in-notebook front end prints what passed.
-"""
+"""Notebook 04's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): a wrong ddpm_step costs
+its own exercise only (the sampler's check runs with a stand-in and says so), the in-notebook front end prints
+what passed and leaves the random state alone, and the exact noise predictor the sampler checks drive is the
+score of the noised mixture."""
 
 from __future__ import annotations
 
@@ -16,12 +13,11 @@ import torch
 from autograder import checks_04
 from autograder.core import expected_for
 from course_il.exercises import load
-from wrong.build import replace_cells
-from wrong.corpus_04 import CORPUS, SOLUTION_04, Wrong
+from wrong import corpus_04
+from wrong.build import judge, replace_cells
+from wrong.corpus_04 import CORPUS, NOTEBOOK, SOLUTION as SOLUTION_04
 
-NOTEBOOK = "04_diffusion"
-UNIT_CHECKS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample", "ddim_sample")
-FUNCTIONS = list(UNIT_CHECKS)
+FUNCTIONS = list(corpus_04.UNITS)  # each unit check takes the function of its name
 
 
 @pytest.fixture(scope="module")
@@ -29,36 +25,7 @@ def reference():
     return load(SOLUTION_04, FUNCTIONS)
 
 
-def _judge(check_name: str, fn, case: str) -> None:
-    check = checks_04.CHECKS[check_name]
-    data = check.probe(fn, hidden=case == "hidden")
-    check.judge(data, expected_for(NOTEBOOK, check_name, case), case == "hidden")
-
-
-def test_corpus_has_at_least_three_wrong_answers_per_exercise() -> None:
-    for name in UNIT_CHECKS:
-        assert sum(w.check == name for w in CORPUS) >= 3, name
-    assert len({w.name for w in CORPUS}) == len(CORPUS)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-def test_reference_passes_its_own_checks(case: str, reference) -> None:
-    for name in UNIT_CHECKS:
-        _judge(name, reference[name], case)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
-def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION_04, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-    ex = load(nb, FUNCTIONS)
-    with pytest.raises(AssertionError) as exc:
-        _judge(wrong.check, ex[wrong.check], case)
-    message = str(exc.value)
-    assert wrong.says.lower() in message.lower(), message
-    assert "expected:" in message and "hint:" in message, message
-
-
+@pytest.mark.requires_solutions(NOTEBOOK)
 def test_a_wrong_step_does_not_fail_the_sampler_built_on_it(tmp_path: Path) -> None:
     # ddpm_sample calls the notebook's own ddpm_step: when that fails its own check, the sampler's check runs
     # with the grader's stand-in for it (autograder.core.install_stand_ins) and says so, so one mistake costs
@@ -75,12 +42,13 @@ def test_a_wrong_step_does_not_fail_the_sampler_built_on_it(tmp_path: Path) -> N
     ex = load(replace_cells(SOLUTION_04, tmp_path / "both.ipynb", {sampler.cell: sampler.source, step.cell: step.source}),
               FUNCTIONS)
     with pytest.raises(AssertionError) as exc:
-        _judge("ddpm_sample", ex.ddpm_sample, "visible")
+        judge(corpus_04, "ddpm_sample", ex, "visible")
     assert sampler.says in str(exc.value)
     assert str(exc.value).splitlines()[-1] == ("note: `ddpm_step` fails its own check; `ddpm_sample` was graded with "
                                                "a correct stand-in for it")
 
 
+@pytest.mark.requires_solutions(NOTEBOOK)
 def test_in_process_checks_are_the_notebook_front_end(reference, capfd) -> None:
     checks_04.check_q_sample(reference.q_sample)
     checks_04.check_ddim_sample(reference.ddim_sample, hidden=True)
@@ -90,6 +58,7 @@ def test_in_process_checks_are_the_notebook_front_end(reference, capfd) -> None:
     assert out.err == ""
 
 
+@pytest.mark.requires_solutions(NOTEBOOK)
 def test_checks_leave_the_callers_random_state_alone(reference) -> None:
     torch.manual_seed(123)
     expected = torch.rand(3)
@@ -118,3 +87,4 @@ def test_exact_predictor_is_the_score_of_the_noised_mixture() -> None:
         log_p(y).backward()
         eps = model(obs, x.float(), torch.tensor([t]))[0].double()
         assert torch.allclose(eps, -(1 - ab) ** 0.5 * y.grad, atol=1e-5)
+

@@ -1,9 +1,7 @@
-"""Notebook 02's grader can fail: every typical wrong answer is rejected by the check meant for it.
-
-The corpus (``tests/wrong/corpus_02.py``) replaces one solution cell in a copy of
-the solutions notebook. The check for that exercise must fail with a message
-that names the mistake, and the check of the other exercise must still pass.
-"""
+"""Notebook 02's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): the reference log-prob
+is torch's MixtureSameFamily, a correct sampler that draws differently passes the statistical tests, the
+in-notebook front end prints what passed and leaves the random state alone, the integration check passes with
+the reference, and the sandboxed grader gives the corpus's verdicts."""
 
 from __future__ import annotations
 
@@ -14,52 +12,18 @@ import pytest
 import torch
 
 from autograder import checks_02
-from course_il.exercises import load
 from autograder.grading import grade_notebook
-from wrong.build import ROOT, replace_cells
-from wrong.corpus_02 import CORPUS, Wrong
-
-NOTEBOOK = "02_gaussian_mixtures"
-SOLUTION_02 = ROOT / "solutions" / f"{NOTEBOOK}.ipynb"
-UNIT_CHECKS = ("gmm_log_prob", "gmm_sample")
-
+from course_il.exercises import load
+from wrong import corpus_02
+from wrong.build import judge, replace_cells
+from wrong.corpus_02 import CORPUS, NOTEBOOK, SOLUTION as SOLUTION_02
 
 @pytest.fixture(scope="module")
 def reference():
-    return load(SOLUTION_02, list(UNIT_CHECKS))
+    return load(SOLUTION_02, list(corpus_02.UNITS))
 
 
-def _judge(check_name: str, fn, case: str) -> None:
-    check = checks_02.CHECKS[check_name]
-    check.judge(check.probe(fn, hidden=case == "hidden"), None, case == "hidden")
-
-
-def test_corpus_has_at_least_five_wrong_answers_per_exercise() -> None:
-    for name in UNIT_CHECKS:
-        assert sum(w.check == name for w in CORPUS) >= 5, name
-    assert len({w.name for w in CORPUS}) == len(CORPUS)
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-@pytest.mark.parametrize("wrong", CORPUS, ids=lambda w: w.name)
-def test_wrong_answer_is_rejected_by_its_check(wrong: Wrong, case: str, tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION_02, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-    ex = load(nb, list(UNIT_CHECKS))
-    with pytest.raises(AssertionError) as exc:
-        _judge(wrong.check, ex[wrong.check], case)
-    message = str(exc.value)
-    assert wrong.says.lower() in message.lower(), message
-    assert "expected:" in message and "hint:" in message  # what was expected, what came back, a hint
-    other = next(c for c in UNIT_CHECKS if c != wrong.check)
-    _judge(other, ex[other], case)  # the neighbouring exercise is untouched and passes
-
-
-@pytest.mark.parametrize("case", ["visible", "hidden"])
-def test_reference_passes_its_own_checks(case: str, reference) -> None:
-    for name in UNIT_CHECKS:
-        _judge(name, reference[name], case)
-
-
+@pytest.mark.requires_solutions(NOTEBOOK)
 def test_log_prob_reference_is_mixture_same_family(reference) -> None:
     for spec in checks_02._LP_CASES["visible"].values():
         x = checks_02.lp_inputs(spec)
@@ -92,9 +56,10 @@ def test_a_correct_sampler_that_draws_differently_passes_the_statistical_tests()
 
     for offset in range(20):
         for case in ("visible", "hidden"):
-            _judge("gmm_sample", other_sampler(offset), case)
+            judge(corpus_02, "gmm_sample", {"gmm_sample": other_sampler(offset)}, case)
 
 
+@pytest.mark.requires_solutions(NOTEBOOK)
 def test_in_process_checks_print_and_leave_the_random_state_alone(reference, capfd) -> None:
     torch.manual_seed(123)
     expected = torch.rand(3)
@@ -115,6 +80,7 @@ def test_check_rejects_a_non_function() -> None:
 
 # make test: test_gmm_grading grades the solution's 02.gmm_integration in the sandbox (its 60 s limit), and
 # notebook 02's run passes its check cell
+@pytest.mark.requires_solutions(NOTEBOOK)
 @pytest.mark.slow
 @pytest.mark.exhaustive
 def test_integration_passes_with_the_reference(reference) -> None:
@@ -124,6 +90,7 @@ def test_integration_passes_with_the_reference(reference) -> None:
     assert data["seconds_total"] < 60
 
 
+@pytest.mark.requires_solutions(NOTEBOOK)
 @pytest.mark.slow
 def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
     # one wrong answer per exercise through the real runner: score 0 on that exercise only
@@ -136,3 +103,4 @@ def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
         assert by_id[bad_id].score == 0 and by_id[bad_id].status == "failed"
         assert wrong.says.lower() in by_id[bad_id].message.lower()
         assert by_id[good_id].status == "passed" and by_id[good_id].score == by_id[good_id].max_score
+
