@@ -25,8 +25,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, load_expected, plain,
-                             print_stand_ins, probe_seed, run_in_process, stand_in, type_name)
+from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, isolated_rng,
+                             load_expected, plain, print_stand_ins, probe_seed, reference_stand_ins, run_in_process,
+                             type_name)
 from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
@@ -64,21 +65,6 @@ def _inputs(batch: int, obs_dim: int, act_dim: int, seed: int) -> tuple[torch.Te
 def _grads(net: nn.Module) -> dict[str, Any]:
     return {name: (None if p.grad is None else plain(p.grad)) for name, p in net.named_parameters()}
 
-
-class _isolated_rng:
-    """Run a probe with torch's global RNG forked and seeded, so a student's stray
-    ``torch.rand`` is reproducible and the caller's RNG state is left untouched."""
-
-    def __init__(self, seed: int):
-        self.seed = seed
-
-    def __enter__(self) -> None:
-        self._fork = torch.random.fork_rng(devices=[])
-        self._fork.__enter__()
-        torch.manual_seed(probe_seed(self.seed))
-
-    def __exit__(self, *exc: object) -> None:
-        self._fork.__exit__(*exc)
 
 
 # ====================================================================== mse_bc_loss
@@ -135,7 +121,7 @@ def probe_mse_bc_loss(mse_bc_loss: Callable[..., Any], hidden: bool = False) -> 
     """Calls ``mse_bc_loss`` on the seeded cases of ``_LOSS_CASES`` and on a perfect policy."""
     case = "hidden" if hidden else "visible"
     data: dict[str, Any] = {}
-    with _isolated_rng(0):
+    with isolated_rng(0):
         for name, (b, o, d, seed) in _LOSS_CASES[case].items():
             data[name] = _probe_loss_once(mse_bc_loss, b, o, d, seed)
         b, o, d, seed = _LOSS_CASES[case]["main"]
@@ -343,7 +329,7 @@ def _run_fit(fit: Callable[..., Any], case: dict[str, Any], gen_seed: int, n_ste
     generator = torch.Generator().manual_seed(probe_seed(gen_seed))
     dataset = _RecordingDataset(obs, act, generator)
     loss_fn = _RecordingLoss()
-    with _isolated_rng(12345):
+    with isolated_rng(12345):
         out = fit(net, loss_fn, dataset, n_steps, batch_size=batch_size, lr=lr, generator=generator)
     change = float(sum(torch.sum((p.detach() - s) ** 2) for p, s in zip(net.parameters(), start)) ** 0.5)
     rec: dict[str, Any] = {
@@ -411,7 +397,7 @@ def _unit_step_fraction(loss_fn: _RecordingLoss, lr: float) -> float | None:
 
 def probe_fit(fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Runs ``fit`` on a seeded regression problem with the check's Huber loss and a recording dataset."""
-    with _isolated_rng(0):  # the probe's own nets draw their default init from the global RNG
+    with isolated_rng(0):  # the probe's own nets draw their default init from the global RNG
         return _probe_fit(fit, _FIT_CASES["hidden" if hidden else "visible"])
 
 
@@ -572,13 +558,14 @@ def warm() -> None:
         load_expected(NOTEBOOK)
     except FileNotFoundError:  # no expected data yet: the student's own helpers are used
         pass
+    reference_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
 
 
 def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Trains an ``MLPPolicy`` with the student's ``fit`` and ``mse_bc_loss`` on one-demonstrator
     ObstacleAvoid demos (seeded, fixed budget) and evaluates it on seeded episodes."""
     # the caller's RNG is left alone, and whatever the student's code draws comes from a seeded one
-    with _isolated_rng(INTEGRATION["seed"]):
+    with isolated_rng(INTEGRATION["seed"]):
         return _probe_bc_integration(mse_bc_loss, fit, INTEGRATION)
 
 
@@ -638,35 +625,12 @@ def check_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any
 
 
 # ====================================================================== stand-ins
-# The integration check runs with these in place of a student's function that fails its own check
-# (autograder.core.install_stand_ins), so one unit mistake costs that unit only. Both refuse to run outside
-# such a check: the loss is torch's own MSE summed over the action dimensions, the fit Adam on
-# dataset.sample_batch, as the exercise asks.
+# Where a check reaches the functions below and the student's fails its own check, it runs with the
+# reference solution's instead (autograder.core.install_stand_ins, from solutions/: the instructor's
+# grading), so one mistake costs one exercise; without solutions/ it runs the student's own and says so.
 
-
-@stand_in("mse_bc_loss")
-def stand_in_mse_bc_loss(policy: nn.Module, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-    return nn.functional.mse_loss(policy(obs), act, reduction="sum") / act.shape[0]
-
-
-@stand_in("fit")
-def stand_in_fit(policy: nn.Module, loss_fn: Callable[..., torch.Tensor], dataset: Any, n_steps: int,
-                 batch_size: int = 256, lr: float = 1e-3, generator: torch.Generator | None = None) -> list[float]:
-    adam = torch.optim.Adam(policy.parameters(), lr=lr)
-    policy.train()
-    losses = []
-    for _ in range(n_steps):  # the contract's loop: one minibatch of the dataset's own sampler per Adam step
-        loss = loss_fn(policy, *dataset.sample_batch(batch_size, generator))
-        adam.zero_grad()
-        loss.backward()
-        adam.step()
-        losses.append(float(loss.detach()))
-    return losses
-
-
-STAND_INS: dict[str, Callable[..., Any]] = {"mse_bc_loss": stand_in_mse_bc_loss, "fit": stand_in_fit}
 USES: dict[str, tuple[str, ...]] = {"bc_integration": ("mse_bc_loss", "fit")}
-"""which exercises each check may run with a stand-in for"""
+"""which earlier exercises each check may run with a stand-in for"""
 
 # ====================================================================== registry
 
@@ -676,4 +640,4 @@ CHECKS: dict[str, Check] = {
     "bc_integration": Check("bc_integration", ("mse_bc_loss", "fit"), probe_bc_integration, judge_bc_integration,
                             cases=("visible",), uses_expected=False),
 }
-install_stand_ins(CHECKS, NOTEBOOK, STAND_INS, USES)
+install_stand_ins(CHECKS, NOTEBOOK, USES)

@@ -38,8 +38,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import (Check, fail, install_stand_ins, integration_demos, plain, print_stand_ins, probe_seed,
-                             run_in_process, stand_in, type_name)
+from autograder.core import (Check, fail, install_stand_ins, integration_demos, isolated_rng, plain, print_stand_ins,
+                             probe_seed, reference_stand_ins, run_in_process, type_name)
 
 NOTEBOOK = "02_gaussian_mixtures"
 LOG_2PI = math.log(2 * math.pi)
@@ -48,20 +48,6 @@ ALPHA = 1e-4
 
 # ====================================================================== shared
 
-
-class _isolated_rng:
-    """Run a probe with torch's global RNG forked and seeded: the caller's RNG state is untouched."""
-
-    def __init__(self, seed: int):
-        self.seed = seed
-
-    def __enter__(self) -> None:
-        self._fork = torch.random.fork_rng(devices=[])
-        self._fork.__enter__()
-        torch.manual_seed(probe_seed(self.seed))
-
-    def __exit__(self, *exc: object) -> None:
-        self._fork.__exit__(*exc)
 
 
 def _error(exc: BaseException) -> str:
@@ -196,7 +182,7 @@ def probe_gmm_log_prob(gmm_log_prob: Callable[..., Any], hidden: bool = False) -
     """Calls ``gmm_log_prob`` on the seeded cases of ``_LP_CASES`` and on extreme inputs."""
     case = "hidden" if hidden else "visible"
     data: dict[str, Any] = {}
-    with _isolated_rng(0):
+    with isolated_rng(0):
         for name, spec in _LP_CASES[case].items():
             data[name] = _probe_lp_once(gmm_log_prob, lp_inputs(spec), grads=(name == "main"))
         data["extreme"] = _probe_lp_once(gmm_log_prob, lp_extreme_inputs(_EXTREME_SEED[case]), grads=True)
@@ -461,7 +447,7 @@ def probe_gmm_sample(gmm_sample: Callable[..., Any], hidden: bool = False) -> di
     seed = spec["seed"]
     gen = lambda s: torch.Generator().manual_seed(probe_seed(s))  # noqa: E731
     data: dict[str, Any] = {}
-    with _isolated_rng(seed + 7):
+    with isolated_rng(seed + 7):
         logits, means, log_stds = sample_inputs(spec)
         N, K, D = means.shape
         out, err = _call_sampler(gmm_sample, logits, means, log_stds, gen(seed))
@@ -675,15 +661,17 @@ its minibatches and initialisation are the check's, but its float rounding is it
 
 
 def warm() -> None:
-    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks)."""
+    """Collect the integration probe's demonstrations and load the stand-ins (the grader's zygote calls this
+    before it forks: an isolated child cannot read solutions/)."""
     integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
+    reference_stand_ins(NOTEBOOK)
 
 
 def probe_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable[..., Any],
                           hidden: bool = False) -> dict[str, Any]:
     """Trains a ``GMMPolicy`` with the student's two functions (the kit's ``train_loop``) on many-demonstrator
     ObstacleAvoid demos, then evaluates it on seeded episodes, acting by the student's sampler."""
-    with _isolated_rng(INTEGRATION["seed"]):
+    with isolated_rng(INTEGRATION["seed"]):
         return _probe_gmm_integration(gmm_log_prob, gmm_sample, INTEGRATION)
 
 
@@ -747,37 +735,12 @@ def check_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable
 
 
 # ====================================================================== stand-ins
-# The integration check runs with these in place of a student's function that fails its own check
-# (autograder.core.install_stand_ins), so one unit mistake costs that unit only. Both refuse to run outside
-# such a check; the density is torch.distributions' (the judge's reference), the sampler inverts CDFs.
+# Where a check reaches the functions below and the student's fails its own check, it runs with the
+# reference solution's instead (autograder.core.install_stand_ins, from solutions/: the instructor's
+# grading), so one mistake costs one exercise; without solutions/ it runs the student's own and says so.
 
-
-@stand_in("gmm_log_prob")
-def stand_in_gmm_log_prob(logits: torch.Tensor, means: torch.Tensor, log_stds: torch.Tensor,
-                          act: torch.Tensor) -> torch.Tensor:
-    from torch.distributions import Categorical, Independent, MixtureSameFamily, Normal
-
-    mixture = MixtureSameFamily(Categorical(logits=logits, validate_args=False),
-                                Independent(Normal(means, log_stds.exp(), validate_args=False), 1, validate_args=False),
-                                validate_args=False)
-    return mixture.log_prob(act)
-
-
-@stand_in("gmm_sample")
-def stand_in_gmm_sample(logits: torch.Tensor, means: torch.Tensor, log_stds: torch.Tensor,
-                        generator: torch.Generator | None = None) -> torch.Tensor:
-    B, K, D = means.shape
-    u = torch.rand((B, 1), generator=generator, dtype=means.dtype)
-    cdf = torch.softmax(logits, dim=-1).cumsum(-1)                         # (B, K)
-    k = torch.searchsorted(cdf.contiguous(), u).clamp(max=K - 1)           # (B, 1): the inverse of the CDF
-    rows = torch.arange(B)
-    z = torch.randn((B, D), generator=generator, dtype=means.dtype)
-    return means[rows, k[:, 0]] + log_stds[rows, k[:, 0]].exp() * z
-
-
-STAND_INS: dict[str, Callable[..., Any]] = {"gmm_log_prob": stand_in_gmm_log_prob, "gmm_sample": stand_in_gmm_sample}
 USES: dict[str, tuple[str, ...]] = {"gmm_integration": ("gmm_log_prob", "gmm_sample")}
-"""which exercises each check may run with a stand-in for"""
+"""which earlier exercises each check may run with a stand-in for"""
 
 # ====================================================================== registry
 
@@ -788,4 +751,4 @@ CHECKS: dict[str, Check] = {
     "gmm_integration": Check("gmm_integration", ("gmm_log_prob", "gmm_sample"), probe_gmm_integration,
                              judge_gmm_integration, cases=("visible",), uses_expected=False),
 }
-install_stand_ins(CHECKS, NOTEBOOK, STAND_INS, USES)
+install_stand_ins(CHECKS, NOTEBOOK, USES)

@@ -39,26 +39,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import Check, allclose, fail, integration_demos, plain, probe_seed, run_in_process, type_name
+from autograder.core import (Check, allclose, fail, install_stand_ins, integration_demos, isolated_rng, load_expected,
+                             plain, print_stand_ins, probe_seed, reference_stand_ins, run_in_process, type_name)
 
 NOTEBOOK = "03_autoregressive"
 ALPHA_TOTAL = 1e-3
 
-
-class _isolated_rng:
-    """Run a probe with torch's global RNG forked and seeded (a stray ``torch.rand`` is
-    reproducible, the caller's RNG state is left untouched)."""
-
-    def __init__(self, seed: int):
-        self.seed = seed
-
-    def __enter__(self) -> None:
-        self._fork = torch.random.fork_rng(devices=[])
-        self._fork.__enter__()
-        torch.manual_seed(probe_seed(self.seed))
-
-    def __exit__(self, *exc: object) -> None:
-        self._fork.__exit__(*exc)
 
 
 def _tensor_record(out: Any) -> dict[str, Any]:
@@ -166,7 +152,7 @@ def _probe_disc_once(discretize: Callable[..., Any], undiscretize: Callable[...,
 def probe_discretize(discretize: Callable[..., Any], undiscretize: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Calls both functions on the seeded cases of ``_DISC_CASES`` (and chains them for the round trips)."""
     case = "hidden" if hidden else "visible"
-    with _isolated_rng(0):
+    with isolated_rng(0):
         return {name: _probe_disc_once(discretize, undiscretize, c) for name, c in _DISC_CASES[case].items()}
 
 
@@ -537,7 +523,7 @@ def _probe_lp_once(ar_log_prob: Callable[..., Any], spec: dict[str, Any]) -> dic
 def probe_ar_log_prob(ar_log_prob: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Calls ``ar_log_prob`` with the known joint model's ``logits_fn`` on every bin combination."""
     case = "hidden" if hidden else "visible"
-    with _isolated_rng(0):
+    with isolated_rng(0):
         return {name: _probe_lp_once(ar_log_prob, spec) for name, spec in _LP_CASES[case].items()}
 
 
@@ -720,7 +706,7 @@ def probe_ar_sample(ar_sample: Callable[..., Any], hidden: bool = False) -> dict
     s1, s2, s3 = case["gen_seeds"]
     gen = lambda s: torch.Generator().manual_seed(probe_seed(s))  # noqa: E731
     few = np.arange(case["model"]["C"]).repeat(8)
-    with _isolated_rng(0):
+    with isolated_rng(0):
         return {
             "main": _run_sampler(ar_sample, case, states, 100, generator=gen(s1)),
             "tempered": _run_sampler(ar_sample, case, states, 101, generator=gen(s2), temperature=case["temperature"]),
@@ -918,8 +904,15 @@ SUCCESS_MIN = 0.8
 
 
 def warm() -> None:
-    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks)."""
+    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks), and
+    read the stored expected data, which the helpers' own checks judge with before a stand-in replaces one
+    (an isolated child cannot read the file: it keeps the zygote's copy)."""
     integration_demos(INTEGRATION["env_id"], INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
+    try:
+        load_expected(NOTEBOOK)
+    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
+        pass
+    reference_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
 
 
 def probe_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[..., Any],
@@ -927,7 +920,7 @@ def probe_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[
                          hidden: bool = False) -> dict[str, Any]:
     """Trains the kit's ``AutoregressivePolicy`` with the student's four functions on many-demonstrator
     demos (seeded, fixed budget) and evaluates it, sampling, on seeded episodes."""
-    with _isolated_rng(INTEGRATION["seed"]):
+    with isolated_rng(INTEGRATION["seed"]):
         return _probe_ar_integration(discretize, undiscretize, ar_log_prob, ar_sample, INTEGRATION)
 
 
@@ -986,7 +979,17 @@ def check_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[
                           quiet=True)
     print(f"check_ar_integration: passed: success {data['success_rate']:.0%} (threshold {SUCCESS_MIN:.0%}), "
           f"modes {data['modes']}, {data['seconds_total']:.1f} s")
+    print_stand_ins(CHECKS["ar_integration"], data)
 
+
+# ====================================================================== stand-ins
+# Where the integration check's student function fails its own check, it runs with the reference solution's
+# instead (autograder.core.install_stand_ins, from solutions/: the instructor's grading), so one mistake costs
+# one exercise; without solutions/ it runs the student's own and says so.
+
+USES: dict[str, tuple[str, ...]] = {"ar_integration": ("discretize", "ar_log_prob", "ar_sample")}
+"""which earlier exercises' checks each check may run with a stand-in for (``discretize``'s judges both
+``discretize`` and ``undiscretize``)"""
 
 # ====================================================================== registry
 
@@ -997,3 +1000,4 @@ CHECKS: dict[str, Check] = {
     "ar_integration": Check("ar_integration", ("discretize", "undiscretize", "ar_log_prob", "ar_sample"),
                             probe_ar_integration, judge_ar_integration, cases=("visible",), uses_expected=False),
 }
+install_stand_ins(CHECKS, NOTEBOOK, USES)

@@ -41,28 +41,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, load_expected, loss_record,
-                             plain, print_stand_ins, probe_seed, run_in_process, stand_in, student_line, type_name)
+from autograder.core import (Check, allclose, close, fail, first_line, install_stand_ins, integration_demos,
+                             isolated_rng, load_expected, loss_record, plain, print_stand_ins, probe_seed,
+                             reference_stand_ins, run_in_process, student_line, type_name)
 
 NOTEBOOK = "04_diffusion"
 
 # ====================================================================== shared
 
-
-class _isolated_rng:
-    """Run a probe with torch's global RNG forked and seeded: a stray ``torch.randn`` in the
-    student's code is reproducible, and the caller's RNG state is left untouched."""
-
-    def __init__(self, seed: int):
-        self.seed = seed
-
-    def __enter__(self) -> None:
-        self._fork = torch.random.fork_rng(devices=[])
-        self._fork.__enter__()
-        torch.manual_seed(probe_seed(self.seed))
-
-    def __exit__(self, *exc: object) -> None:
-        self._fork.__exit__(*exc)
 
 
 def _f32(a: Any) -> torch.Tensor:
@@ -127,7 +113,7 @@ MAX_BETA = 0.999
 def probe_cosine_beta_schedule(cosine_beta_schedule: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Calls ``cosine_beta_schedule(T)`` / ``(T, s=...)`` for the cases of ``_SCHEDULE_CASES``."""
     data: dict[str, Any] = {}
-    with _isolated_rng(0):
+    with isolated_rng(0):
         for name, (T, s) in _SCHEDULE_CASES["hidden" if hidden else "visible"].items():
             out, err = _call(cosine_beta_schedule, T) if s is None else _call(cosine_beta_schedule, T, s=s)
             rec = _tensor_record(out) if err is None else {"type": "error", "error": err}
@@ -250,7 +236,7 @@ def _q_inputs(B: int, D: int, T: int, seed: int) -> dict[str, np.ndarray]:
 def probe_q_sample(q_sample: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Calls ``q_sample`` on seeded inputs, and with zero noise / zero x0 to read off its two coefficients."""
     data: dict[str, Any] = {}
-    with _isolated_rng(0):
+    with isolated_rng(0):
         for name, (B, D, T, seed) in _Q_CASES["hidden" if hidden else "visible"].items():
             inp = _q_inputs(B, D, T, seed)
             x0, noise, ac = _f32(inp["x0"]), _f32(inp["noise"]), _f32(inp["ac"])
@@ -391,11 +377,11 @@ def _run_loss(diffusion_loss: Callable[..., Any], case: dict[str, Any], gen_seed
     obs, act, ac = _loss_inputs(case)
     model = _ProbeEps(case["O"], case["D"], case["T"], case["seed"])
     before = [obs.clone(), act.clone(), ac.clone()]
-    with _isolated_rng(global_seed):
+    with isolated_rng(global_seed):
         try:
             out = diffusion_loss(model, obs, act, ac, torch.Generator().manual_seed(probe_seed(gen_seed)))
         except (RuntimeError, IndexError, ValueError, TypeError) as exc:  # shapes, dtypes: the judge explains them
-            return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {_first(exc)}",
+            return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {first_line(exc)}",
                     "where": student_line(exc), "call": model.calls[0] if model.calls else None,
                     "inputs_unchanged": all(torch.equal(a, b) for a, b in zip(before, (obs, act, ac)))}
     n_calls = len(model.calls)
@@ -410,7 +396,7 @@ def probe_diffusion_loss(diffusion_loss: Callable[..., Any], hidden: bool = Fals
     global seed (must not change), and with another generator seed (must change)."""
     case = _LOSS_CASES["hidden" if hidden else "visible"]
     seed_a, seed_b = case["gen_seeds"]
-    with _isolated_rng(0):  # the check's model draws its default init from the global RNG
+    with isolated_rng(0):  # the check's model draws its default init from the global RNG
         main = _run_loss(diffusion_loss, case, seed_a, global_seed=10)
         repeat = _run_loss(diffusion_loss, case, seed_a, global_seed=11)
         other = _run_loss(diffusion_loss, case, seed_b, global_seed=10)
@@ -520,10 +506,6 @@ def judge_diffusion_loss(data: dict[str, Any], expected: dict[str, Any] | None, 
              expected=ref, got=value, hint="draw in this order: " + how)
 
 
-def _first(exc: BaseException) -> str:
-    return (str(exc).strip().splitlines() or [""])[0][:300]
-
-
 def _explain_loss_error(main: dict[str, Any], B: int, D: int, T: int, how: str) -> None:
     """Fail with what the exception of a student's diffusion_loss most likely means."""
     err, where = main["error"], main.get("where")
@@ -603,7 +585,7 @@ def probe_ddpm_step(ddpm_step: Callable[..., Any], hidden: bool = False) -> dict
     obs, x, z, betas, ac = (_f32(inp[k]) for k in ("obs", "x", "z", "betas", "ac"))
     data: dict[str, Any] = {"case": {k: v for k, v in case.items() if k != "ts"}, "betas": plain(inp["betas"]),
                             "ac": plain(inp["ac"]), "z": plain(inp["z"]), "steps": {}}
-    with _isolated_rng(0):
+    with isolated_rng(0):
         for t in case["ts"]:
             model = _LinearEps(case["O"], case["D"], case["T"], case["seed"])
             before = [obs.clone(), x.clone(), z.clone(), betas.clone(), ac.clone()]
@@ -808,7 +790,7 @@ def _run_sampler(fn: Callable[..., Any], mix: dict[str, Any], gen_seed: int, glo
     b, a = _f32(betas), _f32(ac)
     before = [obs.clone(), b.clone(), a.clone()]
     gen = torch.Generator().manual_seed(gen_seed)
-    with _isolated_rng(global_seed):
+    with isolated_rng(global_seed):
         if kind == "ddpm":
             out = fn(model, obs, D, b, gen)
         else:
@@ -1081,13 +1063,14 @@ def warm() -> None:
         load_expected(NOTEBOOK)
     except FileNotFoundError:  # no expected data yet: the student's own helpers are used
         pass
+    reference_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
 
 
 def probe_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
                                 ddpm_sample: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Trains the kit's ``DiffusionPolicy`` with the student's schedule, loss and DDPM sampler on
     many-demonstrator ObstacleAvoid (fixed seeded budget) and evaluates it on seeded episodes."""
-    with _isolated_rng(INTEGRATION["seed"]):
+    with isolated_rng(INTEGRATION["seed"]):
         return _probe_integration(cosine_beta_schedule, diffusion_loss, ddpm_sample, INTEGRATION)
 
 
@@ -1161,70 +1144,10 @@ def check_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffus
 
 
 # ====================================================================== stand-ins
-# A check of a later exercise runs with these in place of a student's function that fails its own check
-# (autograder.core.install_stand_ins): the forward process and the DDPM step as the notebook states them,
-# the schedule of Nichol & Dhariwal (2021, eq. 17) in NumPy. Each refuses to run outside such a check.
+# Where a check reaches the functions below and the student's fails its own check, it runs with the
+# reference solution's instead (autograder.core.install_stand_ins, from solutions/: the instructor's
+# grading), so one mistake costs one exercise; without solutions/ it runs the student's own and says so.
 
-
-def _q_coefficients(alphas_cumprod: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    ab = alphas_cumprod[t].reshape(-1, 1)                    # (B, 1): one noise level per row
-    return ab.sqrt(), (1 - ab).sqrt()
-
-
-def _q(x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor, alphas_cumprod: torch.Tensor) -> torch.Tensor:
-    keep, add = _q_coefficients(alphas_cumprod, t)
-    return keep * x0 + add * noise
-
-
-@stand_in("q_sample")
-def stand_in_q_sample(x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor, alphas_cumprod: torch.Tensor) -> torch.Tensor:
-    return _q(x0, t, noise, alphas_cumprod)
-
-
-@stand_in("cosine_beta_schedule")
-def stand_in_cosine_beta_schedule(T: int, s: float = 0.008) -> torch.Tensor:
-    f = np.cos((np.arange(T + 1) / T + s) / (1 + s) * np.pi / 2) ** 2   # alpha_bar up to the factor f[0]
-    return torch.from_numpy(np.minimum(1.0 - f[1:] / f[:-1], MAX_BETA).astype(np.float32))
-
-
-@stand_in("diffusion_loss")
-def stand_in_diffusion_loss(eps_model: Callable[..., torch.Tensor], obs: torch.Tensor, act: torch.Tensor,
-                            alphas_cumprod: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-    t = torch.randint(0, alphas_cumprod.shape[0], (act.shape[0],), generator=generator)
-    noise = torch.randn(act.shape, generator=generator)
-    return ((eps_model(obs, _q(act, t, noise, alphas_cumprod), t) - noise) ** 2).sum(-1).mean()
-
-
-def _step(eps_model: Callable[..., torch.Tensor], obs: torch.Tensor, x_t: torch.Tensor, t: int, betas: torch.Tensor,
-          alphas_cumprod: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-    eps = eps_model(obs, x_t, torch.full((x_t.shape[0],), int(t), dtype=torch.long))
-    mean = (x_t - betas[t] / (1 - alphas_cumprod[t]).sqrt() * eps) / (1 - betas[t]).sqrt()
-    if int(t) == 0:
-        return mean
-    return mean + ((1 - alphas_cumprod[t - 1]) / (1 - alphas_cumprod[t]) * betas[t]).sqrt() * noise
-
-
-@stand_in("ddpm_step")
-def stand_in_ddpm_step(eps_model: Callable[..., torch.Tensor], obs: torch.Tensor, x_t: torch.Tensor, t: int,
-                       betas: torch.Tensor, alphas_cumprod: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-    return _step(eps_model, obs, x_t, t, betas, alphas_cumprod, noise)
-
-
-@stand_in("ddpm_sample")
-def stand_in_ddpm_sample(eps_model: Callable[..., torch.Tensor], obs: torch.Tensor, act_dim: int, betas: torch.Tensor,
-                         generator: torch.Generator | None = None) -> torch.Tensor:
-    alphas_cumprod = torch.cumprod(1 - betas, dim=0)
-    x = torch.randn((obs.shape[0], act_dim), generator=generator)
-    for t in range(betas.shape[0] - 1, -1, -1):
-        noise = torch.randn(x.shape, generator=generator) if t > 0 else torch.zeros_like(x)
-        x = _step(eps_model, obs, x, t, betas, alphas_cumprod, noise)
-    return x
-
-
-STAND_INS: dict[str, Callable[..., Any]] = {
-    "q_sample": stand_in_q_sample, "cosine_beta_schedule": stand_in_cosine_beta_schedule,
-    "diffusion_loss": stand_in_diffusion_loss, "ddpm_step": stand_in_ddpm_step, "ddpm_sample": stand_in_ddpm_sample,
-}
 USES: dict[str, tuple[str, ...]] = {
     "diffusion_loss": ("q_sample",),
     "ddpm_sample": ("ddpm_step",),
@@ -1246,4 +1169,4 @@ CHECKS: dict[str, Check] = {
                                    probe_diffusion_integration, judge_diffusion_integration,
                                    cases=("visible",), uses_expected=False),
 }
-install_stand_ins(CHECKS, NOTEBOOK, STAND_INS, USES)
+install_stand_ins(CHECKS, NOTEBOOK, USES)

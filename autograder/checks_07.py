@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.checks_04 import _isolated_rng  # the probes' forked, seeded torch RNG
-from autograder.core import Check, fail, plain, probe_seed, run_in_process, type_name
+from autograder.core import (Check, fail, install_stand_ins, isolated_rng, load_expected, plain, print_stand_ins,
+                             probe_seed, reference_stand_ins, run_in_process, type_name)
 
 NOTEBOOK = "07_pusht"
 
@@ -94,7 +94,7 @@ def _chunk_inputs(lengths: tuple[int, ...], O: int, D: int) -> dict[str, Any]:
 def probe_chunk_demos(chunk_demos: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Calls ``chunk_demos`` on the cases of ``_CHUNK_CASES`` (episodes in a seeded order)."""
     data: dict[str, Any] = {}
-    with _isolated_rng(probe_seed(7)):
+    with isolated_rng(probe_seed(7)):
         for k, (name, (lengths, O, D, To, Tp)) in enumerate(_CHUNK_CASES["hidden" if hidden else "visible"].items()):
             rng = np.random.default_rng(probe_seed(700 + k + (50 if hidden else 0)))
             lengths = tuple(int(v) for v in rng.permutation(np.asarray(lengths)))
@@ -346,7 +346,7 @@ def _drive(step_fn: Callable[..., Any], B: int, starts: tuple[int, ...], n_steps
 def probe_receding_horizon_step(receding_horizon_step: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Drives ``receding_horizon_step`` through the scripted batches of ``_STEP_CASES``."""
     data: dict[str, Any] = {}
-    with _isolated_rng(probe_seed(17)):
+    with isolated_rng(probe_seed(17)):
         for k, (name, case) in enumerate(_STEP_CASES["hidden" if hidden else "visible"].items()):
             B, starts, n_steps, To, Tp, Ta, O, D = case
             rng = np.random.default_rng(probe_seed(1700 + k + (50 if hidden else 0)))
@@ -576,7 +576,7 @@ def probe_chunk_integration(chunk_demos: Callable[..., Any], receding_horizon_st
     cfg = INTEGRATION
     to, tp, ta = cfg["chunk"]
     t0 = time.perf_counter()
-    with _isolated_rng(probe_seed(cfg["seed"])):
+    with isolated_rng(probe_seed(cfg["seed"])):
         seed = probe_seed(cfg["seed"])
         demos = rollout_batch(make_env, ExpertAgent(cfg["style"]), [episode_seed(seed, i) for i in range(cfg["n_demos"])])
         data = chunk_dataset([(t.obs, t.act) for t in demos], to, tp, chunk_fn=chunk_demos)
@@ -619,7 +619,26 @@ def check_chunk_integration(chunk_demos: Callable[..., Any], receding_horizon_st
     print(f"check_chunk_integration: passed: {len(data['demo_max_coverage'])} demonstrations replayed, mean max "
           f"coverage {np.mean(data['replay_max_coverage']):.2f} (demonstrated {np.mean(data['demo_max_coverage']):.2f}), "
           f"{data['plans']} chunks planned, {data['seconds']:.1f} s")
+    print_stand_ins(CHECKS["chunk_integration"], data)
 
+
+def warm() -> None:
+    """Read the stored expected data (the grader's zygote calls this before it forks), which the helpers' own
+    checks judge with before a stand-in replaces one (an isolated child cannot read the file)."""
+    try:
+        load_expected(NOTEBOOK)
+    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
+        pass
+    reference_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+
+
+# ====================================================================== stand-ins
+# Where the integration check's student function fails its own check, it runs with the reference solution's
+# instead (autograder.core.install_stand_ins, from solutions/: the instructor's grading), so one mistake costs
+# one exercise; without solutions/ it runs the student's own and says so.
+
+USES: dict[str, tuple[str, ...]] = {"chunk_integration": ("chunk_demos", "receding_horizon_step")}
+"""which earlier exercises each check may run with a stand-in for"""
 
 # ====================================================================== registry
 
@@ -630,3 +649,4 @@ CHECKS: dict[str, Check] = {
     "chunk_integration": Check("chunk_integration", ("chunk_demos", "receding_horizon_step"), probe_chunk_integration,
                                judge_chunk_integration, cases=("visible",), uses_expected=False),
 }
+install_stand_ins(CHECKS, NOTEBOOK, USES)

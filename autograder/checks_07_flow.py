@@ -44,7 +44,7 @@ field in NumPy from the same starting noise (``Euler`` here is the numerical
 reference of the check, on one known field, in float64). The mixture is shifted
 by ``obs[:, :D]``, so the sampler must hand ``obs`` to the model row by row. The
 field records the times it is called at, which show the loop's schedule directly.
-``tests/test_flow_07_wrong.py`` checks the field against a Monte Carlo estimate
+``tests/test_checks_07_flow.py`` checks the field against a Monte Carlo estimate
 of ``E[a - a0 | a_tau]``.
 """
 
@@ -58,18 +58,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.checks_04 import _isolated_rng  # the probes' forked, seeded torch RNG
-from autograder.core import Check, allclose, close, fail, loss_record, plain, probe_seed, run_in_process, student_line, type_name
+from autograder.core import (Check, allclose, close, fail, first_line, isolated_rng, loss_record, plain, probe_seed,
+                             run_in_process, student_line, type_name)
 
 NOTEBOOK = "07_pusht"
 
 
 def _f32(a: Any) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(np.asarray(a, dtype=np.float32)))
-
-
-def _first(exc: BaseException) -> str:
-    return (str(exc).strip().splitlines() or [""])[0][:300]
 
 
 def _tau_record(tau: Any, B: int) -> dict[str, Any]:
@@ -163,14 +159,14 @@ def _draws(shape: tuple[int, ...], gen_seed: int, noise_first: bool = True) -> t
 def _run_loss(flow_matching_loss: Callable[..., Any], case: dict[str, Any], gen_seed: int,
               global_seed: int) -> dict[str, Any]:
     obs, act = _loss_inputs(case)
-    with _isolated_rng(0):
+    with isolated_rng(0):
         model = _ProbeVelocity(case["O"], int(np.prod(case["shape"])), case["seed"])
     before = [obs.clone(), act.clone()]
-    with _isolated_rng(global_seed):
+    with isolated_rng(global_seed):
         try:
             out = flow_matching_loss(model, obs, act, torch.Generator().manual_seed(probe_seed(gen_seed)))
         except (RuntimeError, IndexError, ValueError, TypeError, ZeroDivisionError) as exc:  # shapes, dtypes: the judge explains them
-            return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {_first(exc)}",
+            return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {first_line(exc)}",
                     "where": student_line(exc), "call": model.calls[0] if model.calls else None,
                     "inputs_unchanged": all(torch.equal(a, b) for a, b in zip(before, (obs, act)))}
     n_calls = len(model.calls)
@@ -183,7 +179,7 @@ def _run_loss(flow_matching_loss: Callable[..., Any], case: dict[str, Any], gen_
 def _reference_outputs(case: dict[str, Any], a0: torch.Tensor, tau: torch.Tensor) -> list[float]:
     """The check model's output on the contract's path for the reproduced draws (the judge's reference)."""
     obs, act = _loss_inputs(case)
-    with _isolated_rng(0):
+    with isolated_rng(0):
         model = _ProbeVelocity(case["O"], int(np.prod(case["shape"])), case["seed"])
     t = tau.reshape((-1,) + (1,) * (act.ndim - 1))
     with torch.no_grad():
@@ -536,11 +532,11 @@ def _run_sampler(flow_sample: Callable[..., Any], mix: dict[str, Any], B: int, n
     before = obs.clone()
     gen = torch.Generator().manual_seed(probe_seed(gen_seed))
     rec: dict[str, Any] = {"B": B, "n_steps": n_steps}
-    with _isolated_rng(global_seed):
+    with isolated_rng(global_seed):
         try:
             out = flow_sample(model, obs, D, n_steps, gen)
         except (RuntimeError, IndexError, ValueError, TypeError, ZeroDivisionError) as exc:
-            rec.update(type="error", error=f"{type(exc).__name__}: {_first(exc)}", where=student_line(exc),
+            rec.update(type="error", error=f"{type(exc).__name__}: {first_line(exc)}", where=student_line(exc),
                        calls=model.calls)
             return rec
     rec["type"] = type_name(out)

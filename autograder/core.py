@@ -224,6 +224,22 @@ def salted(salt: int):
         stack.pop()
 
 
+@contextlib.contextmanager
+def isolated_rng(seed: int):
+    """Run a probe with torch's global RNG forked and seeded (``probe_seed(seed)``): a stray ``torch.randn`` in
+    the student's code is reproducible, and the caller's RNG state is left untouched."""
+    import torch
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(probe_seed(seed))
+        yield
+
+
+def first_line(exc: BaseException, limit: int = 300) -> str:
+    """The first line of an exception's message (at most ``limit`` characters): what a probe records of it."""
+    return (str(exc).strip().splitlines() or [""])[0][:limit]
+
+
 def probe_seed(seed: int) -> int:
     """The seed a probe uses for its stored case seed ``seed``: ``seed`` itself without a salt, else a
     fresh seed in [0, 2**31) mixed from both (the same pair always gives the same seed)."""
@@ -388,28 +404,102 @@ _ACTIVE_STAND_INS: dict[str, int] = {}  # notebook function -> how many probes r
 _VERDICTS: dict[int, tuple[Callable[..., Any], Any, int, str | None]] = {}  # id(fn) -> (fn, code, salt, problem)
 
 
-def stand_in(name: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Decorator of the grader's stand-in for the notebook function ``name``.
+def stand_in(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn`` (the reference solution's ``name``) guarded as the grader's stand-in for it.
 
     A stand-in behaves as the exercise contract says, so a check of a *later*
     exercise that calls ``name`` does not inherit the student's mistake there.
     It runs only while a probe uses it in place of a student's function that
     failed its own check (``install_stand_ins``); anywhere else, and so in the
-    check of ``name`` itself, it raises ``StandInRefused``: it is nobody's answer.
+    check of ``name`` itself, it raises ``StandInRefused``.
     """
 
-    def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
-        @functools.wraps(fn)
-        def guarded(*args: Any, **kwargs: Any) -> Any:
-            if not _ACTIVE_STAND_INS.get(name):
-                raise StandInRefused(f"the grader's stand-in for `{name}` runs only while another exercise is "
-                                     f"graded with it: write `{name}` yourself")
-            return fn(*args, **kwargs)
+    @functools.wraps(fn)
+    def guarded(*args: Any, **kwargs: Any) -> Any:
+        if not _ACTIVE_STAND_INS.get(name):
+            raise StandInRefused(f"the grader's stand-in for `{name}` runs only while another exercise is "
+                                 f"graded with it: write `{name}` yourself")
+        return fn(*args, **kwargs)
 
-        guarded.__stand_in_for__ = name  # type: ignore[attr-defined]
-        return guarded
+    guarded.__stand_in_for__ = name  # type: ignore[attr-defined]
+    return guarded
 
-    return wrap
+
+SOLUTIONS_ENV = "COURSE_IL_SOLUTIONS"
+"""the variable that names the folder of reference notebooks the stand-ins come from"""
+_REFERENCE_STAND_INS: dict[tuple[str, str], tuple[dict[str, Callable[..., Any]], str | None]] = {}
+
+
+def solutions_dir() -> Path | None:
+    """The folder of reference notebooks (``solutions/``) the stand-ins are loaded from, or None.
+
+    ``$COURSE_IL_SOLUTIONS`` when set (``course-il grade --reference`` sets it), else the ``solutions/``
+    folder beside this package (an instructor's clone of the kit). A student's release has neither: there
+    a check uses the student's own helper and says so.
+    """
+    import os
+
+    given = os.environ.get(SOLUTIONS_ENV, "").strip()
+    folder = Path(given) if given else Path(__file__).resolve().parent.parent / "solutions"
+    return folder if folder.is_dir() else None
+
+
+def _refile(code: Any, filename: str) -> Any:
+    """``code`` and the code objects nested in it, with ``co_filename`` set to ``filename``."""
+    import types
+
+    consts = tuple(_refile(c, filename) if isinstance(c, types.CodeType) else c for c in code.co_consts)
+    return code.replace(co_filename=filename, co_consts=consts)
+
+
+def reference_stand_ins(notebook: str) -> tuple[dict[str, Callable[..., Any]], str | None]:
+    """(the stand-ins for the exercise functions of ``notebook``, why there are none), loaded once per process
+    (a checks module's ``warm()`` loads them in the grader's zygote, before an isolated child that cannot
+    read ``solutions/`` is forked).
+
+    The stand-ins are the reference solution's own functions, from
+    ``solutions_dir()/<notebook>.ipynb``: the kit holds no second copy of an
+    answer (a student's install carries none). Each is guarded by
+    :func:`stand_in`, and its code is refiled under ``<the grader's stand-in for
+    NAME>``, so a traceback through it shows no solution line and is never taken
+    for the student's own cell (both notebooks' cells share their file names);
+    the loader's source lines are taken out of ``linecache`` again. Without a
+    solutions folder, or when it cannot be loaded, the dict is empty and the
+    reason says why.
+    """
+    import linecache
+
+    folder = solutions_dir()
+    key = (notebook, str(folder))
+    if key in _REFERENCE_STAND_INS:
+        return _REFERENCE_STAND_INS[key]
+    if folder is None:
+        result: tuple[dict[str, Callable[..., Any]], str | None] = (
+            {}, "there are no reference solutions here to stand in (your instructor's grading has them)")
+    elif not (folder / f"{notebook}.ipynb").is_file():
+        result = {}, f"there is no {folder / (notebook + '.ipynb')} to stand in for it"
+    else:
+        from course_il.exercises import load
+
+        before = dict(linecache.cache)
+        try:
+            with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), \
+                    contextlib.redirect_stderr(io.StringIO()):
+                warnings.simplefilter("ignore")
+                loaded = load(folder / f"{notebook}.ipynb")
+            fns = {}
+            for n, fn in loaded.items():
+                fn.__code__ = _refile(fn.__code__, f"<the grader's stand-in for {n}>")
+                fns[n] = stand_in(n, fn)
+            result = fns, None
+        except Exception as exc:  # a broken reference must not break the student's grade: their own is used
+            result = {}, f"the reference {folder / (notebook + '.ipynb')} did not load ({type(exc).__name__}: {exc})"
+        finally:  # the student's cells keep their lines; the solution's are not left readable
+            for filename in [f for f in linecache.cache if f not in before or linecache.cache[f] is not before[f]]:
+                del linecache.cache[filename]
+            linecache.cache.update({f: v for f, v in before.items() if f not in linecache.cache})
+    _REFERENCE_STAND_INS[key] = result
+    return result
 
 
 @contextlib.contextmanager
@@ -470,42 +560,58 @@ def _names(names: list[str]) -> str:
     return shown[0] if len(shown) == 1 else ", ".join(shown[:-1]) + " and " + shown[-1]
 
 
-def stand_in_note(check: Check, replaced: list[dict[str, str]]) -> str:
-    """The one line that says which of the student's functions a check replaced, and why."""
+def stand_in_note(check: Check, replaced: list[dict[str, Any]], passed: bool = False) -> str:
+    """The one line that says which of the student's functions failed their own checks, and what this check
+    ran instead: a correct stand-in (``"stand_in": True``), or the student's own (no reference here);
+    ``passed``: said under a passing check."""
     integrates = len(check.functions) > 1 or any(r["name"] in check.functions for r in replaced)
     graded = "this integration check" if integrates else f"`{check.functions[0]}`"
+    swapped = [r for r in replaced if r.get("stand_in", True)]
+    kept = [r for r in replaced if not r.get("stand_in", True)]
     parts = [f"`{r['name']}` {r['why']}" for r in replaced]
-    them = "it" if len(replaced) == 1 else "them"
-    return f"note: {'; '.join(parts)}; {graded} was graded with a correct stand-in for {them}"
+    said = []
+    if swapped:
+        said.append(f"{graded} was graded with a correct stand-in for {'it' if len(swapped) == 1 and not kept else _names([r['name'] for r in swapped])}")
+    if kept:
+        own = _names([r["name"] for r in kept])
+        them = "it" if len(kept) == 1 else "them"
+        said.append(f"{graded if not swapped else 'it'} {'passed' if passed else 'ran'} with your own {own}: "
+                    f"{kept[0].get('reason') or 'there is no stand-in for ' + them}"
+                    + ("" if passed else f", so {'its' if len(kept) == 1 else 'their'} mistake may be what fails "
+                                         f"here; fix {them} first"))
+    return f"note: {'; '.join(parts)}; " + "; ".join(said)
 
 
-def install_stand_ins(checks: dict[str, Check], notebook: str, stand_ins: dict[str, Callable[..., Any]],
-                      uses: dict[str, tuple[str, ...]]) -> None:
+def install_stand_ins(checks: dict[str, Check], notebook: str, uses: dict[str, tuple[str, ...]]) -> None:
     """Make each check ``name`` of ``uses`` grade with stand-ins for the earlier exercises it lists.
 
-    ``uses[name]`` names, dependencies first, the notebook functions the check's
-    probe may reach besides its own: the ones its functions call (``q_sample``
-    inside ``diffusion_loss``: found in their module globals, the notebook's
-    namespace) and, for an integration check, its own functions too. Before the
+    ``uses[name]`` names, dependencies first, the checks of the notebook functions
+    the check's probe may reach besides its own: the ones its functions call
+    (``q_sample`` inside ``diffusion_loss``: found in their module globals, the
+    notebook's namespace) and, for an integration check, its own functions too
+    (a check that judges two functions together, 03's ``discretize`` with
+    ``undiscretize``, replaces both). Before the
     probe runs, each of them that the student wrote is judged by its own check
     (``own_check_problem``, all cases, stored inputs); one that fails is replaced,
-    for this probe only, by ``stand_ins[name]``: passed in its place, and bound
-    under its name in the namespace, which is restored afterwards. The probe's
-    data say which were replaced (``"stand_ins"``, a list of ``{name, why}``);
-    the judge appends one line about them to a failure, and fails an integration
-    check none of whose own functions passed (nothing of the student's is left
-    to integrate). ``checks`` is updated in place.
+    for this probe only, by the reference solution's function
+    (``reference_stand_ins``): passed in its place, and bound under its name in
+    the namespace, which is restored afterwards. Where there is no reference
+    (a student's own copy of the kit) the student's function stays, and the
+    note says so. The probe's data say which failed (``"stand_ins"``, a list of
+    ``{name, why, stand_in, reason}``); the judge appends one line about them to
+    a failure, and fails an integration check none of whose own functions passed
+    when all of them were replaced (nothing of the student's is left to
+    integrate). ``checks`` is updated in place.
     """
     for name, names in uses.items():
         original = checks[name]
-        missing = [n for n in names if n not in stand_ins or n not in checks]
+        missing = [n for n in names if n not in checks]
         if missing:
-            raise KeyError(f"check {name!r}: no stand-in or no check for {', '.join(missing)}")
-        checks[name] = _with_stand_ins(original, tuple(names), checks, notebook, stand_ins)
+            raise KeyError(f"check {name!r}: no check named {', '.join(missing)} to judge them by")
+        checks[name] = _with_stand_ins(original, tuple(names), checks, notebook)
 
 
-def _with_stand_ins(check: Check, names: tuple[str, ...], checks: dict[str, Check], notebook: str,
-                    stand_ins: dict[str, Callable[..., Any]]) -> Check:
+def _with_stand_ins(check: Check, names: tuple[str, ...], checks: dict[str, Check], notebook: str) -> Check:
     import dataclasses
 
     inner_probe, inner_judge = check.probe, check.judge
@@ -513,7 +619,7 @@ def _with_stand_ins(check: Check, names: tuple[str, ...], checks: dict[str, Chec
     def probe(*fns: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
         args = list(fns)
         namespaces = list({id(g): g for g in (getattr(f, "__globals__", None) for f in fns) if g is not None}.values())
-        replaced: list[dict[str, str]] = []
+        replaced: list[dict[str, Any]] = []
         for n in names:
             if n in check.functions:
                 student = args[check.functions.index(n)]
@@ -527,19 +633,26 @@ def _with_stand_ins(check: Check, names: tuple[str, ...], checks: dict[str, Chec
             if any(h is None for h in helpers):
                 continue
             problem = own_check_problem(own, helpers, notebook)
-            if problem is not None:
-                replaced.append({"name": n, "why": problem})
+            if problem is not None:  # every function that check judges together is replaced together
+                replaced.append({"name": n, "why": problem, "functions": list(own.functions)})
+        stand_ins, reason = reference_stand_ins(notebook) if replaced else ({}, None)
         swaps: list[tuple[dict[str, Any], str, Any]] = []
+        swapped: list[str] = []
         for r in replaced:
-            n = r["name"]
-            if n in check.functions:
-                args[check.functions.index(n)] = stand_ins[n]
-            for g in namespaces:
-                if n in g:
-                    swaps.append((g, n, g[n]))
-                    g[n] = stand_ins[n]
+            r["stand_in"] = all(m in stand_ins for m in r["functions"])
+            if not r["stand_in"]:
+                r["reason"] = reason or "there is no stand-in for it"
+                continue
+            for m in r["functions"]:
+                swapped.append(m)
+                if m in check.functions:
+                    args[check.functions.index(m)] = stand_ins[m]
+                for g in namespaces:
+                    if m in g:
+                        swaps.append((g, m, g[m]))
+                        g[m] = stand_ins[m]
         try:
-            with standing_in([r["name"] for r in replaced]):
+            with standing_in(swapped):
                 data = inner_probe(*args, hidden=hidden)
         finally:
             for g, n, value in reversed(swaps):
@@ -551,7 +664,7 @@ def _with_stand_ins(check: Check, names: tuple[str, ...], checks: dict[str, Chec
         own = {k: v for k, v in data.items() if k != "stand_ins"}
         ref = {k: v for k, v in expected.items() if k != "stand_ins"} if isinstance(expected, dict) else expected
         mine = [n for n in check.functions if n in names]
-        if mine and all(any(r["name"] == n for r in replaced) for n in mine):
+        if mine and all(any(r["name"] == n and r.get("stand_in", True) for r in replaced) for n in mine):
             fail(f"none of {_names(mine)} passes its own check, so this integration check has none of your "
                  "code left to train with", expected="at least one of them passing its own check",
                  got="; ".join(f"`{r['name']}` {r['why']}" for r in replaced),
@@ -720,4 +833,4 @@ def print_stand_ins(check: Check, data: dict[str, Any]) -> None:
     """Print the line that says which of the student's functions a passed check replaced (if any): a quiet
     check (an integration check that prints its own result) calls it after its own line."""
     if isinstance(data, dict) and data.get("stand_ins"):
-        print(stand_in_note(check, data["stand_ins"]))
+        print(stand_in_note(check, data["stand_ins"], passed=True))

@@ -35,6 +35,7 @@ outputs that cannot be computed stop the grading as well (``ReferenceFailed``).
 
 from __future__ import annotations
 
+import os
 import secrets
 import time
 import traceback
@@ -386,6 +387,9 @@ def grade_notebook(
 
         used_salt = draw_salt() if salt is None else salt
         extra = {"salt": used_salt, **isolation_options(reference)}
+        # the stand-ins come from this reference too (autograder.core.reference_stand_ins); the grader's zygote,
+        # started with the first child, inherits the variable
+        os.environ.setdefault(autograder.core.SOLUTIONS_ENV, str(Path(reference).resolve()))
         try:  # before any student code of this notebook runs
             refs = reference_outputs(reference, notebook, used_salt, {ex.check for ex in selected})
         except ReferenceUnavailable as exc:
