@@ -221,7 +221,8 @@ class ExerciseNotDone(Exception):
 
     def __init__(self, names: Iterable[str] | str):
         self.names = (names,) if isinstance(names, str) else tuple(names)
-        shown = " and ".join(f"`{n}`" for n in self.names)
+        quoted = [f"`{n}`" for n in self.names]
+        shown = quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " and " + quoted[-1]
         verb = "is" if len(self.names) == 1 else "are"
         where = "it in the exercise cell above" if len(self.names) == 1 else "them in their exercise cells above"
         super().__init__(f"{shown} {verb} not implemented yet: write {where}")

@@ -58,6 +58,8 @@ class Context:
     seeds_given: tuple[int, ...] | None = None
     """the training seeds of ``--seeds``, which every head then uses; None: each head's profile's own
     (``gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)``)"""
+    shard_results: dict = field(default_factory=dict)
+    """experiment -> {seed: plain data}: the seeds of a sharded experiment (``SHARDS``), run by other workers"""
     sections: list[str] = field(default_factory=list)
     """markdown sections of the report, in order"""
     heads: list[dict] = field(default_factory=list)
@@ -164,6 +166,14 @@ def registry() -> tuple[dict[str, Experiment], dict[str, tuple[str, ...]], dict[
     return experiments, claims, goals
 
 
+def shards() -> dict[str, tuple[Callable[[Context], Sequence[int]], Callable[[Context, int], dict]]]:
+    """Experiments that can run one training seed per worker (each module's ``SHARDS``): name -> (its seeds
+    for a context, one seed's plain data)."""
+    from course_il.experiments import modules
+
+    return {name: pair for module in modules() for name, pair in getattr(module, "SHARDS", {}).items()}
+
+
 def not_in_fast() -> dict[str, str]:
     """Experiments the fast profile leaves out, with the reason (each module's ``NOT_IN_FAST``)."""
     from course_il.experiments import modules
@@ -207,45 +217,78 @@ class Outcome:
     cpu_seconds: float = 0.0
     """CPU time of its worker process (what the experiment costs, whatever else the machine runs)"""
     log: str = ""
+    shard: Any = None
+    """a shard's (``name@seed``) plain data for its experiment"""
+    parts: list = field(default_factory=list)
+    """a sharded experiment's shards: (seed, seconds, CPU seconds) each, in their own workers"""
+
+
+def _guarded(call: Callable[[], Any], impl: Path) -> tuple[Any, str | None]:
+    """(what ``call()`` returns, None), or (None, the reason) when the implementations under test failed."""
+    from course_il.exercises import ExerciseLoadError, ExerciseNotDone, student_line
+
+    try:
+        return call(), None
+    except ExerciseLoadError as exc:
+        return None, str(exc).splitlines()[0]
+    except ExerciseNotDone as exc:
+        shown = [f"`{n}`" for n in exc.names]
+        listed = shown[0] if len(shown) == 1 else ", ".join(shown[:-1]) + " and " + shown[-1]
+        return None, f"{listed} not done yet: complete {'it' if len(shown) == 1 else 'them'} in {impl}/ first"
+    except NotImplementedError as exc:
+        return None, f"{exc or 'an exercise is not done yet'} (NotImplementedError): complete the exercise in {impl}/ first"
+    except Exception as exc:  # a bug in the implementations under test must not stop the other experiments
+        where = student_line(exc)
+        return None, f"{type(exc).__name__}: {exc}" + (f" in {where.notebook}, {where.location}: {where.line.strip()}"
+                                                      if where else "")
 
 
 def _run_experiment(name: str, ctx: Context, impl: Path) -> list[Claim]:
     """One experiment's claims; a failure in the implementations under test becomes "not run" claims."""
-    from course_il.exercises import ExerciseLoadError, student_line
-
     experiments, experiment_claims, goals = registry()
-    ids = experiment_claims[name]
-    try:
-        return experiments[name](ctx)
-    except ExerciseLoadError as exc:
-        reason = str(exc).splitlines()[0]
-    except NotImplementedError as exc:
-        reason = f"{exc or 'an exercise is not done yet'} (NotImplementedError): complete the exercise in {impl}/ first"
-    except Exception as exc:  # a bug in the implementations under test must not stop the other experiments
-        where = student_line(exc)
-        reason = f"{type(exc).__name__}: {exc}" + (f" in {where.notebook}, {where.location}: {where.line.strip()}" if where else "")
+    claims, reason = _guarded(lambda: experiments[name](ctx), impl)
+    if reason is None:
+        return claims
     print(f"  not run: {reason}")
-    return _not_run(ids, goals, reason)
+    return _not_run(experiment_claims[name], goals, reason)
+
+
+SHARD = "@"
+"""``name@seed``: one training seed of a sharded experiment, as a job"""
 
 
 def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profile_name: str,
-            capture: bool = False, seeds: tuple[int, ...] | None = None) -> list[Outcome]:
+            capture: bool = False, seeds: tuple[int, ...] | None = None,
+            shard_results: dict | None = None) -> list[Outcome]:
     """Run the experiments of ``job`` in order in this process (sharing one ``Context``, so loaded exercises
-    and trained policies are reused); ``capture`` keeps what they print in each ``Outcome.log``."""
+    and trained policies are reused); ``capture`` keeps what they print in each ``Outcome.log``. A
+    ``name@seed`` runs that seed of a sharded experiment (its ``Outcome.shard``); ``shard_results`` hands an
+    experiment the seeds other workers ran."""
     import contextlib
     import io
 
     import torch
 
     torch.set_num_threads(1)  # small MLPs: one thread is fastest and never stalls a neighbour
-    ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, profile=profile_name, seeds_given=seeds)
+    ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, profile=profile_name, seeds_given=seeds,
+                  shard_results=dict(shard_results or {}))
     outcomes = []
     for name in job:
         n_sections, n_heads = len(ctx.sections), len(ctx.heads)
         buffer = io.StringIO()
         started, cpu = time.perf_counter(), time.process_time()
+        shard = None
         with contextlib.redirect_stdout(buffer) if capture else contextlib.nullcontext():
-            if name == TOUR:
+            if SHARD in name:
+                base, seed = name.split(SHARD)
+                print(f"== {base}, training seed {seed} ({profile_name} profile, implementations from {impl}/) ==",
+                      flush=True)
+                shard, reason = _guarded(lambda: shards()[base][1](ctx, int(seed)), impl)
+                if reason is not None:
+                    print(f"  not run: {reason}")
+                    shard = {"error": reason}
+                claims = []
+            elif name == TOUR:
                 from course_il.tour import TABLE_COLUMNS, expert_tour
 
                 print("== Expert tour: the environments and their demonstrators ==", flush=True)
@@ -264,7 +307,7 @@ def run_job(job: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profi
                 print(f"== {name} ({profile_name} profile, seeds {which}, implementations from {impl}/) ==", flush=True)
                 claims = _run_experiment(name, ctx, impl)
         outcomes.append(Outcome(name, claims, ctx.sections[n_sections:], ctx.heads[n_heads:],
-                                time.perf_counter() - started, time.process_time() - cpu, buffer.getvalue()))
+                                time.perf_counter() - started, time.process_time() - cpu, buffer.getvalue(), shard))
     return outcomes
 
 
@@ -275,36 +318,50 @@ def _worker_init() -> None:
     os.environ["OMP_NUM_THREADS"] = "1"
 
 
-def plan_jobs(names: Sequence[str]) -> list[tuple[str, ...]]:
+def plan_jobs(names: Sequence[str], seeds_of: dict[str, Sequence[int]] | None = None) -> list[tuple[str, ...]]:
     """The experiments ``names`` as jobs for the workers, longest first: each of :data:`JOB_GROUPS`
-    (its members among ``names``) is one job, every other experiment a job of its own."""
+    (its members among ``names``) is one job, an experiment of ``seeds_of`` (sharded: :func:`shards`) one
+    job per training seed (``name@seed``), every other experiment a job of its own."""
+    seeds_of = seeds_of or {}
     jobs, grouped = [], set()
     for group in JOB_GROUPS:
         members = tuple(n for n in group if n in names)
         if members:
             jobs.append(members)
             grouped.update(members)
-    jobs += [(n,) for n in names if n not in grouped]
-    return sorted(jobs, key=lambda job: -sum(COST_HINT.get(n, 1.0) for n in job))
+    for n in names:
+        if n in grouped:
+            continue
+        jobs += [(f"{n}{SHARD}{s}",) for s in seeds_of[n]] if n in seeds_of else [(n,)]
+
+    def cost(name: str) -> float:
+        base = name.split(SHARD)[0]
+        return COST_HINT.get(base, 1.0) / (len(seeds_of[base]) if SHARD in name else 1)
+
+    return sorted(jobs, key=lambda job: -sum(cost(n) for n in job))
 
 
 def run_jobs(names: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, profile_name: str,
              jobs: int = 1, seeds: tuple[int, ...] | None = None) -> dict[str, Outcome]:
     """Every experiment of ``names``: in this process with ``jobs=1`` (printing as it goes), else in ``jobs``
-    worker processes of one torch thread each, each experiment's log printed when it ends."""
+    worker processes of one torch thread each, each experiment's log printed when it ends; a sharded
+    experiment runs one seed per job, then pools them here."""
     if jobs <= 1 or len(names) <= 1:
         return {o.name: o for o in run_job(names, impl, recipe, out_dir, profile_name, seeds=seeds)}
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    planned = plan_jobs(names)
+    ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, profile=profile_name, seeds_given=seeds)
+    seeds_of = {n: tuple(seeds_fn(ctx)) for n, (seeds_fn, _) in shards().items()
+                if n in names and not (ctx.fast and n in not_in_fast())}
+    planned = plan_jobs(names, seeds_of)
     outcomes: dict[str, Outcome] = {}
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(planned)), mp_context=multiprocessing.get_context("spawn"),
                                initializer=_worker_init)
     try:
         futures = {pool.submit(run_job, job, impl, recipe, out_dir, profile_name, True, seeds): job for job in planned}
-        print(f"running {len(names)} experiments in {min(jobs, len(planned))} worker processes (one torch thread "
-              "each); each one's output follows when it ends", flush=True)
+        print(f"running {len(names)} experiments as {len(planned)} jobs in {min(jobs, len(planned))} worker "
+              "processes (one torch thread each); each one's output follows when it ends", flush=True)
         for future in as_completed(futures):
             for outcome in future.result():
                 print(outcome.log.rstrip("\n"))
@@ -314,6 +371,20 @@ def run_jobs(names: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, pr
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown()
+    for name, shard_seeds in seeds_of.items():  # pool each sharded experiment's seeds, here
+        parts = [outcomes.pop(f"{name}{SHARD}{s}") for s in shard_seeds]
+        failed = next((p.shard["error"] for p in parts if "error" in (p.shard or {})), None)
+        if failed is None:
+            combined = run_job([name], impl, recipe, out_dir, profile_name, True, seeds,
+                               {name: {s: p.shard for s, p in zip(shard_seeds, parts)}})[0]
+            print(combined.log.rstrip("\n"))
+        else:  # its claims say why, as if it had run in one worker
+            _, experiment_claims, goals = registry()
+            combined = Outcome(name, _not_run(experiment_claims[name], goals, failed), [], [], 0.0)
+        combined.parts = [(s, p.seconds, p.cpu_seconds) for s, p in zip(shard_seeds, parts)]
+        combined.seconds += sum(p.seconds for p in parts)
+        combined.cpu_seconds += sum(p.cpu_seconds for p in parts)
+        outcomes[name] = combined
     return outcomes
 
 
@@ -369,7 +440,9 @@ def reproduce(impl: str | Path | None = None, out_dir: str | Path = "results", f
         print()
         print(format_table(heads, HEADS_COLUMNS))
     timing = [{"experiment": o.name, "seconds": round(o.seconds), "CPU s": round(o.cpu_seconds),
-               "claims": ", ".join(c.id for c in o.claims)} for o in ordered]
+               "claims": ", ".join(c.id for c in o.claims) + (
+                   f" (seeds in {len(o.parts)} jobs: " + ", ".join(f"{s}: {w:.0f} s" for s, w, _ in o.parts) + ")"
+                   if o.parts else "")} for o in ordered]
     timing.append({"experiment": "total", "seconds": round(elapsed), "CPU s": round(sum(o.cpu_seconds for o in ordered)),
                    "claims": f"wall clock, {jobs} worker{'s' if jobs > 1 else ''}"})
     print("\nwhere the time goes (wall clock and CPU seconds per experiment, in its worker):")
@@ -420,5 +493,5 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "eval_seed", "holds_word", "plan_jobs", "run_job", "run_jobs", "fmt_rate", "fmt_worst", "head_row", "pooled",
+__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "eval_seed", "shards", "holds_word", "plan_jobs", "run_job", "run_jobs", "fmt_rate", "fmt_worst", "head_row", "pooled",
            "pooled_high", "rate", "registry", "reproduce"]

@@ -46,3 +46,25 @@ def test_fast_profile_runs_and_reports(tmp_path: Path) -> None:
     for name in ("c8_pusht_heads.png", "c8_pusht_expert.gif", "c8_pusht_diffusion.gif"):
         assert (tmp_path / name).stat().st_size > 1000, name
         assert name in ctx.sections[0]
+
+
+@pytest.mark.slow
+def test_seeds_run_apart_pool_to_the_same_claim(tmp_path: Path) -> None:
+    """``course-il reproduce --jobs N`` runs each training seed of C8-PushT in a worker of its own
+    (``pusht.SHARDS``): pooled, the seeds give the claim one process gives."""
+    from course_il.recipe import FAST
+
+    root = Path(__file__).resolve().parents[1]
+
+    def ctx(out: str, **kw) -> Context:
+        (tmp_path / out).mkdir(exist_ok=True)
+        return Context(impl=root / "solutions", recipe=FAST.with_seeds((0, 1)), out_dir=tmp_path / out,
+                       profile="fast", seeds_given=(0, 1), **kw)
+
+    (whole,) = pusht.pusht_heads(ctx("whole"))
+    parts = {seed: pusht.pusht_seed(ctx(f"seed{seed}"), seed) for seed in (0, 1)}  # fresh contexts, as workers
+    assert parts[0]["figures"] and not parts[1]["figures"]  # the first seed renders the rollouts
+    pooled_ctx = ctx("seed0", shard_results={"pusht_heads": parts})
+    (pooled,) = pusht.pusht_heads(pooled_ctx)
+    assert pooled.measured == whole.measured and pooled.summary == whole.summary
+    assert "c8_pusht_diffusion.gif" in pooled_ctx.sections[0]

@@ -133,6 +133,20 @@ def test_jobs_follow_the_groups_that_share_trained_policies_longest_first():
     assert plan_jobs(["diffusion_vs_gmm", "bc_highway"]) == [("diffusion_vs_gmm",), ("bc_highway",)]
 
 
+def test_a_sharded_experiment_is_one_job_per_training_seed():
+    from course_il.reproduce import Context, plan_jobs, shards
+    from course_il.recipe import profile
+
+    assert "pusht_heads" in shards()
+    seeds_fn, _ = shards()["pusht_heads"]
+    ctx = Context(impl=ROOT / "solutions", recipe=profile("default"), out_dir=ROOT / "results", profile="default")
+    assert tuple(seeds_fn(ctx)) == (0, 1, 2)
+    ctx.seeds_given = (40, 41, 42)
+    assert tuple(seeds_fn(ctx)) == (40, 41, 42)
+    jobs = plan_jobs(["bc_highway", "pusht_heads"], {"pusht_heads": (0, 1, 2)})
+    assert jobs == [("pusht_heads@0",), ("pusht_heads@1",), ("pusht_heads@2",), ("bc_highway",)]  # 6 / 3 > 1
+
+
 def test_a_fast_claim_that_points_the_right_way_is_indicative_not_no():
     from course_il.reproduce import Claim, holds_word
 
@@ -152,3 +166,18 @@ def test_profile_options(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["reproduce", "--jobs", "0", "--out", str(tmp_path)])
     assert "--jobs takes a whole number >= 1" in capsys.readouterr().err
+
+
+def test_a_sharded_experiment_that_fails_says_why_as_in_one_worker(tmp_path):
+    """Stub notebooks, the default profile: C8-PushT's seeds fail fast in their workers, and its claim is not
+    run with the same reason as in one process; the time table names the seeds' jobs."""
+    runs = {}
+    for jobs in ("1", "2"):
+        out = tmp_path / jobs
+        assert main(["reproduce", "--no-tour", "--impl", str(ROOT / "notebooks"), "--out", str(out), "--json",
+                     str(out / "claims.json"), "--jobs", jobs, "--only", "pusht_heads", "--only", "bc_highway"]) == 0
+        payload = json.loads((out / "claims.json").read_text())
+        runs[jobs] = {cid: (c["holds"], c["measured"]) for cid, c in payload["claims"].items()}
+    assert runs["1"] == runs["2"] and runs["2"]["C8-PushT"][0] is None, runs
+    assert "not done yet" in runs["2"]["C8-PushT"][1]["error"], runs
+    assert "seeds in 3 jobs" in (tmp_path / "2" / "report.md").read_text()

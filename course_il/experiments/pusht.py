@@ -210,34 +210,55 @@ def fmt_cov(p: dict) -> str:
 # ------------------------------------------------------------------ C8-PushT
 
 
-def pusht_heads(ctx: Context) -> list[Claim]:
-    from course_il.evaluate import format_table
-
+def pusht_seed(ctx: Context, seed: int) -> dict:
+    """One training seed of C8-PushT, as plain data: every head's coverage run on demonstrations collected
+    from ``seed`` (``"runs"``: head -> run), and, on the recipe's first seed, the rollout GIFs
+    (``"figures"``: their paths). A worker of ``course-il reproduce --jobs`` runs one seed
+    (:data:`SHARDS`); :func:`pusht_heads` pools the seeds."""
     chunks = ctx.exercises(NOTEBOOK)
     diffusion = ctx.exercises(DIFFUSION_NOTEBOOK)
     gmm = ctx.exercises(GMM_NOTEBOOK)
     mse_loss = ctx.exercises(BC_NOTEBOOK).mse_bc_loss
+    from course_il.exercises import require
+
+    # an unfinished exercise stops this seed before a minute of collection, not after
+    require(chunks.chunk_demos, chunks.receding_horizon_step, mse_loss, gmm.gmm_log_prob, gmm.gmm_sample,
+            diffusion.cosine_beta_schedule, diffusion.diffusion_loss, diffusion.ddim_sample)
     r = recipe(ctx)
+    t0 = time.perf_counter()
+    demos = collect(r, seed)
+    collect_s = time.perf_counter() - t0
+    runs: dict[str, dict] = {}
+    figures: list[str] = []
+    for head in HEADS:
+        if head in FIRST_SEED_ONLY and seed != r.train_seeds[0]:
+            continue
+        policy, agent, losses, train_s = train_head(head, demos, r, seed, chunks=chunks, diffusion=diffusion,
+                                                    gmm=gmm, mse_loss=mse_loss)
+        run = coverage_run(agent, seed, r.n_eval)
+        run.update(train_s=train_s, final_loss=float(np.mean(losses[-200:])))
+        runs[head] = run
+        if seed == r.train_seeds[0] and head == "diffusion":
+            figures = [str(f) for f in _gifs(ctx, r, agent)]
+    print(f"  PushT seed {seed}: " + ", ".join(f"{h} {np.mean(run['max_coverage']):.2f}" for h, run in runs.items())
+          + f" (collected {collect_s:.0f} s, trained " + "/".join(f"{run['train_s']:.0f}" for run in runs.values())
+          + " s)", flush=True)
+    return {"seed": seed, "runs": runs, "collect_s": collect_s, "figures": figures}
+
+
+def pusht_heads(ctx: Context) -> list[Claim]:
+    from pathlib import Path
+
+    from course_il.evaluate import format_table
+
+    r = recipe(ctx)
+    per_seed = ctx.shard_results.get("pusht_heads") or {seed: pusht_seed(ctx, seed) for seed in r.train_seeds}
     results: dict[str, list[dict]] = {h: [] for h in HEADS}
-    keep: dict[str, Any] = {}
+    gifs: list[Path] = []
     for seed in r.train_seeds:
-        t0 = time.perf_counter()
-        demos = collect(r, seed)
-        collect_s = time.perf_counter() - t0
-        for head in HEADS:
-            if head in FIRST_SEED_ONLY and seed != r.train_seeds[0]:
-                continue
-            policy, agent, losses, train_s = train_head(head, demos, r, seed, chunks=chunks, diffusion=diffusion,
-                                                        gmm=gmm, mse_loss=mse_loss)
-            run = coverage_run(agent, seed, r.n_eval)
-            run.update(train_s=train_s, final_loss=float(np.mean(losses[-200:])))
+        for head, run in per_seed[seed]["runs"].items():
             results[head].append(run)
-            if seed == r.train_seeds[0] and head == "diffusion":
-                keep["diffusion"] = agent
-        done = [h for h in HEADS if results[h] and results[h][-1]["seed"] == seed]
-        print(f"  PushT seed {seed}: " + ", ".join(f"{h} {np.mean(results[h][-1]['max_coverage']):.2f}" for h in done)
-              + f" (collected {collect_s:.0f} s, trained " + "/".join(f"{results[h][-1]['train_s']:.0f}" for h in done)
-              + " s)", flush=True)
+        gifs += [Path(f) for f in per_seed[seed]["figures"]]
     rates = {h: pooled_coverage(runs) for h, runs in results.items()}
     for h, p in rates.items():
         modes: dict[str, int] = {}
@@ -251,8 +272,7 @@ def pusht_heads(ctx: Context) -> list[Claim]:
                                   train_s=p["train_s"], ms_per_action=p["ms_per_action"]))
     diff = rates["diffusion"]
     holds = diff["mean"] >= COVERAGE_GOAL
-    figures = [_bar_figure(ctx, rates, r)]
-    figures += _gifs(ctx, r, keep.get("diffusion"))
+    figures = [_bar_figure(ctx, rates, r), *gifs]
     rows = [{"head": h + (f" (To, Tp, Ta) = {chunk_of(h, r)}" if h.endswith("chunks") else "")
              + (f", seed {r.train_seeds[0]} only" if h in FIRST_SEED_ONLY and len(r.train_seeds) > 1 else ""),
              "mean max coverage [95% CI]": fmt_cov(p),
@@ -339,6 +359,9 @@ def _gifs(ctx: Context, r, diffusion_agent: Any) -> list:
 EXPERIMENTS = {
     "pusht_heads": (pusht_heads, ("C8-PushT",)),
 }
+SHARDS = {"pusht_heads": (lambda ctx: recipe(ctx).train_seeds, pusht_seed)}
+"""experiments whose training seeds can run in separate workers: name -> (its seeds, one seed's plain data);
+``course-il reproduce --jobs N`` runs each seed as a job of its own and the experiment pools them"""
 NOT_IN_FAST = {
     "pusht_heads": "the fast budget is too small for diffusion on PushT (calibrated on seeds 0-2: mean max coverage "
                    "0.11 after 1500 steps on 100 demonstrations, MSE 0.33; after 3000 steps with 256 units 0.41 "
