@@ -66,5 +66,9 @@ def test_seeds_run_apart_pool_to_the_same_claim(tmp_path: Path) -> None:
     assert parts[0]["figures"] and not parts[1]["figures"]  # the first seed renders the rollouts
     pooled_ctx = ctx("seed0", shard_results={"pusht_heads": parts})
     (pooled,) = pusht.pusht_heads(pooled_ctx)
-    assert pooled.measured == whole.measured and pooled.summary == whole.summary
+    def untimed(measured: dict) -> dict:  # the seconds differ from run to run, the numbers must not
+        return {h: {k: v for k, v in m.items() if k not in ("train_s", "ms_per_action")} if isinstance(m, dict) else m
+                for h, m in measured.items()}
+
+    assert untimed(pooled.measured) == untimed(whole.measured) and pooled.summary == whole.summary
     assert "c8_pusht_diffusion.gif" in pooled_ctx.sections[0]
