@@ -199,9 +199,11 @@ TOUR = "expert_tour"
 """the expert tour's name among the experiments' timings"""
 JOB_GROUPS: tuple[tuple[str, ...], ...] = (("gmm_highway", "diffusion_heads", "diffusion_vs_gmm"),)
 """experiments that reuse each other's trained policies (in-process caches): one worker runs them in this order"""
-COST_HINT = {"pusht_heads": 6.0, "compounding_and_dagger": 3.0, "diffusion_heads": 3.0, "diffusion_vs_gmm": 2.0,
-             "binned_heads": 2.0, "gmm_obstacle": 1.5, "gmm_highway": 1.5}
-"""relative cost of an experiment (1 when not listed): the longest jobs start first"""
+COST_HINT = {"pusht_heads": 900.0, "diffusion_heads": 450.0, "binned_heads": 95.0, "diffusion_vs_gmm": 90.0,
+             "gmm_obstacle": 90.0, "compounding_and_dagger": 75.0, "bc_mode_averaging": 70.0, "gmm_highway": 60.0,
+             "bc_highway": 45.0, "expert_tour": 35.0}
+"""CPU seconds of an experiment in the default profile (measured; 30 when not listed; a sharded one's are split
+evenly over its seeds): the longest jobs start first"""
 
 
 @dataclass
@@ -336,7 +338,7 @@ def plan_jobs(names: Sequence[str], seeds_of: dict[str, Sequence[int]] | None = 
 
     def cost(name: str) -> float:
         base = name.split(SHARD)[0]
-        return COST_HINT.get(base, 1.0) / (len(seeds_of[base]) if SHARD in name else 1)
+        return COST_HINT.get(base, 30.0) / (len(seeds_of[base]) if SHARD in name else 1)
 
     return sorted(jobs, key=lambda job: -sum(cost(n) for n in job))
 

@@ -80,3 +80,15 @@ def test_three_profiles_by_name_flag_or_environment(monkeypatch):
         profile()
     with pytest.raises(ValueError, match="unknown profile 'medium'"):
         profile("medium")
+
+
+def test_a_pusht_recipe_names_its_heads_and_keeps_the_claims_head_on_every_seed():
+    from course_il.policies.chunked import PUSHT_DEFAULT, PUSHT_FULL
+
+    assert PUSHT_FULL.heads == PUSHT_FULL.HEADS and PUSHT_DEFAULT.first_seed_only == ("MSE",)
+    with pytest.raises(ValueError, match="heads"):
+        PUSHT_FULL.replace(heads=("MSE", "GMM"))
+    with pytest.raises(ValueError, match="heads"):
+        PUSHT_FULL.replace(first_seed_only=("diffusion",))
+    with pytest.raises(ValueError, match="first_seed_only"):
+        PUSHT_FULL.replace(first_seed_only=("LSTM",))

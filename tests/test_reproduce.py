@@ -129,7 +129,7 @@ def test_jobs_follow_the_groups_that_share_trained_policies_longest_first():
     assert sorted(n for job in jobs for n in job) == sorted(EXPERIMENTS)
     for group in JOB_GROUPS:
         assert tuple(n for n in group if n in EXPERIMENTS) in jobs  # in one worker, in their order
-    assert jobs[0] == ("gmm_highway", "diffusion_heads", "diffusion_vs_gmm")
+    assert jobs[:2] == [("pusht_heads",), ("gmm_highway", "diffusion_heads", "diffusion_vs_gmm")]  # unsharded
     assert plan_jobs(["diffusion_vs_gmm", "bc_highway"]) == [("diffusion_vs_gmm",), ("bc_highway",)]
 
 
@@ -144,7 +144,7 @@ def test_a_sharded_experiment_is_one_job_per_training_seed():
     ctx.seeds_given = (40, 41, 42)
     assert tuple(seeds_fn(ctx)) == (40, 41, 42)
     jobs = plan_jobs(["bc_highway", "pusht_heads"], {"pusht_heads": (0, 1, 2)})
-    assert jobs == [("pusht_heads@0",), ("pusht_heads@1",), ("pusht_heads@2",), ("bc_highway",)]  # 6 / 3 > 1
+    assert jobs == [("pusht_heads@0",), ("pusht_heads@1",), ("pusht_heads@2",), ("bc_highway",)]  # 900 / 3 > 45
 
 
 def test_a_fast_claim_that_points_the_right_way_is_indicative_not_no():

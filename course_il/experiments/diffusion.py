@@ -36,7 +36,9 @@ OBSTACLE = "course_il/ObstacleAvoid-v0"
 HIGHWAY = "course_il/Highway-v0"
 NOTEBOOK = "04_diffusion"
 GMM_NOTEBOOK = "02_gaussian_mixtures"
-DDIM_SWEEP = (2, 5, 10, 20, 50, 100)
+DDIM_SWEEP = {"fast": (2, 5, 10, 20, 50, 100), "default": (2, 5, 10, 20), "full": (2, 5, 10, 20, 50, 100)}
+"""DDIM step counts of the sweep per profile (on the first seed's ObstacleAvoid network); the default profile
+leaves out 50 and 100, which cost 1.5 DDPM evaluations and sit within a few points of 20 in the full profile"""
 C3_COMPONENTS = (2, 3, 5)
 SIDE_SHARE = (0.30, 0.70)
 DDIM_GAP = 0.05
@@ -122,7 +124,7 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
     r = recipe(ctx)
     samplers = {"DDPM": {"sampler": "ddpm"}, f"DDIM-{r.ddim_steps}": {"sampler": "ddim", "n_steps": r.ddim_steps}}
     results: dict[str, dict[str, list[dict]]] = {}
-    sweep: dict[int, list[dict]] = {n: [] for n in DDIM_SWEEP if n <= r.T}
+    sweep: dict[int, list[dict]] = {n: [] for n in DDIM_SWEEP[ctx.profile] if n <= r.T}
     keep: dict[str, Any] = {}
     for env_id in (OBSTACLE, HIGHWAY):
         results[env_id] = {name: [] for name in samplers}

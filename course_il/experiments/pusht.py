@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from course_il.policies.chunked import PushTRecipe
 from course_il.reproduce import Claim, Context, eval_seed, head_row, pooled
 
 ENV_ID = "course_il/PushT-v0"
@@ -39,10 +40,9 @@ DIFFUSION_NOTEBOOK = "04_diffusion"
 GMM_NOTEBOOK = "02_gaussian_mixtures"
 BC_NOTEBOOK = "01_behavior_cloning"
 COVERAGE_GOAL = 0.70
-HEADS = ("MSE", "GMM", "diffusion", "diffusion, chunks")
-FIRST_SEED_ONLY = ("diffusion, chunks",)
-"""heads trained on the first training seed only (the claim's three heads run on every seed): a full run on
-one CPU thread takes about 8 minutes of CPU per seed for all four"""
+HEADS = PushTRecipe.HEADS
+"""every head the experiment knows; a recipe's ``heads`` picks which run, its ``first_seed_only`` which of them
+run on its first training seed only (the full profile: the chunked head, about 2 of 7 CPU minutes per seed)"""
 PUBLISHED = {"diffusion policy (state, CNN)": (0.95, 0.91), "LSTM-GMM (state)": (0.67, 0.61)}
 """Chi et al. (2023), PushT with state observations, max coverage: (best checkpoint, average of the last ten)"""
 
@@ -230,8 +230,8 @@ def pusht_seed(ctx: Context, seed: int) -> dict:
     collect_s = time.perf_counter() - t0
     runs: dict[str, dict] = {}
     figures: list[str] = []
-    for head in HEADS:
-        if head in FIRST_SEED_ONLY and seed != r.train_seeds[0]:
+    for head in r.heads:
+        if head in r.first_seed_only and seed != r.train_seeds[0]:
             continue
         policy, agent, losses, train_s = train_head(head, demos, r, seed, chunks=chunks, diffusion=diffusion,
                                                     gmm=gmm, mse_loss=mse_loss)
@@ -253,7 +253,7 @@ def pusht_heads(ctx: Context) -> list[Claim]:
 
     r = recipe(ctx)
     per_seed = ctx.shard_results.get("pusht_heads") or {seed: pusht_seed(ctx, seed) for seed in r.train_seeds}
-    results: dict[str, list[dict]] = {h: [] for h in HEADS}
+    results: dict[str, list[dict]] = {h: [] for h in r.heads}
     gifs: list[Path] = []
     for seed in r.train_seeds:
         for head, run in per_seed[seed]["runs"].items():
@@ -266,7 +266,7 @@ def pusht_heads(ctx: Context) -> list[Claim]:
             for m, c in run["modes"].items():
                 modes[m] = modes.get(m, 0) + c
         name = h + (f" {chunk_of(h, r)}" if h.endswith("chunks") else "") + (
-            f" (seed {r.train_seeds[0]})" if h in FIRST_SEED_ONLY and len(r.train_seeds) > 1 else "")
+            f" (seed {r.train_seeds[0]})" if h in r.first_seed_only and len(r.train_seeds) > 1 else "")
         ctx.heads.append(head_row(name, ENV_ID, r.demos,
                                   pooled(results[h]), modes=", ".join(f"{m} {c}" for m, c in modes.items() if c),
                                   train_s=p["train_s"], ms_per_action=p["ms_per_action"]))
@@ -274,7 +274,7 @@ def pusht_heads(ctx: Context) -> list[Claim]:
     holds = diff["mean"] >= COVERAGE_GOAL
     figures = [_bar_figure(ctx, rates, r), *gifs]
     rows = [{"head": h + (f" (To, Tp, Ta) = {chunk_of(h, r)}" if h.endswith("chunks") else "")
-             + (f", seed {r.train_seeds[0]} only" if h in FIRST_SEED_ONLY and len(r.train_seeds) > 1 else ""),
+             + (f", seed {r.train_seeds[0]} only" if h in r.first_seed_only and len(r.train_seeds) > 1 else ""),
              "mean max coverage [95% CI]": fmt_cov(p),
              "per seed": " ".join(f"{s['mean']:.2f}" for s in p["per_seed"]),
              "worst seed": f"{p['worst_seed_mean']:.2f} (seed {p['worst_seed']})",
@@ -295,7 +295,8 @@ def pusht_heads(ctx: Context) -> list[Claim]:
         + "".join(f"Rollout: [{f.name}]({f.name})\n" for f in figures if f.suffix == ".gif"))
     measured = {h: {k: v for k, v in p.items()} for h, p in rates.items()}
     measured["recipe"] = r.describe()
-    others = ", ".join(f"{h} {fmt_cov(rates[h])}" for h in HEADS if h != "diffusion")
+    others = ", ".join(f"{h}{' (seed ' + str(r.train_seeds[0]) + ')' if h in r.first_seed_only and len(r.train_seeds) > 1 else ''} "
+                       f"{fmt_cov(rates[h])}" for h in r.heads if h != "diffusion")
     return [Claim("C8-PushT", GOALS["C8-PushT"], measured, holds,
                   f"diffusion max coverage {fmt_cov(diff)} (worst seed {diff['worst_seed_mean']:.2f}); {others}",
                   points_right=diff["mean"] > rates["MSE"]["mean"] if "MSE" in rates else None)]

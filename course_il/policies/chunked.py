@@ -206,8 +206,13 @@ class PushTRecipe(DiffusionRecipe):
     """Adam learning rate of the mixture head"""
     n_components: int = 5
     """mixture components K of the GMM head"""
+    heads: tuple[str, ...] = ("MSE", "GMM", "diffusion", "diffusion, chunks")
+    """the heads C8-PushT trains (``course_il.experiments.pusht.HEADS``; the claim's own, "diffusion", always)"""
+    first_seed_only: tuple[str, ...] = ("diffusion, chunks",)
+    """heads trained on the first training seed only: measured beside the claim, not part of it"""
 
     POSITIVE_INTS = DiffusionRecipe.POSITIVE_INTS + ("obs_horizon", "pred_horizon", "action_horizon", "n_components")
+    HEADS = ("MSE", "GMM", "diffusion", "diffusion, chunks")
 
     def _validate(self) -> None:
         super()._validate()
@@ -221,6 +226,12 @@ class PushTRecipe(DiffusionRecipe):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
                 self._bad(name, v, "a finite number > 0")
+        for name in ("heads", "first_seed_only"):
+            v = getattr(self, name)
+            if not isinstance(v, tuple) or any(h not in self.HEADS for h in v):
+                self._bad(name, v, f"a tuple of heads among {self.HEADS}")
+        if "diffusion" not in self.heads or "diffusion" in self.first_seed_only:
+            self._bad("heads", self.heads, "the claim's head 'diffusion' on every seed")
 
     @property
     def chunk(self) -> tuple[int, int, int]:
@@ -242,8 +253,11 @@ PUSHT_FAST = PUSHT_FULL.replace(name="pusht-fast", n_demos=40, n_steps=300, hidd
 """Fast mode (COURSE_IL_FAST=1): CI and nbgrader run notebook 07 with it; the numbers are not the claims'."""
 
 
-PUSHT_DEFAULT = PUSHT_FULL.replace(name="pusht-default", train_seeds=(0, 1, 2), n_eval=60)
-"""The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
+PUSHT_DEFAULT = PUSHT_FULL.replace(name="pusht-default", train_seeds=(0, 1, 2), n_eval=60,
+                                   heads=("MSE", "GMM", "diffusion"), first_seed_only=("MSE",))
+"""The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds for the claim's
+diffusion head and the mixture beside it; MSE on the first seed (0.54-0.58 on every seed of the full profile);
+the chunked head left to the full profile and notebook 07 (it cost 117 of 440 s on the first seed)."""
 
 def pusht_profile(fast: bool | str | None = None) -> PushTRecipe:
     """``PUSHT_FAST``, ``PUSHT_DEFAULT`` or ``PUSHT_FULL``: ``fast`` is a profile name (fast, default, full), a bool
