@@ -33,7 +33,7 @@ import numpy as np
 from torch import nn
 
 from course_il.data import Dataset
-from course_il.recipe import FAST, FULL, Recipe, pick
+from course_il.recipe import FAST, FULL, Recipe
 from course_il.rollout import Trajectory, _check_action, _info_value
 
 ShouldIntervene = Callable[[np.ndarray, dict], bool]
@@ -108,11 +108,6 @@ DAGGER_FAST = DaggerRecipe.from_recipe(FAST, n_demos=5, n_steps=300, batch_size=
 
 DAGGER_DEFAULT = DAGGER_FULL.replace(name="default", train_seeds=(0, 1, 2))
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
-
-def dagger_profile(fast: bool | str | None = None) -> DaggerRecipe:
-    """``DAGGER_FAST``, ``DAGGER_DEFAULT`` or ``DAGGER_FULL``: ``fast`` is a profile name (fast, default, full), a bool
-    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
-    return pick(fast, DAGGER_FAST, DAGGER_DEFAULT, DAGGER_FULL)
 
 
 def make_fit(loss_fn: Callable | None = None, n_steps: int = 300, batch_size: int = 128, lr: float = 3e-3,
@@ -373,5 +368,5 @@ class InteractiveResult:
 
 
 __all__ = ["DAGGER_DEFAULT", "DAGGER_FAST", "DAGGER_FULL", "DaggerRecipe", "Drive", "InteractiveResult", "LabelCounter",
-           "ShouldIntervene", "constant_beta", "dagger_profile", "decaying_beta", "drive", "expert_demos",
+           "ShouldIntervene", "constant_beta", "decaying_beta", "drive", "expert_demos",
            "labels_everywhere", "make_dataset", "make_fit"]

@@ -160,14 +160,32 @@ def profile_name(kind: bool | str | None = None) -> str:
     return kind
 
 
-def pick(kind: bool | str | None, fast: R, default: R, full: R) -> R:
-    """The recipe of the profile ``kind`` (see :func:`profile_name`) among a head's three."""
-    return {"fast": fast, "default": default, "full": full}[profile_name(kind)]
+HEADS = {
+    "bc": ("course_il.recipe", ""),
+    "gmm": ("course_il.policies.gmm", "GMM_"),
+    "binned": ("course_il.policies.autoregressive", "BINNED_"),
+    "diffusion": ("course_il.policies.diffusion", "DIFFUSION_"),
+    "pusht": ("course_il.policies.chunked", "PUSHT_"),
+    "dagger": ("course_il.interactive", "DAGGER_"),
+}
+"""Every head's recipes: the module that defines them and their prefix (``GMM_FAST``, ``GMM_DEFAULT``,
+``GMM_FULL``); "bc" is this module's ``FAST``, ``DEFAULT``, ``FULL``."""
 
 
-def profile(kind: bool | str | None = None) -> Recipe:
-    """``FAST``, ``DEFAULT`` or ``FULL``: see :func:`profile_name` for what ``kind=None`` reads."""
-    return pick(kind, FAST, DEFAULT, FULL)
+def profile(kind: bool | str | None = None, head: str = "bc") -> Recipe:
+    """The recipe of ``head`` (one of :data:`HEADS`: bc, gmm, binned, diffusion, pusht, dagger) in the profile
+    ``kind`` (fast, default or full; see :func:`profile_name` for what ``None`` reads)::
+
+        R = profile()                      # behavior cloning, the profile the environment asks for
+        G = profile("default", "gmm")      # the mixture head's budget in make demo's profile
+    """
+    import importlib
+
+    if head not in HEADS:
+        raise ValueError(f"unknown head {head!r}: use one of {', '.join(HEADS)}")
+    module, prefix = HEADS[head]
+    recipes = importlib.import_module(module)
+    return getattr(recipes, prefix + profile_name(kind).upper())
 
 
-__all__ = ["DEFAULT", "FAST", "FULL", "PROFILES", "Recipe", "pick", "profile", "profile_name"]
+__all__ = ["DEFAULT", "FAST", "FULL", "HEADS", "PROFILES", "Recipe", "profile", "profile_name"]

@@ -57,7 +57,7 @@ class Context:
     """fast, default or full (:data:`course_il.recipe.PROFILES`): each head picks its recipe by it"""
     seeds_given: tuple[int, ...] | None = None
     """the training seeds of ``--seeds``, which every head then uses; None: each head's profile's own
-    (``gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)``)"""
+    (:meth:`recipe_for`)"""
     shard_results: dict = field(default_factory=dict)
     """experiment -> {seed: plain data}: the seeds of a sharded experiment (``SHARDS``), run by other workers"""
     sections: list[str] = field(default_factory=list)
@@ -78,6 +78,11 @@ class Context:
     @property
     def seeds(self) -> tuple[int, ...]:
         return self.recipe.train_seeds
+
+    def recipe_for(self, head: str) -> Recipe:
+        """The budget of ``head`` (``course_il.recipe.HEADS``: gmm, binned, diffusion, pusht, dagger) in this
+        run's profile, on ``--seeds`` when they were given, else on the head's own."""
+        return profile(self.profile, head).with_seeds(self.seeds_given)
 
     def exercises(self, notebook: str):
         """The exercise functions of ``<impl>/<notebook>.ipynb`` (loaded once)."""
@@ -119,6 +124,16 @@ def pooled_high(runs: Sequence[dict]) -> dict:
     worst = max(r["per_seed"], key=lambda s: s["rate"])
     r.update(worst_seed=worst["seed"], worst_seed_rate=worst["rate"])
     return r
+
+
+def counts(runs: Sequence[dict], key: str = "modes") -> str:
+    """Per-seed runs' counts ``run[key]`` (``{"patient": 31, ...}``: the modes episodes took, their end reasons)
+    summed over the seeds, as ``"patient 93, overtake_left 34"`` (zeros left out)."""
+    total: dict[str, int] = {}
+    for run in runs:
+        for k, v in run[key].items():
+            total[str(k)] = total.get(str(k), 0) + int(v)
+    return ", ".join(f"{k} {v}" for k, v in total.items() if v)
 
 
 def fmt_rate(r: dict) -> str:
@@ -495,5 +510,5 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "eval_seed", "shards", "holds_word", "plan_jobs", "run_job", "run_jobs", "fmt_rate", "fmt_worst", "head_row", "pooled",
+__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "counts", "eval_seed", "shards", "holds_word", "plan_jobs", "run_job", "run_jobs", "fmt_rate", "fmt_worst", "head_row", "pooled",
            "pooled_high", "rate", "registry", "reproduce"]

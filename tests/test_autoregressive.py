@@ -12,7 +12,7 @@ import torch
 from course_il.exercises import load
 from course_il.experiments import autoregressive as ar
 from course_il.policies.autoregressive import (BINNED_FAST, AutoregressivePolicy, BinnedRecipe, FactorizedPolicy,
-                                               binned_agent, binned_recipe, nll_loss, plugins)
+                                               binned_agent, nll_loss, plugins)
 
 ROOT = Path(__file__).resolve().parents[1]
 SOLUTION = ROOT / "solutions" / "03_autoregressive.ipynb"
@@ -89,7 +89,9 @@ def test_heads_need_their_plugins() -> None:
 
 
 def test_binned_recipe_validates_its_fields() -> None:
-    assert binned_recipe(True) is BINNED_FAST and BINNED_FAST.n_bins >= 2
+    from course_il.recipe import profile
+
+    assert profile(True, "binned") is BINNED_FAST and BINNED_FAST.n_bins >= 2
     with pytest.raises(ValueError, match="n_bins"):
         BINNED_FAST.replace(n_bins=0)
     with pytest.raises(ValueError, match="temperature"):

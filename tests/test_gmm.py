@@ -12,7 +12,7 @@ import torch
 
 from course_il.exercises import load
 from course_il.policies import TorchAgent
-from course_il.policies.gmm import GMM_FAST, GMM_FULL, GMMPolicy, GMMRecipe, gmm_profile, nll_loss
+from course_il.policies.gmm import GMM_FAST, GMM_FULL, GMMPolicy, GMMRecipe, nll_loss
 
 ROOT = Path(__file__).resolve().parents[1]
 SOLUTION = ROOT / "solutions" / "02_gaussian_mixtures.ipynb"
@@ -104,7 +104,9 @@ def test_nll_training_fits_two_modes(ex) -> None:
 
 
 def test_recipe() -> None:
-    assert gmm_profile(False) is GMM_FULL and gmm_profile(True) is GMM_FAST
+    from course_il.recipe import profile
+
+    assert profile(False, "gmm") is GMM_FULL and profile(True, "gmm") is GMM_FAST
     assert GMM_FULL.n_components >= 2 and GMM_FULL.n_steps >= GMM_FAST.n_steps
     assert GMM_FULL.replace(n_components=1).n_components == 1
     for bad in ({"n_components": 0}, {"min_std": 0.0}, {"temperature": -1.0}, {"logit_scale": float("nan")}):

@@ -39,8 +39,8 @@ def test_fast_profile_runs_and_reports(tmp_path: Path) -> None:
     assert set(pusht.HEADS) <= set(claim.measured)
     for head in pusht.HEADS:
         m = claim.measured[head]
-        assert 0 <= m["ci95"][0] <= m["mean"] <= m["ci95"][1] <= 1 and m["episodes"] == pusht.recipe(ctx).n_eval
-    assert np.isclose(claim.measured["diffusion, chunks"]["plans_per_step"], 1 / pusht.recipe(ctx).action_horizon,
+        assert 0 <= m["ci95"][0] <= m["mean"] <= m["ci95"][1] <= 1 and m["episodes"] == ctx.recipe_for("pusht").n_eval
+    assert np.isclose(claim.measured["diffusion, chunks"]["plans_per_step"], 1 / ctx.recipe_for("pusht").action_horizon,
                       atol=0.05)
     assert len(ctx.heads) == len(pusht.HEADS) and "C8-PushT" in ctx.sections[0]
     for name in ("c8_pusht_heads.png", "c8_pusht_expert.gif", "c8_pusht_diffusion.gif"):

@@ -59,12 +59,18 @@ def test_a_head_adds_its_own_fields():
 
 
 def test_three_profiles_by_name_flag_or_environment(monkeypatch):
-    from course_il.policies.gmm import GMM_DEFAULT, GMM_FAST, GMM_FULL, gmm_profile
-    from course_il.recipe import DEFAULT, FAST, FULL, PROFILES, profile, profile_name
+    from course_il.policies.gmm import GMM_DEFAULT, GMM_FAST, GMM_FULL
+    from course_il.recipe import DEFAULT, FAST, FULL, HEADS, PROFILES, profile, profile_name
 
     assert PROFILES == ("fast", "default", "full")
     assert (profile("fast"), profile("default"), profile("full")) == (FAST, DEFAULT, FULL)
-    assert (gmm_profile("fast"), gmm_profile("default"), gmm_profile("full")) == (GMM_FAST, GMM_DEFAULT, GMM_FULL)
+    assert (profile("fast", "gmm"), profile("default", "gmm"), profile("full", "gmm")) == (GMM_FAST, GMM_DEFAULT, GMM_FULL)
+    for head in HEADS:  # one shape: every head has its three recipes, each named for its profile
+        recipes = [profile(kind, head) for kind in PROFILES]
+        assert all(isinstance(r, Recipe) for r in recipes) and len(recipes[1].train_seeds) >= 3, head
+        assert len(recipes[2].train_seeds) >= 5 and recipes[1].train_seeds == (0, 1, 2), head
+    with pytest.raises(ValueError, match="unknown head 'lstm': use one of bc, gmm, binned, diffusion, pusht, dagger"):
+        profile("full", "lstm")
     assert profile(True) is FAST and profile(False) is FULL  # the older fast flag
     assert len(DEFAULT.train_seeds) >= 3 and len(FULL.train_seeds) >= 5
     monkeypatch.delenv("COURSE_IL_FAST", raising=False)
@@ -74,7 +80,7 @@ def test_three_profiles_by_name_flag_or_environment(monkeypatch):
     monkeypatch.setenv("COURSE_IL_FAST", "1")
     assert profile_name() == "fast"
     monkeypatch.setenv("COURSE_IL_PROFILE", "default")
-    assert profile_name() == "default" and gmm_profile() is GMM_DEFAULT
+    assert profile_name() == "default" and profile(head="gmm") is GMM_DEFAULT
     monkeypatch.setenv("COURSE_IL_PROFILE", "quick")
     with pytest.raises(ValueError, match="COURSE_IL_PROFILE='quick' is not a profile: use one of fast, default, full"):
         profile()

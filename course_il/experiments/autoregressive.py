@@ -74,7 +74,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from course_il.reproduce import (Claim, Context, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
+from course_il.reproduce import (Claim, Context, counts, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
                                  rate)
 
 HIGHWAY = "course_il/Highway-v0"
@@ -283,12 +283,6 @@ def plot_bins_sweep(rows: list[dict[str, Any]], axes=None):
 # ------------------------------------------------------------------ the experiment of `course-il reproduce`
 
 
-def _recipe(ctx: Context):
-    from course_il.policies.autoregressive import binned_recipe
-
-    return binned_recipe(ctx.profile).with_seeds(ctx.seeds_given)
-
-
 def _run_env(ctx: Context, env_id: str, recipe, ex, with_decisions: bool) -> dict[str, Any]:
     """Both heads, one training run per seed: per-seed records, and the first seed's policies for the figures."""
     from course_il.data import collect_demos
@@ -330,27 +324,11 @@ def _pooled_inconsistent(runs: list[dict], worst_high: bool) -> dict[str, Any]:
     return r
 
 
-def _modes(runs: list[dict]) -> str:
-    total: dict[str, int] = {}
-    for r in runs:
-        for k, v in r["modes"].items():
-            total[k] = total.get(k, 0) + v
-    return ", ".join(f"{k} {v}" for k, v in total.items() if v)
-
-
-def _ends(runs: list[dict]) -> str:
-    total: dict[str, int] = {}
-    for r in runs:
-        for k, v in r["end_reasons"].items():
-            total[k] = total.get(k, 0) + v
-    return ", ".join(f"{k} {v}" for k, v in total.items() if v)
-
-
 def binned_heads(ctx: Context) -> list[Claim]:
     from course_il.evaluate import format_table
 
     ex = ctx.exercises(NOTEBOOK)
-    recipe = _recipe(ctx)
+    recipe = ctx.recipe_for("binned")
     hw = _run_env(ctx, HIGHWAY, recipe, ex, with_decisions=True)
     ob = _run_env(ctx, OBSTACLE, recipe, ex, with_decisions=False)
     success = {(env, kind): pooled(res["runs"][kind]) for env, res in (("Highway", hw), ("ObstacleAvoid", ob))
@@ -360,7 +338,7 @@ def binned_heads(ctx: Context) -> list[Claim]:
     for (env, kind), res in success.items():
         runs = (hw if env == "Highway" else ob)["runs"][kind]
         ctx.heads.append(head_row(HEAD_NAMES[kind], HIGHWAY if env == "Highway" else OBSTACLE, "many", res,
-                                  modes=_modes(runs), train_s=float(np.mean([x["train_s"] for x in runs])),
+                                  modes=counts(runs), train_s=float(np.mean([x["train_s"] for x in runs])),
                                   ms_per_action=float(np.mean([x["ms_per_action"] for x in runs]))))
     figures = _figures(ctx, hw, ob, recipe)
     rows = []
@@ -370,10 +348,10 @@ def binned_heads(ctx: Context) -> list[Claim]:
         if env == "Highway":
             row["inconsistent [95% CI]"] = fmt_rate(inc[kind])
             row["inconsistent worst seed"] = fmt_worst(inc[kind])
-            row["end reasons"] = _ends(hw["runs"][kind])
+            row["end reasons"] = counts(hw["runs"][kind], "end_reasons")
         else:
             row["inconsistent [95% CI]"] = row["inconsistent worst seed"] = "-"
-            row["end reasons"] = _ends(ob["runs"][kind])
+            row["end reasons"] = counts(ob["runs"][kind], "end_reasons")
         rows.append(row)
     ctx.sections.append("\n".join([
         "## C4 / C4-Obstacle: binned heads, autoregressive against factorized", "",

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from course_il.reproduce import (Claim, Context, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
+from course_il.reproduce import (Claim, Context, counts, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
                                  pooled_high)
 
 OBSTACLE = "course_il/ObstacleAvoid-v0"
@@ -86,18 +86,6 @@ def fmt_split(split: list[dict[str, int]]) -> str:
     return " ".join(f"{d['L']}L/{d['R']}R" for d in split) or "no fork reached"
 
 
-def _sum(runs: list[dict], key: str) -> dict[str, int]:
-    total: dict[str, int] = {}
-    for r in runs:
-        for k, v in r[key].items():
-            total[k] = total.get(k, 0) + v
-    return total
-
-
-def _modes(runs: list[dict]) -> str:
-    return ", ".join(f"{k} {v}" for k, v in _sum(runs, "modes").items() if v)
-
-
 def _per_seed_table(r: Runs, obstacle: bool) -> str:
     from course_il.evaluate import format_table
 
@@ -141,7 +129,7 @@ def bc_mode_averaging(ctx: Context) -> list[Claim]:
     for name, r in results.items():
         rates[name]["final_loss"] = [x["final_loss"] for x in r.runs]
         ctx.heads.append(head_row(f"MSE{' (4x width)' if r.setting.hidden_factor > 1 else ''}", OBSTACLE,
-                                  r.setting.mix, rates[name], modes=_modes(r.runs),
+                                  r.setting.mix, rates[name], modes=counts(r.runs),
                                   train_s=float(np.mean([x["train_s"] for x in r.runs])),
                                   ms_per_action=float(np.mean([x["ms_per_action"] for x in r.runs]))))
     for name in ("many demonstrators", "many, 4x width"):
@@ -187,7 +175,7 @@ def bc_highway(ctx: Context) -> list[Claim]:
     one = pooled(results["one demonstrator"].runs)
     many = pooled_high(results["many demonstrators"].runs)
     for name, r, res in (("one", results["one demonstrator"], one), ("many", results["many demonstrators"], many)):
-        ctx.heads.append(head_row("MSE", HIGHWAY, name, res, modes=_modes(r.runs),
+        ctx.heads.append(head_row("MSE", HIGHWAY, name, res, modes=counts(r.runs),
                                   train_s=float(np.mean([x["train_s"] for x in r.runs])),
                                   ms_per_action=float(np.mean([x["ms_per_action"] for x in r.runs]))))
     experts_ok = all(e["successes"] == e["episodes"] for e in experts.values())

@@ -3,7 +3,7 @@
 The exercise functions come from ``--impl``: ``expected_mistakes`` (notebook
 05) counts the mistakes, ``dagger`` and ``hg_dagger`` (notebook 06) collect the
 data. The budget is :class:`course_il.interactive.DaggerRecipe`
-(``dagger_profile``) on the context's training seeds.
+(``ctx.recipe_for("dagger")``) on the context's training seeds.
 
 Claims:
 
@@ -307,9 +307,7 @@ def _figures(ctx: Context, c5: dict, hw: dict) -> list:
 
 
 def compounding_and_dagger(ctx: Context) -> list[Claim]:
-    from course_il.interactive import dagger_profile
-
-    R = dagger_profile(ctx.profile).with_seeds(ctx.seeds_given)
+    R = ctx.recipe_for("dagger")
     ex05 = ctx.exercises("05_covariate_shift")
     ex06 = ctx.exercises("06_dagger")
     t0 = time.perf_counter()

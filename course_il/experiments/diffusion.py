@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from course_il.reproduce import (Claim, Context, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled)
+from course_il.reproduce import (Claim, Context, counts, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled)
 
 OBSTACLE = "course_il/ObstacleAvoid-v0"
 HIGHWAY = "course_il/Highway-v0"
@@ -54,12 +54,6 @@ GOALS = {
 
 _HIGHWAY_DDPM: dict = {}
 """(impl, seed, recipe) -> the Highway DDPM run of ``diffusion_heads``, reused by ``diffusion_vs_gmm``"""
-
-
-def recipe(ctx: Context):
-    from course_il.policies.diffusion import diffusion_profile
-
-    return diffusion_profile(ctx.profile).with_seeds(ctx.seeds_given)
 
 
 def _sides(result) -> str:
@@ -104,14 +98,6 @@ def _left_share(runs: list[dict]) -> float | None:
     return sum(r["left"] for r in runs) / forks if forks else None
 
 
-def _modes(runs: list[dict]) -> str:
-    total: dict[str, int] = {}
-    for r in runs:
-        for k, v in r["modes"].items():
-            total[k] = total.get(k, 0) + v
-    return ", ".join(f"{k} {v}" for k, v in total.items() if v)
-
-
 def _mean(runs: list[dict], key: str) -> float:
     return float(np.mean([r[key] for r in runs]))
 
@@ -121,7 +107,7 @@ def _mean(runs: list[dict], key: str) -> float:
 
 def diffusion_heads(ctx: Context) -> list[Claim]:
     ex = ctx.exercises(NOTEBOOK)
-    r = recipe(ctx)
+    r = ctx.recipe_for("diffusion")
     samplers = {"DDPM": {"sampler": "ddpm"}, f"DDIM-{r.ddim_steps}": {"sampler": "ddim", "n_steps": r.ddim_steps}}
     results: dict[str, dict[str, list[dict]]] = {}
     sweep: dict[int, list[dict]] = {n: [] for n in DDIM_SWEEP[ctx.profile] if n <= r.T}
@@ -148,7 +134,7 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
                 + f" (trained {train_s:.0f} s)", flush=True)
         for name in samplers:
             runs = results[env_id][name]
-            ctx.heads.append(head_row(f"diffusion {name}", env_id, "many", pooled(runs), modes=_modes(runs),
+            ctx.heads.append(head_row(f"diffusion {name}", env_id, "many", pooled(runs), modes=counts(runs),
                                       train_s=_mean(runs, "train_s"), ms_per_action=_mean(runs, "ms_per_action")))
 
     ddpm_runs, ddim_runs = results[OBSTACLE]["DDPM"], results[OBSTACLE][f"DDIM-{r.ddim_steps}"]
@@ -166,7 +152,7 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
                          "per seed": fmt_per_seed(p), "worst seed": fmt_worst(p),
                          "left share of forks" if env_id == OBSTACLE else "modes":
                              (f"{100 * _left_share(runs):.0f}%" if _left_share(runs) is not None else "-")
-                             if env_id == OBSTACLE else _modes(runs),
+                             if env_id == OBSTACLE else counts(runs),
                          "ms/action": round(_mean(runs, "ms_per_action"), 2)})
     sweep_rows = [{"DDIM steps": n, "success [95% CI]": fmt_rate(p), "per seed": fmt_per_seed(p),
                    "ms/action": round(_mean(sweep[n], "ms_per_action"), 2)} for n, p in sweep_rates.items()]
@@ -301,14 +287,12 @@ def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, 
 
 def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
     from course_il.evaluate import format_table
-    from course_il.policies.gmm import gmm_profile
-
     from course_il.experiments.gmm import train_gmm
 
     ex = ctx.exercises(NOTEBOOK)
     gex = ctx.exercises(GMM_NOTEBOOK)
-    r = recipe(ctx)
-    g = gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)
+    r = ctx.recipe_for("diffusion")
+    g = ctx.recipe_for("gmm")
     results: dict[str, list[dict]] = {}
     for k in C3_COMPONENTS:
         gk = g.replace(n_components=k)
@@ -336,7 +320,7 @@ def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
     vs_best = ("beats" if diff["ci95"][0] > best["rate"] else
                "is beaten by" if best["ci95"][0] > diff["rate"] else "is level with")
     rows = [{"head": n, "success [95% CI]": fmt_rate(p), "per seed": fmt_per_seed(p), "worst seed": fmt_worst(p),
-             "modes": _modes(results[n])} for n, p in rates.items()]
+             "modes": counts(results[n])} for n, p in rates.items()]
     ctx.sections.append(
         "## C3: diffusion against the Gaussian mixture on three styles (Highway, many demonstrators)\n\n"
         f"GMM: {g.describe()}, K in {C3_COMPONENTS}; diffusion: {r.describe()}; every policy evaluated on "

@@ -249,10 +249,9 @@ def _fmt_sides(s: dict[str, int]) -> str:
 
 def gmm_obstacle(ctx: Context) -> list[Claim]:
     from course_il.evaluate import format_table
-    from course_il.policies.gmm import gmm_profile
 
     ex = ctx.exercises(NOTEBOOK)
-    gmm = gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)
+    gmm = ctx.recipe_for("gmm")
     single = gmm.replace(n_components=1)
     t = gmm.temperature
     settings = {f"GMM K={gmm.n_components}": (gmm, {"mode": "sample", "temperature": t}),
@@ -348,11 +347,10 @@ def gmm_highway(ctx: Context) -> list[Claim]:
     from course_il.evaluate import evaluate, format_table
     from course_il.experts import mixes
     from course_il.policies import TorchAgent
-    from course_il.policies.gmm import gmm_profile
     from course_il.train import train_bc
 
     ex = ctx.exercises(NOTEBOOK)
-    gmm = gmm_profile(ctx.profile).with_seeds(ctx.seeds_given)
+    gmm = ctx.recipe_for("gmm")
     runs, keep = [], {}
     for seed in gmm.train_seeds:
         run, trained, res = _run(HIGHWAY, "many", ex, gmm, seed, mode="sample", temperature=gmm.temperature)

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from course_il.policies.chunked import PushTRecipe
-from course_il.reproduce import Claim, Context, eval_seed, head_row, pooled
+from course_il.reproduce import Claim, Context, counts, eval_seed, head_row, pooled
 
 ENV_ID = "course_il/PushT-v0"
 NOTEBOOK = "07_pusht"
@@ -51,12 +51,6 @@ GOALS = {
                 "maximum coverage over an episode, pooled over the training seeds with a 95 % interval; MSE, GMM and "
                 "diffusion on action chunks measured beside it",
 }
-
-
-def recipe(ctx: Context):
-    from course_il.policies.chunked import pusht_profile
-
-    return pusht_profile(ctx.profile).with_seeds(ctx.seeds_given)
 
 
 def make_env(render_mode: str | None = None):
@@ -224,7 +218,7 @@ def pusht_seed(ctx: Context, seed: int) -> dict:
     # an unfinished exercise stops this seed before a minute of collection, not after
     require(chunks.chunk_demos, chunks.receding_horizon_step, mse_loss, gmm.gmm_log_prob, gmm.gmm_sample,
             diffusion.cosine_beta_schedule, diffusion.diffusion_loss, diffusion.ddim_sample)
-    r = recipe(ctx)
+    r = ctx.recipe_for("pusht")
     t0 = time.perf_counter()
     demos = collect(r, seed)
     collect_s = time.perf_counter() - t0
@@ -251,7 +245,7 @@ def pusht_heads(ctx: Context) -> list[Claim]:
 
     from course_il.evaluate import format_table
 
-    r = recipe(ctx)
+    r = ctx.recipe_for("pusht")
     per_seed = ctx.shard_results.get("pusht_heads") or {seed: pusht_seed(ctx, seed) for seed in r.train_seeds}
     results: dict[str, list[dict]] = {h: [] for h in r.heads}
     gifs: list[Path] = []
@@ -261,14 +255,10 @@ def pusht_heads(ctx: Context) -> list[Claim]:
         gifs += [Path(f) for f in per_seed[seed]["figures"]]
     rates = {h: pooled_coverage(runs) for h, runs in results.items()}
     for h, p in rates.items():
-        modes: dict[str, int] = {}
-        for run in results[h]:
-            for m, c in run["modes"].items():
-                modes[m] = modes.get(m, 0) + c
         name = h + (f" {chunk_of(h, r)}" if h.endswith("chunks") else "") + (
             f" (seed {r.train_seeds[0]})" if h in r.first_seed_only and len(r.train_seeds) > 1 else "")
         ctx.heads.append(head_row(name, ENV_ID, r.demos,
-                                  pooled(results[h]), modes=", ".join(f"{m} {c}" for m, c in modes.items() if c),
+                                  pooled(results[h]), modes=counts(results[h]),
                                   train_s=p["train_s"], ms_per_action=p["ms_per_action"]))
     diff = rates["diffusion"]
     holds = diff["mean"] >= COVERAGE_GOAL
@@ -360,7 +350,7 @@ def _gifs(ctx: Context, r, diffusion_agent: Any) -> list:
 EXPERIMENTS = {
     "pusht_heads": (pusht_heads, ("C8-PushT",)),
 }
-SHARDS = {"pusht_heads": (lambda ctx: recipe(ctx).train_seeds, pusht_seed)}
+SHARDS = {"pusht_heads": (lambda ctx: ctx.recipe_for("pusht").train_seeds, pusht_seed)}
 """experiments whose training seeds can run in separate workers: name -> (its seeds, one seed's plain data);
 ``course-il reproduce --jobs N`` runs each seed as a job of its own and the experiment pools them"""
 NOT_IN_FAST = {

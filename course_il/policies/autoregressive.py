@@ -44,7 +44,7 @@ import torch
 from torch import nn
 
 from course_il.policies.mlp import MLP, TorchAgent
-from course_il.recipe import FAST, FULL, Recipe, pick
+from course_il.recipe import FAST, FULL, Recipe
 
 LogitsFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """``logits_fn(obs (B, O), prev_bins long (B, d)) -> (B, N)``: dimension d's logits."""
@@ -253,11 +253,6 @@ BINNED_FAST = BinnedRecipe.from_recipe(FAST, n_steps=600, hidden=128, depth=2, l
 
 BINNED_DEFAULT = BINNED_FULL.replace(name="default", train_seeds=(0, 1, 2))
 
-def binned_recipe(fast: bool | str | None = None) -> BinnedRecipe:
-    """``BINNED_FAST``, ``BINNED_DEFAULT`` or ``BINNED_FULL``: ``fast`` is a profile name (fast, default, full), a bool
-    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
-    return pick(fast, BINNED_FAST, BINNED_DEFAULT, BINNED_FULL)
-
 
 def nll_loss(policy: _BinnedPolicy, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
     """The training loss of both heads: ``-mean_b log pi(bins(a_b) | s_b)`` (cross-entropy per dimension, summed)."""
@@ -271,4 +266,4 @@ def binned_agent(policy: _BinnedPolicy, seed: int = 0, temperature: float = Binn
 
 
 __all__ = ["AutoregressivePolicy", "BINNED_DEFAULT", "BINNED_FAST", "BINNED_FULL", "BinnedRecipe", "FactorizedPolicy", "HEADS",
-           "LogitsFn", "binned_agent", "binned_recipe", "nll_loss", "plugins"]
+           "LogitsFn", "binned_agent", "nll_loss", "plugins"]

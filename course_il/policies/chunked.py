@@ -38,7 +38,6 @@ import torch
 from torch import nn
 
 from course_il.policies.diffusion import DiffusionRecipe
-from course_il.recipe import pick
 
 ChunkFn = Callable[..., tuple[torch.Tensor, torch.Tensor]]
 StepFn = Callable[..., tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]]
@@ -259,11 +258,6 @@ PUSHT_DEFAULT = PUSHT_FULL.replace(name="pusht-default", train_seeds=(0, 1, 2), 
 diffusion head and the mixture beside it; MSE on the first seed (0.54-0.58 on every seed of the full profile);
 the chunked head left to the full profile and notebook 07 (it cost 117 of 440 s on the first seed)."""
 
-def pusht_profile(fast: bool | str | None = None) -> PushTRecipe:
-    """``PUSHT_FAST``, ``PUSHT_DEFAULT`` or ``PUSHT_FULL``: ``fast`` is a profile name (fast, default, full), a bool
-    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
-    return pick(fast, PUSHT_FAST, PUSHT_DEFAULT, PUSHT_FULL)
-
 
 __all__ = ["PUSHT_DEFAULT", "PUSHT_FAST", "PUSHT_FULL", "ChunkDataset", "ChunkedAgent", "PushTRecipe", "check_horizons",
-           "chunk_dataset", "pusht_profile"]
+           "chunk_dataset"]

@@ -34,7 +34,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from course_il.recipe import FAST, FULL, Recipe, pick
+from course_il.recipe import FAST, FULL, Recipe
 
 SAMPLERS = ("ddpm", "ddim")
 
@@ -316,11 +316,6 @@ without reaching the claims' thresholds: calibrated on ObstacleAvoid, seeds 0-2,
 DIFFUSION_DEFAULT = DIFFUSION_FULL.replace(name="diffusion-default", train_seeds=(0, 1, 2))
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
 
-def diffusion_profile(fast: bool | str | None = None) -> DiffusionRecipe:
-    """``DIFFUSION_FAST``, ``DIFFUSION_DEFAULT`` or ``DIFFUSION_FULL``: ``fast`` is a profile name (fast, default, full), a bool
-    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
-    return pick(fast, DIFFUSION_FAST, DIFFUSION_DEFAULT, DIFFUSION_FULL)
-
 
 def make_diffusion_policy(ex: Any, obs_dim: int, act_dim: int, recipe: DiffusionRecipe, seed: int = 0,
                           **kwargs: Any) -> DiffusionPolicy:
@@ -333,4 +328,4 @@ def make_diffusion_policy(ex: Any, obs_dim: int, act_dim: int, recipe: Diffusion
 
 
 __all__ = ["DIFFUSION_DEFAULT", "DIFFUSION_FAST", "DIFFUSION_FULL", "SAMPLERS", "DiffusionPolicy", "DiffusionRecipe", "EpsNet",
-           "TimestepEmbedding", "diffusion_bc_loss", "diffusion_profile", "make_diffusion_policy"]
+           "TimestepEmbedding", "diffusion_bc_loss", "make_diffusion_policy"]

@@ -41,7 +41,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from course_il.policies.mlp import MLP
-from course_il.recipe import FAST, FULL, Recipe, pick
+from course_il.recipe import FAST, FULL, Recipe
 
 LogProbFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 SampleFn = Callable[..., torch.Tensor]
@@ -242,11 +242,6 @@ components are still wide, and at 1 it reaches 20 % on ObstacleAvoid in 1500 ste
 GMM_DEFAULT = GMM_FULL.replace(name="gmm-default", train_seeds=(0, 1, 2), n_eval=60)
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
 
-def gmm_profile(fast: bool | str | None = None) -> GMMRecipe:
-    """``GMM_FAST``, ``GMM_DEFAULT`` or ``GMM_FULL``: ``fast`` is a profile name (fast, default, full), a bool
-    (the fast flag) or None (the environment: :func:`course_il.recipe.profile_name`)."""
-    return pick(fast, GMM_FAST, GMM_DEFAULT, GMM_FULL)
-
 
 def gmm_policy_for_env(env_id: str, n_components: int = 5, hidden: int = 64, depth: int = 2, **kwargs) -> GMMPolicy:
     """A :class:`GMMPolicy` sized for a continuous-action environment."""
@@ -260,5 +255,5 @@ def gmm_policy_for_env(env_id: str, n_components: int = 5, hidden: int = 64, dep
     return GMMPolicy(obs_dim, act_dim, n_components, hidden, depth, **kwargs)
 
 
-__all__ = ["ACT_MODES", "GMM_DEFAULT", "GMM_FAST", "GMM_FULL", "GMMPolicy", "GMMRecipe", "gmm_policy_for_env", "gmm_profile",
+__all__ = ["ACT_MODES", "GMM_DEFAULT", "GMM_FAST", "GMM_FULL", "GMMPolicy", "GMMRecipe", "gmm_policy_for_env",
            "nll_loss"]
