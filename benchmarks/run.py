@@ -39,6 +39,7 @@ SECTIONS = [
     "gmm",  # Gaussian mixtures (notebook 02): training seconds to 95 % on ObstacleAvoid, ms/action
     "autoregressive",  # binned heads (notebook 03): training seconds to 90 % on ObstacleAvoid, ms/action
     "diffusion",  # diffusion (notebook 04): training seconds to the threshold, DDIM-10 vs DDPM-100 sampling speed
+    "denoisers",  # chunk denoisers (notebook 07): the U-Net's ms per step against the eps-MLP's
     "dagger",  # DAgger / HG-DAgger (notebook 06): seconds per run, labels, unsafe events, final success
     "grading",  # course-il grade --jobs 1/2: notebooks of 01 graded per minute, where the seconds go
     "teleop",  # notebook 08's teleoperation widget: frames per second in the kernel (and in the browser, if measured)

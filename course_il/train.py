@@ -63,6 +63,7 @@ def train_loop(
     *,
     grad_clip: float | None = 1.0,
     warmup: int = 0,
+    ema: float | None = None,
     progress: bool = False,
 ) -> list[float]:
     """Train ``policy`` in place on ``dataset`` for ``n_steps`` minibatches; return each step's loss.
@@ -73,12 +74,20 @@ def train_loop(
     norm is clipped to ``grad_clip`` (``None``: no clipping). ``loss_fn(policy,
     obs (B, O), act (B, D))`` returns a scalar tensor, exactly as for notebook
     01's ``fit``. The same generator seed gives the same run.
+
+    ``ema`` (a decay in (0, 1), e.g. 0.999): keep an exponential moving average
+    of the weights, ``w_avg <- d * w_avg + (1 - d) * w`` after every step with
+    ``d = min(ema, (1 + step) / (10 + step))`` (the first weights are forgotten
+    fast), and leave the *average* in the policy at the end: what evaluation and
+    sampling then use, as Diffusion Policy does. ``None``: the last weights.
     """
     for what, v, low in (("n_steps", n_steps, 1), ("batch_size", batch_size, 1), ("warmup", warmup, 0)):
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
             raise ValueError(f"train_loop: {what} must be an integer >= {low}, got {v!r}")
     if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not math.isfinite(lr) or lr < 0:
         raise ValueError(f"train_loop: lr must be a finite number >= 0, got {lr!r}")
+    if ema is not None and (isinstance(ema, bool) or not isinstance(ema, (int, float)) or not 0 < ema < 1):
+        raise ValueError(f"train_loop: ema must be a decay between 0 and 1 (e.g. 0.999) or None, got {ema!r}")
     obs_all, act_all = dataset.tensors() if hasattr(dataset, "tensors") else (None, None)
     if obs_all is None or len(obs_all) == 0:
         raise ValueError("train_loop: the dataset is empty; collect some demonstrations first")
@@ -94,6 +103,7 @@ def train_loop(
 
     schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_factor)
     batches = _minibatches(len(obs_all), batch_size, generator)
+    averaged = [p.detach().clone() for p in params] if ema is not None else None
     from tqdm import tqdm
 
     policy.train()
@@ -114,7 +124,16 @@ def train_loop(
             nn.utils.clip_grad_norm_(params, grad_clip)
         optimizer.step()
         schedule.step()
+        if averaged is not None:
+            decay = min(float(ema), (1 + len(losses)) / (10 + len(losses)))
+            with torch.no_grad():
+                for a, p in zip(averaged, params):
+                    a.lerp_(p, 1.0 - decay)
         losses.append(value)
+    if averaged is not None:
+        with torch.no_grad():
+            for p, a in zip(params, averaged):
+                p.copy_(a)
     policy.eval()
     return losses
 

@@ -65,3 +65,32 @@ def test_train_bc_takes_the_recipe_and_its_changes(demos):
     made = train_bc(OBSTACLE, "one", train_loop, _mse, small, seed=3,
                     make_policy=lambda o, d, r: MLPPolicy(o, d, hidden=r.hidden, depth=1))
     assert made.policy.depth == 1
+
+
+def test_train_loop_leaves_the_moving_average_of_the_weights_in_the_policy(demos):
+    """``ema``: the policy ends with the exponential moving average of the weights after every step, with the
+    decay's warm-up, recomputed here from the weights of a plain run on the same minibatches."""
+    def policy():
+        torch.manual_seed(0)
+        return MLPPolicy(demos.obs.shape[1], 2)
+
+    seen = []
+
+    def recording(p, obs, act):  # the weights each step starts from: w_0 .. w_{n-1}
+        seen.append([q.detach().clone() for q in p.parameters()])
+        return _mse(p, obs, act)
+
+    plain = policy()
+    losses = train_loop(plain, recording, demos, 40, 64, 3e-3, torch.Generator().manual_seed(1))
+    weights = seen + [[q.detach().clone() for q in plain.parameters()]]  # ... and w_n, the last
+    average = [w.clone() for w in weights[0]]
+    for step in range(40):
+        d = min(0.9, (1 + step) / (10 + step))
+        average = [d * a + (1 - d) * w for a, w in zip(average, weights[step + 1])]
+    averaged = policy()
+    assert train_loop(averaged, _mse, demos, 40, 64, 3e-3, torch.Generator().manual_seed(1), ema=0.9) == losses
+    for got, want, last in zip(averaged.parameters(), average, plain.parameters()):
+        assert torch.allclose(got, want, rtol=1e-5, atol=1e-6) and not torch.allclose(got, last)
+    for bad in (0, 1, 1.5, True):
+        with pytest.raises(ValueError, match="ema must be a decay between 0 and 1"):
+            train_loop(policy(), _mse, demos, 2, ema=bad)
