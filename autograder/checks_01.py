@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, isolated_rng,
-                             load_expected, plain, print_stand_ins, probe_seed, reference_stand_ins, run_in_process,
+                             load_expected, plain, print_stand_ins, probe_seed, preload_stand_ins, run_in_process,
                              type_name)
 from course_il.recipe import FAST
 
@@ -558,7 +558,7 @@ def warm() -> None:
         load_expected(NOTEBOOK)
     except FileNotFoundError:  # no expected data yet: the student's own helpers are used
         pass
-    reference_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
 
 
 def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from autograder.core import (Check, fail, install_stand_ins, integration_demos, isolated_rng, plain, print_stand_ins,
-                             probe_seed, reference_stand_ins, run_in_process, type_name)
+                             probe_seed, preload_stand_ins, run_in_process, type_name)
 
 NOTEBOOK = "02_gaussian_mixtures"
 LOG_2PI = math.log(2 * math.pi)
@@ -664,7 +664,7 @@ def warm() -> None:
     """Collect the integration probe's demonstrations and load the stand-ins (the grader's zygote calls this
     before it forks: an isolated child cannot read solutions/)."""
     integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
-    reference_stand_ins(NOTEBOOK)
+    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
 
 
 def probe_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable[..., Any],

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from autograder.core import (Check, allclose, fail, install_stand_ins, integration_demos, isolated_rng, load_expected,
-                             plain, print_stand_ins, probe_seed, reference_stand_ins, run_in_process, type_name)
+                             plain, print_stand_ins, probe_seed, preload_stand_ins, run_in_process, type_name)
 
 NOTEBOOK = "03_autoregressive"
 ALPHA_TOTAL = 1e-3
@@ -912,7 +912,7 @@ def warm() -> None:
         load_expected(NOTEBOOK)
     except FileNotFoundError:  # no expected data yet: the student's own helpers are used
         pass
-    reference_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
 
 
 def probe_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[..., Any],

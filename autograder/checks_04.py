@@ -43,7 +43,7 @@ from torch import nn
 
 from autograder.core import (Check, allclose, close, fail, first_line, install_stand_ins, integration_demos,
                              isolated_rng, load_expected, loss_record, plain, print_stand_ins, probe_seed,
-                             reference_stand_ins, run_in_process, student_line, type_name)
+                             preload_stand_ins, run_in_process, student_line, type_name)
 
 NOTEBOOK = "04_diffusion"
 
@@ -1063,7 +1063,7 @@ def warm() -> None:
         load_expected(NOTEBOOK)
     except FileNotFoundError:  # no expected data yet: the student's own helpers are used
         pass
-    reference_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
 
 
 def probe_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],

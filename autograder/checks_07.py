@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from autograder.core import (Check, fail, install_stand_ins, isolated_rng, load_expected, plain, print_stand_ins,
-                             probe_seed, reference_stand_ins, run_in_process, type_name)
+                             probe_seed, preload_stand_ins, run_in_process, type_name)
 
 NOTEBOOK = "07_pusht"
 
@@ -629,7 +629,7 @@ def warm() -> None:
         load_expected(NOTEBOOK)
     except FileNotFoundError:  # no expected data yet: the student's own helpers are used
         pass
-    reference_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
 
 
 # ====================================================================== stand-ins

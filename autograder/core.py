@@ -444,6 +444,17 @@ def solutions_dir() -> Path | None:
     return folder if folder.is_dir() else None
 
 
+def preload_stand_ins(notebook: str) -> None:
+    """Load the stand-ins of ``notebook`` now, on the instructor's path (``$COURSE_IL_SOLUTIONS`` set, as
+    ``course-il grade --reference`` does): a checks module's ``warm()`` calls it in the grader's zygote, whose
+    isolated children cannot read ``solutions/``. Elsewhere a child loads them itself, only when one of the
+    student's helpers fails its check."""
+    import os
+
+    if os.environ.get(SOLUTIONS_ENV, "").strip():
+        reference_stand_ins(notebook)
+
+
 def _refile(code: Any, filename: str) -> Any:
     """``code`` and the code objects nested in it, with ``co_filename`` set to ``filename``."""
     import types

@@ -197,3 +197,15 @@ def test_an_integration_check_runs_with_a_stand_in_for_a_wrong_helper(module, wr
     out = capsys.readouterr().out
     assert f"check_{check.name}: passed" in out, out
     assert f"note: `{w.check}` fails its own check; this integration check was graded with a correct stand-in" in out, out
+
+
+def test_the_zygote_preloads_the_stand_ins_on_the_instructors_path_only(monkeypatch) -> None:
+    from autograder import core
+
+    core._REFERENCE_STAND_INS.clear()
+    monkeypatch.delenv(SOLUTIONS_ENV, raising=False)
+    core.preload_stand_ins("04_diffusion")  # self-grading: a child loads them when a helper fails
+    assert not core._REFERENCE_STAND_INS
+    monkeypatch.setenv(SOLUTIONS_ENV, str(Path(__file__).resolve().parents[1] / "solutions"))
+    core.preload_stand_ins("04_diffusion")  # --reference sets the variable: loaded before any child is forked
+    assert [why for _, why in core._REFERENCE_STAND_INS.values()] == [None]
