@@ -387,9 +387,6 @@ def grade_notebook(
 
         used_salt = draw_salt() if salt is None else salt
         extra = {"salt": used_salt, **isolation_options(reference)}
-        # the stand-ins come from this reference too (autograder.core.reference_stand_ins); the grader's zygote,
-        # started with the first child, inherits the variable
-        os.environ.setdefault(autograder.core.SOLUTIONS_ENV, str(Path(reference).resolve()))
         try:  # before any student code of this notebook runs
             refs = reference_outputs(reference, notebook, used_salt, {ex.check for ex in selected})
         except ReferenceUnavailable as exc:
@@ -398,13 +395,22 @@ def grade_notebook(
                          reference=Path(reference) if reference is not None else None,
                          isolated=bool(extra.get("isolate")))
     t0 = time.perf_counter()
-    for ex in selected:
-        seconds = timeout_for(ex, timeout)
-        run = run_probes(path, ex.id, ex.cases, timeout=seconds, memory_mb=memory_mb or None, **extra)
-        out.results.append(_verdict(ex, run, seconds, memory_mb, refs[ex.check] if refs is not None else None,
-                                    used_salt))
-        failed = {r.message for r in out.results}
-        out.skipped += [m for m in run.skipped if isinstance(m, str) and m not in out.skipped and m not in failed]
+    # the stand-ins come from the reference too (autograder.core.reference_stand_ins): the grader's zygote, started
+    # with the first child, inherits the variable; the caller's environment is left as it was
+    unset = reference is not None and autograder.core.SOLUTIONS_ENV not in os.environ
+    if unset:
+        os.environ[autograder.core.SOLUTIONS_ENV] = str(Path(reference).resolve())
+    try:
+        for ex in selected:
+            seconds = timeout_for(ex, timeout)
+            run = run_probes(path, ex.id, ex.cases, timeout=seconds, memory_mb=memory_mb or None, **extra)
+            out.results.append(_verdict(ex, run, seconds, memory_mb, refs[ex.check] if refs is not None else None,
+                                        used_salt))
+            failed = {r.message for r in out.results}
+            out.skipped += [m for m in run.skipped if isinstance(m, str) and m not in out.skipped and m not in failed]
+    finally:
+        if unset:
+            os.environ.pop(autograder.core.SOLUTIONS_ENV, None)
     out.seconds = time.perf_counter() - t0
     return out
 
