@@ -77,7 +77,8 @@ def pytest_configure(config: pytest.Config) -> None:
 XDIST_GROUPS = {
     "nbgrader_01": ("test_nbgrader_feedback", "test_nbgrader_roundtrip"),
     "nbgrader_02_07": ("test_nbgrader_notebooks", "test_notebooks", "test_gmm_grading"),
-    "grading_clock": ("test_batch", "test_sandbox", "test_timeouts", "test_hostile"),
+    "grading_clock": ("test_batch", "test_sandbox", "test_timeouts", "test_hostile",
+                      "test_checks_01", "test_checks_02", "test_checks_03"),
 }
 _GROUP_OF = {module: group for group, modules in XDIST_GROUPS.items() for module in modules}
 
