@@ -4,7 +4,10 @@ return, length, and which way the episodes went.
 Episode ``i`` of ``evaluate(..., seed=s)`` starts from env seed
 ``episode_seed(s, i)``, so two agents evaluated with the same seed face the
 same starts. The default ``seed=1000`` keeps evaluation apart from data
-collection (``collect_demos`` defaults to ``seed=0``).
+collection (``collect_demos`` defaults to ``seed=0``); :func:`eval_seed` gives
+the evaluation seed of a policy trained with a given seed, as every experiment
+and notebook uses it. :func:`fork_sides` counts which way round ObstacleAvoid's
+forks the episodes went.
 """
 
 from __future__ import annotations
@@ -173,6 +176,26 @@ def evaluate(
     return summarize(trajectories, env_modes(env), keep_trajectories)
 
 
+def eval_seed(train_seed: int) -> int:
+    """The evaluation seed of the policy trained with ``train_seed``: apart from every collection seed."""
+    return 100_000 + 1000 * int(train_seed)
+
+
+def fork_sides(trajectories) -> dict[str, int]:
+    """How many forks of ObstacleAvoid were passed on the left (``L``) and on the right (``R``), all episodes."""
+    out = {"L": 0, "R": 0}
+    for t in trajectories:
+        for side in (t.final_info or {}).get("fork_sides", ""):
+            out[side] += 1
+    return out
+
+
+def side_share(sides: dict[str, int]) -> float | None:
+    """The left share of the forks passed (None if none was passed)."""
+    n = sides["L"] + sides["R"]
+    return sides["L"] / n if n else None
+
+
 # -------------------------------------------------------------------- tables
 
 
@@ -236,4 +259,5 @@ def format_table(
     return "\n".join(out)
 
 
-__all__ = ["EvalResult", "evaluate", "format_table", "summarize", "wilson_interval"]
+__all__ = ["EvalResult", "eval_seed", "evaluate", "fork_sides", "format_table", "side_share", "summarize",
+           "wilson_interval"]

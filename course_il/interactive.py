@@ -16,6 +16,7 @@ exercises; they use these pieces, and the experiments in
   labels (DAgger's ``D_i``), to aggregate with ``Dataset.concat``.
 * :class:`InteractiveResult` is what ``dagger`` and ``hg_dagger`` return.
 * :func:`constant_beta` and :func:`decaying_beta` are β schedules.
+* :func:`unsafe_state` is the safety driver's rule on the Highway (a ``should_intervene``).
 
 Vocabulary: an *unsafe event* is a data-collection episode that ends in a
 failure (lava in GridWorld; a collision, leaving the road or straddling a lane
@@ -38,6 +39,16 @@ from course_il.rollout import Trajectory, _check_action, _info_value
 
 ShouldIntervene = Callable[[np.ndarray, dict], bool]
 """``should_intervene(obs, info) -> bool``: the safety driver takes over while it returns True."""
+
+
+def unsafe_state(obs: np.ndarray, info: dict) -> bool:
+    """The safety driver's rule on the Highway: more than 0.8 m off the nearest lane centre, or less than 2 s to
+    a collision with the car ahead in the same lane."""
+    y, dx, dv = float(obs[0]) * 5.25, float(obs[3]) * 100.0, float(obs[4]) * 20.0
+    off_centre = abs(y - 3.5 * round(y / 3.5)) > 0.8
+    same_lane = abs(y) < 2.0 and dx > 0
+    ttc = (dx - 4.5) / max(-dv, 1e-6) if dv < 0 else float("inf")
+    return bool(off_centre or (same_lane and ttc < 2.0))
 
 
 # ------------------------------------------------------------------ the budget
@@ -369,4 +380,4 @@ class InteractiveResult:
 
 __all__ = ["DAGGER_DEFAULT", "DAGGER_FAST", "DAGGER_FULL", "DaggerRecipe", "Drive", "InteractiveResult", "LabelCounter",
            "ShouldIntervene", "constant_beta", "decaying_beta", "drive", "expert_demos",
-           "labels_everywhere", "make_dataset", "make_fit"]
+           "labels_everywhere", "make_dataset", "make_fit", "unsafe_state"]

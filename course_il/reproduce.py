@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from course_il.evaluate import format_table, wilson_interval
+from course_il.evaluate import eval_seed, format_table, wilson_interval  # eval_seed: also the experiments'
 from course_il.recipe import PROFILES, Recipe, profile
 
 HEADS_COLUMNS = ["head", "env", "data", "success [95% CI]", "worst seed", "modes", "train s", "ms/action"]
@@ -155,11 +155,6 @@ def head_row(head: str, env: str, data: str, result: dict, *, modes: str = "", t
             "success [95% CI]": fmt_rate(result), "worst seed": fmt_worst(result), "modes": modes,
             "train s": None if train_s is None else round(train_s, 1),
             "ms/action": None if ms_per_action is None else round(ms_per_action, 3)}
-
-
-def eval_seed(train_seed: int) -> int:
-    """The evaluation seed of the policy trained with ``train_seed``: apart from every collection seed."""
-    return 100_000 + 1000 * int(train_seed)
 
 
 # ------------------------------------------------------------------ registry

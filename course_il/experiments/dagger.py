@@ -29,7 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from course_il.reproduce import Claim, Context, eval_seed, fmt_rate, fmt_worst, pooled, rate
+from course_il.evaluate import eval_seed
+from course_il.interactive import unsafe_state
+from course_il.reproduce import Claim, Context, fmt_rate, fmt_worst, pooled
 
 GRID = "course_il/GridWorld-v0"
 HIGHWAY = "course_il/Highway-v0"
@@ -183,16 +185,6 @@ def _highway(ctx: Context, R: Any, ex06: Any) -> dict:
                                                                             for p in out["hg"][-1]["points"])
               + f" (unsafe {out['hg'][-1]['n_unsafe']}) ({time.perf_counter() - t0:.0f} s)", flush=True)
     return out
-
-
-def unsafe_state(obs: np.ndarray, info: dict) -> bool:
-    """The safety driver's rule on the Highway: more than 0.8 m off the nearest lane centre, or less than 2 s to
-    a collision with the car ahead in the same lane."""
-    y, dx, dv = float(obs[0]) * 5.25, float(obs[3]) * 100.0, float(obs[4]) * 20.0
-    off_centre = abs(y - 3.5 * round(y / 3.5)) > 0.8
-    same_lane = abs(y) < 2.0 and dx > 0
-    ttc = (dx - 4.5) / max(-dv, 1e-6) if dv < 0 else float("inf")
-    return bool(off_centre or (same_lane and ttc < 2.0))
 
 
 def _first_reaching(points: list[dict], target: float) -> int | None:
