@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from course_il.exercises import load
-from course_il.experiments import autoregressive as ar
+from course_il import decisions
 from course_il.policies.autoregressive import (BINNED_FAST, AutoregressivePolicy, BinnedRecipe, FactorizedPolicy,
                                                binned_agent, nll_loss, plugins)
 
@@ -102,19 +102,19 @@ def test_binned_recipe_validates_its_fields() -> None:
 def test_style_of_names_the_style_within_tolerance() -> None:
     styles = np.array([[[0.0, -1.0], [1.0, 0.8], [-1.0, 0.8], [0.0, 0.0]]])  # (1, S=4, D=2)
     acts = np.array([[[0.1, -0.9], [0.9, 0.9], [-0.9, 0.7], [0.0, 0.1], [0.0, 0.8], [1.0, -1.0], [0.5, 0.5]]])
-    assert ar.style_of(acts, styles).tolist() == [[0, 1, 2, 3, -1, -1, -1]]
+    assert decisions.style_of(acts, styles).tolist() == [[0, 1, 2, 3, -1, -1, -1]]
 
 
 def test_decision_states_find_where_the_highway_styles_part() -> None:
     from course_il.data import collect_demos
 
-    demos = collect_demos(ar.HIGHWAY, "many", 6, seed=0, progress=False)
-    ds = ar.decision_states(demos)
+    demos = collect_demos(decisions.HIGHWAY, "many", 6, seed=0, progress=False)
+    ds = decisions.decision_states(demos)
     assert len(ds.obs) == 6 and ds.styles[-1] == "before" and ds.style_actions.shape == (6, 4, 2)
     spread = ds.style_actions[:, :3].max(axis=1) - ds.style_actions[:, :3].min(axis=1)
-    assert np.all(spread.max(axis=1) > ar.DISAGREE)
+    assert np.all(spread.max(axis=1) > decisions.DISAGREE)
     # each demonstrator does what its own style does there: the demonstrators are never inconsistent
-    assert ar.demo_inconsistent_rate(ds, ds.demo_act) == 0.0
+    assert decisions.demo_inconsistent_rate(ds, ds.demo_act) == 0.0
 
 
 # make test: the nbgrader round trip of 03 (tests/test_nbgrader_notebooks.py) passes test_ar_integration in

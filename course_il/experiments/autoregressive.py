@@ -17,7 +17,7 @@ Claims:
 * **C4-Obstacle** (ObstacleAvoid, many demonstrators): both binned heads
   succeed >= 90 %.
 
-The **inconsistent-action rate** (:func:`inconsistent_rate`): the decision
+The **inconsistent-action rate** (:func:`course_il.decisions.inconsistent_rate`): the decision
 states are, in every demonstration episode, the first step at which the
 demonstrators disagree (asked at that very state, the styles' actions differ
 by more than ``DISAGREE`` in some dimension; before it they all do the same).
@@ -63,31 +63,29 @@ autoregressive failures are then lane changes that overshoot or do not settle
 correction. With the
 (vx, vy) order the autoregressive head stalled on ObstacleAvoid seed 2 (32 %);
 hence ``ORDER``.
+
+What the notebook shares with this module lives in the kit's public modules: the decision states and
+the rate in :mod:`course_il.decisions`, the heads' training (and ``ORDER``) in
+:mod:`course_il.train_heads`, the figures in :mod:`course_il.viz.heads`.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import torch
 
-from course_il.reproduce import (Claim, Context, counts, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
-                                 rate)
+from course_il.decisions import N_SAMPLES, STYLE_TOL, decision_states, inconsistent_rate
+from course_il.evaluate import eval_seed
+from course_il.reproduce import Claim, Context, counts, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled, rate
+from course_il.train_heads import bins_sweep, train_head
+from course_il.viz.heads import plot_bins_sweep, plot_joint_histograms
 
 HIGHWAY = "course_il/Highway-v0"
 OBSTACLE = "course_il/ObstacleAvoid-v0"
 NOTEBOOK = "03_autoregressive"
 HEAD_NAMES = {"autoregressive": "autoregressive bins", "factorized": "factorized bins"}
-
-DISAGREE = 0.5
-"""the styles disagree at a state when their actions differ by more than this in some dimension"""
-STYLE_TOL = 0.35
-"""a sampled action belongs to a style when it is within this of the style's action in every dimension"""
-N_SAMPLES = 20
-"""joint actions sampled per decision state"""
 
 GOALS = {
     "C4": "on many-demonstrator Highway, at the decision states, the autoregressive head's inconsistent-action "
@@ -95,189 +93,6 @@ GOALS = {
           "factorized head measurably less",
     "C4-Obstacle": "on many-demonstrator ObstacleAvoid both binned heads (autoregressive, factorized) succeed >= 90 %",
 }
-
-
-# ------------------------------------------------------------------ decision states and styles
-
-
-@dataclass
-class DecisionStates:
-    """The states where the demonstrators part, with what each style does there."""
-
-    obs: np.ndarray
-    """(M, O) one state per demonstration episode"""
-    style_actions: np.ndarray
-    """(M, S + 1, D): each of the S styles' action at each state, then the action all of them took one step
-    earlier (``"before"``: the common trunk every style drove until this state)"""
-    styles: tuple[str, ...]
-    """the S style names, then ``"before"``"""
-    steps: np.ndarray
-    """(M,) the step of its episode at which each state occurs"""
-    demo_act: np.ndarray
-    """(M, D) what the demonstrator of each episode did there"""
-
-
-def decision_states(demos, disagree: float = DISAGREE) -> DecisionStates:
-    """In each demonstration episode, the first state at which the styles' actions differ (see the module doc)."""
-    import gymnasium as gym
-
-    from course_il.experts import make_expert, styles
-
-    env = gym.make(demos.env_id)
-    names = tuple(styles(demos.env_id))
-    experts = [make_expert(env, s) for s in names]
-    labels = np.stack([np.asarray(e.label(demos.obs), dtype=np.float32) for e in experts], axis=1)  # (N, S, D)
-    env.close()
-    spread = (labels.max(axis=1) - labels.min(axis=1)).max(axis=1)  # (N,)
-    starts = np.concatenate([[0], demos.episode_ends[:-1]])
-    rows, steps = [], []
-    for s, e in zip(starts, demos.episode_ends):
-        hit = np.nonzero(spread[s:e] > disagree)[0]
-        if hit.size and hit[0] > 0:
-            rows.append(s + hit[0])
-            steps.append(hit[0])
-    rows = np.asarray(rows, dtype=np.int64)
-    before = labels[rows - 1].mean(axis=1, keepdims=True)  # (M, 1, D): the styles agree there
-    return DecisionStates(demos.obs[rows], np.concatenate([labels[rows], before], axis=1), names + ("before",),
-                          np.asarray(steps, dtype=np.int64), demos.act[rows])
-
-
-def style_of(actions: np.ndarray, style_actions: np.ndarray, tol: float = STYLE_TOL) -> np.ndarray:
-    """actions (M, K, D), style_actions (M, S, D) -> (M, K) index of the style each action belongs to, -1 for none."""
-    dist = np.abs(actions[:, :, None, :] - style_actions[:, None, :, :]).max(axis=-1)  # (M, K, S)
-    nearest = dist.argmin(axis=-1)
-    return np.where(dist.min(axis=-1) <= tol, nearest, -1)
-
-
-def sample_at(policy, obs: np.ndarray, n_samples: int = N_SAMPLES, seed: int = 0, temperature: float | None = None) -> np.ndarray:
-    """``n_samples`` sampled actions of a head at each state: (M, K, D)."""
-    from course_il.policies.autoregressive import BinnedRecipe
-
-    temperature = BinnedRecipe.temperature if temperature is None else temperature
-    g = torch.Generator().manual_seed(seed)
-    x = torch.as_tensor(np.repeat(obs, n_samples, axis=0), dtype=torch.float32)
-    with torch.no_grad():
-        act = policy.act(x, generator=g, temperature=temperature).numpy()
-    return act.reshape(len(obs), n_samples, -1)
-
-
-def inconsistent_rate(policy, ds: DecisionStates, n_samples: int = N_SAMPLES, seed: int = 0,
-                      temperature: float | None = None) -> dict[str, Any]:
-    """The head's inconsistent-action rate at the decision states (sampled at the acting temperature, by
-    default the recipe's), and the share of each style among its samples."""
-    acts = sample_at(policy, ds.obs, n_samples, seed, temperature)
-    which = style_of(acts, ds.style_actions)
-    n = which.size
-    out = {"rate": float(np.mean(which < 0)), "inconsistent": int(np.sum(which < 0)), "samples": int(n),
-           "states": len(ds.obs)}
-    out["style_share"] = {s: float(np.mean(which == i)) for i, s in enumerate(ds.styles)}
-    return out
-
-
-def demo_inconsistent_rate(ds: DecisionStates, demo_actions: np.ndarray) -> float:
-    """The same rate for the demonstrated actions themselves (0 by construction of the styles)."""
-    return float(np.mean(style_of(demo_actions[:, None, :], ds.style_actions) < 0))
-
-
-# ------------------------------------------------------------------ training
-
-
-ORDER = {HIGHWAY: (0, 1), OBSTACLE: (1, 0)}
-"""the order in which the autoregressive head predicts the dimensions: the one that decides the mode first
-(Highway: steering, then acceleration; ObstacleAvoid: sideways velocity vy, then forward vx). On
-ObstacleAvoid the order (vx, vy) trained as well on four of five seeds but stalled in the chambers' corners
-on the fifth (seed 2: 32 % success; (vy, vx): 100 %)."""
-
-
-def make_head(kind: str, env_id: str, recipe, seed: int, ex) -> Any:
-    from course_il.policies.autoregressive import HEADS, plugins
-
-    return HEADS[kind].for_env(env_id, n_bins=recipe.n_bins, hidden=recipe.hidden, depth=recipe.depth, seed=seed,
-                               order=ORDER.get(env_id), **plugins(ex))
-
-
-def train_head(kind: str, env_id: str, demos, recipe, seed: int, ex) -> tuple[Any, list[float], float]:
-    """Train one binned head on ``demos`` with the kit's ``train_loop``: (policy, losses, seconds)."""
-    from course_il.policies.autoregressive import nll_loss
-    from course_il.train import train_loop
-
-    policy = make_head(kind, env_id, recipe, seed, ex)
-    t0 = time.perf_counter()
-    losses = train_loop(policy, nll_loss, demos, n_steps=recipe.n_steps, batch_size=recipe.batch_size, lr=recipe.lr,
-                        generator=torch.Generator().manual_seed(seed))
-    return policy, losses, time.perf_counter() - t0
-
-
-# ------------------------------------------------------------------ figures
-
-
-def plot_joint_histograms(axes, ds: DecisionStates, heads: dict[str, Any], n_bins: int, n_samples: int = N_SAMPLES,
-                          seed: int = 0, temperature: float | None = None) -> None:
-    """(steer, accel) histograms at the decision states: the demonstrators, then each head's samples."""
-    from matplotlib.colors import LogNorm
-
-    edges = np.linspace(-1.0, 1.0, n_bins + 1)
-    panels = [("demonstrators", ds.demo_act[:, None, :])]
-    panels += [(f"{kind} head", sample_at(p, ds.obs, n_samples, seed, temperature)) for kind, p in heads.items()]
-    markers = {"patient": "s", "overtake_left": "^", "overtake_right": "v", "before": "o"}
-    for ax, (title, acts) in zip(axes, panels):
-        flat = acts.reshape(-1, acts.shape[-1])
-        share = np.mean(style_of(acts, ds.style_actions) < 0)
-        h, _, _ = np.histogram2d(flat[:, 0], flat[:, 1], bins=[edges, edges])
-        h = h / max(1, len(flat))
-        ax.imshow(np.where(h > 0, h, np.nan).T, origin="lower", extent=(-1, 1, -1, 1), aspect="auto", cmap="viridis",
-                  norm=LogNorm(vmin=1e-3, vmax=1.0))
-        for i, style in enumerate(ds.styles):
-            centre = ds.style_actions[:, i].mean(axis=0)
-            ax.scatter(*centre, marker=markers.get(style, "o"), s=120, facecolors="none", edgecolors="red", lw=1.5,
-                       label=style)
-        ax.set(title=f"{title}: {100 * share:.0f}% inconsistent", xlabel="steering (+ left)",
-               xlim=(-1.05, 1.05), ylim=(-1.05, 1.05))
-    axes[0].set_ylabel("acceleration (+ throttle)")
-    axes[0].legend(fontsize=7, loc="center left", title="styles (red)", title_fontsize=7)
-
-
-def bins_sweep(env_id: str, demos, ds: DecisionStates | None, recipe, ex, n_bins_list=(5, 11, 21, 41),
-               seed: int = 0, n_eval: int | None = None) -> list[dict[str, Any]]:
-    """Success (and, with decision states, the inconsistent-action rate) of both heads against the number of bins."""
-    from course_il.evaluate import evaluate
-    from course_il.policies.autoregressive import binned_agent
-    from course_il.reproduce import eval_seed
-
-    rows = []
-    for n_bins in n_bins_list:
-        r = recipe.replace(n_bins=n_bins)
-        for kind in ("factorized", "autoregressive"):
-            policy, _, seconds = train_head(kind, env_id, demos, r, seed, ex)
-            res = evaluate(env_id, binned_agent(policy, seed=seed, temperature=r.temperature),
-                           n_episodes=n_eval or r.n_eval, seed=eval_seed(seed))
-            row = {"n_bins": n_bins, "head": kind, "success": res.success_rate, "train_s": seconds}
-            if ds is not None:
-                row["inconsistent"] = inconsistent_rate(policy, ds, temperature=r.temperature)["rate"]
-            rows.append(row)
-    return rows
-
-
-def plot_bins_sweep(rows: list[dict[str, Any]], axes=None):
-    """Success and inconsistent-action rate against the number of bins, one line per head."""
-    import matplotlib.pyplot as plt
-
-    if axes is None:
-        _, axes = plt.subplots(1, 2, figsize=(10, 3.4))
-    for kind, colour in (("factorized", "tab:orange"), ("autoregressive", "tab:blue")):
-        mine = [r for r in rows if r["head"] == kind]
-        xs = [r["n_bins"] for r in mine]
-        axes[0].plot(xs, [100 * r["success"] for r in mine], "o-", color=colour, label=kind)
-        if all("inconsistent" in r for r in mine):
-            axes[1].plot(xs, [100 * r["inconsistent"] for r in mine], "o-", color=colour, label=kind)
-    axes[0].set(xlabel="bins per dimension", ylabel="success (%)", ylim=(-5, 105), title="success")
-    axes[1].set(xlabel="bins per dimension", ylabel="inconsistent actions (%)", ylim=(-5, 105),
-                title="inconsistent actions at the decision states")
-    for ax in axes:
-        ax.set_xscale("log", base=2)
-        ax.set_xticks(sorted({r["n_bins"] for r in rows}), [str(n) for n in sorted({r["n_bins"] for r in rows})])
-        ax.legend(fontsize=8)
-    return axes
 
 
 # ------------------------------------------------------------------ the experiment of `course-il reproduce`

@@ -14,20 +14,24 @@ Claims (each over the training seeds, >= 5, pooled with a 95 % interval and the 
 * **C2-GMM-Highway** (Highway, many demonstrators): the GMM succeeds >= 85 %
   and all three styles appear among its episodes, while MSE stays <= 30 %.
 
-The helpers here (fork sides, states in front of a fork, the mixture's density
-on a grid of actions) are the notebook's too.
+What the notebook shares with this module lives in the kit's public modules: the training and
+evaluation of a head in :mod:`course_il.train_heads`, the states in front of a fork in
+:mod:`course_il.decisions`, the fork sides in :mod:`course_il.evaluate`, the mixture's figure in
+:mod:`course_il.viz.heads`.
 """
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 import torch
 
-from course_il.reproduce import (Claim, Context, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
-                                 pooled_high, rate)
+from course_il.decisions import decision_obs, highway_decision, nearby_actions
+from course_il.evaluate import eval_seed, fork_sides, side_share
+from course_il.reproduce import Claim, Context, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled, pooled_high
+from course_il.train_heads import evaluate_head, train_gmm
+from course_il.viz.heads import plot_mixture
 
 OBSTACLE = "course_il/ObstacleAvoid-v0"
 HIGHWAY = "course_il/Highway-v0"
@@ -41,184 +45,6 @@ GOALS = {
     "C2-GMM-Highway": "on many-demonstrator Highway the GMM policy succeeds >= 85 % and all three styles appear in "
                       "its episodes, while MSE stays <= 30 %",
 }
-
-
-# ------------------------------------------------------------------ helpers (also the notebook's)
-
-
-def fork_sides(trajectories) -> dict[str, int]:
-    """How many forks of ObstacleAvoid were passed on the left (``L``) and on the right (``R``), all episodes."""
-    out = {"L": 0, "R": 0}
-    for t in trajectories:
-        for side in (t.final_info or {}).get("fork_sides", ""):
-            out[side] += 1
-    return out
-
-
-def side_share(sides: dict[str, int]) -> float | None:
-    """The left share of the forks passed (None if none was passed)."""
-    n = sides["L"] + sides["R"]
-    return sides["L"] / n if n else None
-
-
-def decision_obs(env_id: str = OBSTACLE, fork: int = 1, d: float | None = None, y: float = 0.0) -> np.ndarray:
-    """The observation (O,) at the exit of the channel in front of fork ``fork``: where the demonstrators split.
-
-    ``d`` is the distance to the obstacle's centre along the course (default: 0.06 past the exit of the
-    channel, ``-exit_distance + 0.06``, the first step of every demonstration after the channel),
-    ``y`` the lateral offset (0: the centre line, where every channel ends).
-    """
-    import gymnasium as gym
-
-    env = gym.make(env_id).unwrapped
-    c = env.course
-    d = -c.exit_distance + 0.06 if d is None else d
-    return np.asarray(env.pos_to_obs(np.array([[c.fork_x[fork] + d, y]])), dtype=np.float32)[0]
-
-
-def nearby_actions(demos, obs: np.ndarray, radius: float = 0.005) -> np.ndarray:
-    """The demonstrated actions (M, D) at states within ``radius`` (max-norm, observation units) of ``obs``.
-
-    On ObstacleAvoid only the lateral offset and the phase count (not the progress), so the states in
-    front of every fork are pooled: 0.005 is 0.01 world units sideways and 0.015 along the course.
-    """
-    o = np.asarray(demos.obs)
-    dims = slice(1, None) if demos.env_id == OBSTACLE else slice(None)
-    near = np.abs(o[:, dims] - np.asarray(obs)[None, dims]).max(axis=1) <= radius
-    return np.asarray(demos.act)[near]
-
-
-@torch.no_grad()
-def mixture_density(policy, obs: np.ndarray, lim: tuple[tuple[float, float], tuple[float, float]],
-                    n: int = 120) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The policy's density pi(a | obs) on an ``n x n`` grid of 2-D actions: (A0, A1, density), each (n, n)."""
-    a0, a1 = np.meshgrid(np.linspace(*lim[0], n), np.linspace(*lim[1], n))
-    grid = torch.as_tensor(np.stack([a0.ravel(), a1.ravel()], axis=1), dtype=torch.float32)
-    o = torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1).expand(len(grid), -1)
-    logp = policy.log_prob(o, grid).double()
-    return a0, a1, torch.exp(logp).reshape(n, n).numpy()
-
-
-_LABEL_OFFSETS = ((6, 4), (6, -12), (-44, 4), (-44, -12), (6, 16), (6, -24), (-44, 16), (-44, -24), (6, 28),
-                  (6, -36))
-"""where a component's weight label may go, in points from its cross, nearest first"""
-
-
-def _free_offset(ax, xy: tuple[float, float], text: str, fontsize: float,
-                 placed: list[tuple[float, float, float, float]]) -> tuple[int, int]:
-    """The first of ``_LABEL_OFFSETS`` whose label box (estimated from the text's length) overlaps none of
-    the boxes ``placed`` so far (display units), appended to ``placed``; the nearest one if all overlap."""
-    px = ax.figure.dpi / 72.0
-    x, y = ax.transData.transform(xy)
-    width, height = 0.62 * fontsize * len(text) * px, 1.25 * fontsize * px
-    for dx, dy in _LABEL_OFFSETS:
-        box = (x + dx * px, y + dy * px, x + dx * px + width, y + dy * px + height)
-        if all(box[2] <= b[0] or b[2] <= box[0] or box[3] <= b[1] or b[3] <= box[1] for b in placed):
-            placed.append(box)
-            return dx, dy
-    dx, dy = _LABEL_OFFSETS[0]
-    placed.append((x + dx * px, y + dy * px, x + dx * px + width, y + dy * px + height))
-    return dx, dy
-
-
-def weight_on_modes(policy, obs: np.ndarray, demo_actions: np.ndarray, axis: int = 1) -> dict[str, float]:
-    """Where the mixture's weight sits at ``obs``: on the demonstrated modes or between them.
-
-    The demonstrated actions at nearby states are split into two modes by the sign of action ``axis``
-    (ObstacleAvoid's lateral speed: one way round or the other); a component whose mean lies within half
-    the distance between the modes' centres of one of them is on that mode. Returns ``{"on_modes",
-    "between", "modes_found"}``: summed weights, and how many modes hold a component of weight >= 0.1."""
-    demo_actions = np.asarray(demo_actions, dtype=np.float64)
-    upper, lower = demo_actions[demo_actions[:, axis] > 0], demo_actions[demo_actions[:, axis] <= 0]
-    if not len(upper) or not len(lower):
-        raise ValueError("weight_on_modes needs demonstrated actions on both sides (both ways round)")
-    centres = np.stack([upper.mean(0), lower.mean(0)])
-    radius = 0.5 * float(np.linalg.norm(centres[0] - centres[1]))
-    with torch.no_grad():
-        logits, means, _ = policy(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
-    w, m = torch.softmax(logits, -1)[0].numpy(), means[0].numpy()
-    dist = np.linalg.norm(m[:, None, :] - centres[None, :, :], axis=-1)  # (K, 2)
-    near = dist.min(1) <= radius
-    held = [bool(np.any((dist[:, j] <= radius) & (dist[:, j] == dist.min(1)) & (w >= 0.1))) for j in range(2)]
-    return {"on_modes": float(w[near].sum()), "between": float(w[~near].sum()), "modes_found": int(sum(held))}
-
-
-def plot_mixture(ax, policy, obs: np.ndarray, demo_actions: np.ndarray | None = None,
-                 lim=((0.25, 0.65), (-0.5, 0.5)), labels=("forward speed (action 0)", "lateral speed (action 1)"),
-                 style_actions: dict[str, np.ndarray] | None = None):
-    """The mixture's density at ``obs`` over the 2-D action space (grey, density ** 0.4), its component means
-    (crosses sized by weight), the demonstrated actions at nearby states (dots) and, optionally, each
-    style's own action there (labelled stars)."""
-    import matplotlib.colors as mcolors
-
-    a0, a1, dens = mixture_density(policy, obs, lim)
-    ax.pcolormesh(a0, a1, dens, cmap="Greys", shading="auto", norm=mcolors.PowerNorm(0.4, vmin=0.0, vmax=float(dens.max())))
-    with torch.no_grad():
-        logits, means, _ = policy(torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1))
-    w = torch.softmax(logits, -1)[0].numpy()
-    m = means[0].numpy()
-    ax.set(xlim=lim[0], ylim=lim[1])  # before the labels: their places are found in display units
-    placed: list[tuple[float, float, float, float]] = []
-    for k in np.argsort(-w):
-        if w[k] >= 0.01:
-            ax.plot(m[k, 0], m[k, 1], "x", color="#D55E00", ms=4 + 14 * w[k], mew=2)
-            text = f"w={w[k]:.2f}"
-            ax.annotate(text, (m[k, 0], m[k, 1]), textcoords="offset points",
-                        xytext=_free_offset(ax, (m[k, 0], m[k, 1]), text, 8, placed), fontsize=8, color="#D55E00")
-    if demo_actions is not None and len(demo_actions):
-        ax.scatter(demo_actions[:, 0], demo_actions[:, 1], s=9, color="#0072B2", alpha=0.6, zorder=3,
-                   label=f"demonstrated actions at nearby states ({len(demo_actions)})")
-    for name, act in (style_actions or {}).items():
-        ax.plot(act[0], act[1], "*", ms=13, color="#009E73", mec="black", zorder=4)
-        ax.annotate(name, (act[0], act[1]), textcoords="offset points", xytext=(6, -10), fontsize=8, color="#006d50")
-    ax.plot([], [], "x", color="#D55E00", mew=2, label="component means (size: weight)")
-    ax.set(xlim=lim[0], ylim=lim[1], xlabel=labels[0], ylabel=labels[1])
-    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
-    return ax
-
-
-_TRAINED: dict = {}
-"""GMM policies trained in this process, by (env, mix, exercises, recipe, seed): C2-GMM-Highway's and C3's
-K = 5 runs are one training (reproduce.JOB_GROUPS keeps both experiments in one worker)"""
-
-
-def train_gmm(env_id: str, mix: str, ex, recipe, seed: int, **changes):
-    """One GMM policy trained with the kit's ``train_loop`` on ``mix`` demos: a ``TrainedPolicy``.
-
-    The same arguments give the same policy, so a second call returns the first one's (trained once per
-    process); evaluating it does not change it."""
-    recipe = recipe.replace(**changes) if changes else recipe
-    key = (env_id, mix, id(ex), recipe, seed)
-    if key not in _TRAINED:
-        _TRAINED[key] = (_train_gmm(env_id, mix, ex, recipe, seed), ex)  # ex kept alive: its id stays its own
-    return _TRAINED[key][0]
-
-
-def _train_gmm(env_id: str, mix: str, ex, recipe, seed: int):
-    from course_il.data import collect_demos
-    from course_il.experts import mixes
-    from course_il.policies.gmm import nll_loss
-    from course_il.train import train_bc, train_loop
-
-    demos = collect_demos(env_id, mixes(env_id)[mix], recipe.n_demos, seed=seed, progress=False)
-
-    def make_policy(obs_dim: int, act_dim: int, r) -> torch.nn.Module:
-        return r.make_policy(obs_dim, act_dim, ex.gmm_log_prob, ex.gmm_sample, actions=demos.tensors()[1])
-
-    return train_bc(env_id, mixes(env_id)[mix], train_loop, nll_loss, recipe, seed=seed, make_policy=make_policy,
-                    demos=demos)
-
-
-def evaluate_head(env_id: str, policy, recipe, seed: int, **act_kwargs):
-    """(EvalResult with trajectories, ms per action) of a policy head's seeded agent."""
-    from course_il.evaluate import evaluate
-    from course_il.policies import TorchAgent
-
-    t0 = time.perf_counter()
-    res = evaluate(env_id, TorchAgent(policy, seed=seed, **act_kwargs), n_episodes=recipe.n_eval,
-                   seed=eval_seed(seed), keep_trajectories=True)
-    steps = sum(len(t) for t in res.trajectories)
-    return res, 1000 * (time.perf_counter() - t0) / max(1, steps)
 
 
 def _run(env_id: str, mix: str, ex, recipe, seed: int, **act_kwargs) -> tuple[dict, Any, Any]:
@@ -394,26 +220,6 @@ def gmm_highway(ctx: Context) -> list[Claim]:
     return [Claim("C2-GMM-Highway", GOALS["C2-GMM-Highway"], {"gmm": g, "modes": modes, "mse": mse}, holds,
                   f"GMM {fmt_rate(g)} (worst {fmt_worst(g)}), styles seen {len(styles_seen)}/3; "
                   f"MSE {fmt_rate(mse)} (worst {fmt_worst(mse)})", points_right=g["ci95"][0] > mse["ci95"][1])]
-
-
-def highway_decision(demos) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
-    """The first state of a demonstration at which the three styles' actions differ by > 0.5 in some dimension:
-    (obs (O,), {style: its action there}, the demonstrated actions at the first decision state of every episode)."""
-    import gymnasium as gym
-
-    from course_il.experts import make_expert, styles
-
-    env = gym.make(HIGHWAY)
-    names = styles(HIGHWAY)
-    experts = {s: make_expert(env, s) for s in names}
-    labels = np.stack([np.asarray(experts[s].label(demos.obs), dtype=np.float32) for s in names], axis=1)  # (N, S, D)
-    env.close()
-    spread = (labels.max(1) - labels.min(1)).max(1)
-    starts = np.concatenate([[0], demos.episode_ends[:-1]])
-    rows = [s + int(np.argmax(spread[s:e] > 0.5)) for s, e in zip(starts, demos.episode_ends) if np.any(spread[s:e] > 0.5)]
-    i = rows[0]
-    return (np.asarray(demos.obs[i], dtype=np.float32), {s: labels[i, j] for j, s in enumerate(names)},
-            np.asarray(demos.act)[rows])
 
 
 def _highway_figures(ctx: Context, keep: dict) -> list:

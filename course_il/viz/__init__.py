@@ -6,6 +6,8 @@
 - :func:`draw_map`: the env's map alone, without the hairlines antialiasing leaves between its shapes.
 - :func:`frames_of`: the rendered frames of one seeded episode.
 - :func:`save_gif` / :func:`save_png`: write frames with Pillow.
+- :mod:`course_il.viz.heads`: a policy head's action distribution (``plot_mixture``,
+  ``plot_joint_histograms``, ``plot_bins_sweep``; imported from there, since they need torch).
 """
 
 from course_il.viz.media import frames_of, save_gif, save_png
