@@ -1,22 +1,19 @@
-"""Notebook 02's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): the reference log-prob
-is torch's MixtureSameFamily, a correct sampler that draws differently passes the statistical tests, the
-in-notebook front end prints what passed and leaves the random state alone, the integration check passes with
-the reference, and the sandboxed grader gives the corpus's verdicts."""
+"""Notebook 02's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``) and what every notebook's
+checks do alike (``tests/test_checks_common.py``): the reference log-prob is torch's MixtureSameFamily, a correct
+sampler that draws differently passes the statistical tests, and the integration check passes with the
+reference."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from autograder import checks_02
-from autograder.grading import grade_notebook
 from course_il.exercises import load
 from wrong import corpus_02
-from wrong.build import judge, replace_cells
-from wrong.corpus_02 import CORPUS, NOTEBOOK, SOLUTION as SOLUTION_02
+from wrong.build import judge
+from wrong.corpus_02 import NOTEBOOK, SOLUTION as SOLUTION_02
 
 @pytest.fixture(scope="module")
 def reference():
@@ -59,25 +56,6 @@ def test_a_correct_sampler_that_draws_differently_passes_the_statistical_tests()
             judge(corpus_02, "gmm_sample", {"gmm_sample": other_sampler(offset)}, case)
 
 
-@pytest.mark.requires_solutions(NOTEBOOK)
-def test_in_process_checks_print_and_leave_the_random_state_alone(reference, capfd) -> None:
-    torch.manual_seed(123)
-    expected = torch.rand(3)
-    torch.manual_seed(123)
-    checks_02.check_gmm_log_prob(reference.gmm_log_prob)
-    checks_02.check_gmm_sample(reference.gmm_sample, hidden=True)
-    assert torch.equal(torch.rand(3), expected)
-    out = capfd.readouterr()
-    assert "check_gmm_log_prob: all visible checks passed" in out.out
-    assert "check_gmm_sample: all hidden checks passed" in out.out
-    assert out.err == ""
-
-
-def test_check_rejects_a_non_function() -> None:
-    with pytest.raises(TypeError, match="pass the function itself"):
-        checks_02.check_gmm_sample("gmm_sample")
-
-
 # make test: test_gmm_grading grades the solution's 02.gmm_integration in the sandbox (its 60 s limit), and
 # notebook 02's run passes its check cell
 @pytest.mark.requires_solutions(NOTEBOOK)
@@ -88,19 +66,3 @@ def test_integration_passes_with_the_reference(reference) -> None:
     data = check.probe(reference.gmm_log_prob, reference.gmm_sample)
     check.judge(data, None, False)
     assert data["seconds_total"] < 60
-
-
-@pytest.mark.requires_solutions(NOTEBOOK)
-@pytest.mark.slow
-def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
-    # one wrong answer per exercise through the real runner: score 0 on that exercise only
-    lp = next(w for w in CORPUS if w.name == "log_prob_max_instead_of_logsumexp")
-    s = next(w for w in CORPUS if w.name == "sample_component_per_dimension")
-    for wrong, bad_id, good_id in ((lp, "02.gmm_log_prob", "02.gmm_sample"), (s, "02.gmm_sample", "02.gmm_log_prob")):
-        nb = replace_cells(SOLUTION_02, tmp_path / wrong.name / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-        result = grade_notebook(nb, exercise_ids=["02.gmm_log_prob", "02.gmm_sample"])
-        by_id = {r.exercise.id: r for r in result.results}
-        assert by_id[bad_id].score == 0 and by_id[bad_id].status == "failed"
-        assert wrong.says.lower() in by_id[bad_id].message.lower()
-        assert by_id[good_id].status == "passed" and by_id[good_id].score == by_id[good_id].max_score
-

@@ -1,23 +1,15 @@
-"""Notebook 03's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): the corpus has its
-undiscretize mistakes, the discretize probe hits the inner bin edges exactly, the in-notebook front end prints
-what passed and leaves the random state alone, the known joint model and the chi-square test the judges use are
-right, and the sandboxed grader gives the corpus's verdicts."""
+"""Notebook 03's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``) and what every notebook's
+checks do alike (``tests/test_checks_common.py``): the corpus has its undiscretize mistakes, the discretize probe
+hits the inner bin edges exactly, and the known joint model and the chi-square test the judges use are right."""
 
 from __future__ import annotations
-
-import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from autograder import checks_03
-from course_il.exercises import load
-from wrong.build import replace_cells
-from wrong.corpus_03 import CORPUS, NOTEBOOK, SOLUTION
-
-FUNCTIONS = ["discretize", "undiscretize", "ar_log_prob", "ar_sample"]
+from wrong.corpus_03 import CORPUS
 
 
 def test_corpus_has_at_least_five_wrong_answers_to_undiscretize() -> None:
@@ -31,31 +23,6 @@ def test_the_discretize_probe_puts_values_exactly_on_inner_bin_edges() -> None:
         act, low, high, _ = checks_03._disc_inputs(c)
         pos = (act[c["B"] + 6:].astype(np.float64) - low) / (high.astype(np.float64) - low) * c["n_bins"]
         assert np.array_equal(pos, np.arange(1, c["n_bins"])[:, None] * np.ones_like(low)[None, :])
-
-
-@pytest.mark.requires_solutions(NOTEBOOK)
-def test_in_process_checks_print_and_keep_stderr_clean(capfd) -> None:
-    ref = load(SOLUTION, FUNCTIONS)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        checks_03.check_discretize(ref.discretize, ref.undiscretize)
-        checks_03.check_ar_log_prob(ref.ar_log_prob, hidden=True)
-        checks_03.check_ar_sample(ref.ar_sample)
-    out = capfd.readouterr()
-    assert "check_discretize: all visible checks passed" in out.out
-    assert "check_ar_log_prob: all hidden checks passed" in out.out
-    assert "check_ar_sample: all visible checks passed" in out.out
-    assert out.err == "" and [str(w.message) for w in caught] == []
-
-
-@pytest.mark.requires_solutions(NOTEBOOK)
-def test_checks_leave_the_callers_random_state_alone() -> None:
-    ref = load(SOLUTION, ["ar_sample"])
-    torch.manual_seed(123)
-    expected = torch.rand(3)
-    torch.manual_seed(123)
-    checks_03.check_ar_sample(ref.ar_sample)
-    assert torch.equal(torch.rand(3), expected)
 
 
 def test_known_joint_model_is_the_judges_model() -> None:
@@ -103,27 +70,3 @@ def test_a_correct_sampler_with_other_seeds_passes_the_statistical_test(hidden: 
         np.add.at(counts, (states, flat), 1)
         for s in range(spec["C"]):
             assert checks_03.chi2_test(counts[s], p[s])[1] >= checks_03.ALPHA_TOTAL / (2 * spec["C"])
-
-
-@pytest.mark.requires_solutions(NOTEBOOK)
-@pytest.mark.slow
-def test_sandboxed_grader_gives_the_same_verdicts(tmp_path: Path) -> None:
-    try:
-        from autograder.grading import grade_notebook
-    except ImportError:  # the grader's older home
-        from course_il.grading import grade_notebook
-
-    units = ["03.discretize", "03.ar_log_prob", "03.ar_sample"]
-    picks = {"03.discretize": "round_instead_of_floor", "03.ar_log_prob": "log_softmax_over_batch",
-             "03.ar_sample": "temperature_after_softmax"}
-    for bad_id, name in picks.items():
-        wrong = next(w for w in CORPUS if w.name == name)
-        nb = replace_cells(SOLUTION, tmp_path / wrong.name / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source})
-        result = grade_notebook(nb, exercise_ids=units)
-        by_id = {r.exercise.id: r for r in result.results}
-        assert by_id[bad_id].score == 0 and by_id[bad_id].status == "failed"
-        assert wrong.says.lower() in by_id[bad_id].message.lower()
-        for good in units:
-            if good != bad_id:
-                assert by_id[good].status == "passed" and by_id[good].score == by_id[good].max_score
-

@@ -1,7 +1,7 @@
-"""Notebook 04's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): a wrong ddpm_step costs
-its own exercise only (the sampler's check runs with a stand-in and says so), the in-notebook front end prints
-what passed and leaves the random state alone, and the exact noise predictor the sampler checks drive is the
-score of the noised mixture."""
+"""Notebook 04's checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``) and what every notebook's
+checks do alike (``tests/test_checks_common.py``): a wrong ddpm_step costs its own exercise only (the sampler's
+check runs with a stand-in and says so), and the exact noise predictor the sampler checks drive is the score of
+the noised mixture."""
 
 from __future__ import annotations
 
@@ -18,11 +18,6 @@ from wrong.build import judge, replace_cells
 from wrong.corpus_04 import CORPUS, NOTEBOOK, SOLUTION as SOLUTION_04
 
 FUNCTIONS = list(corpus_04.UNITS)  # each unit check takes the function of its name
-
-
-@pytest.fixture(scope="module")
-def reference():
-    return load(SOLUTION_04, FUNCTIONS)
 
 
 @pytest.mark.requires_solutions(NOTEBOOK)
@@ -48,26 +43,6 @@ def test_a_wrong_step_does_not_fail_the_sampler_built_on_it(tmp_path: Path) -> N
                                                "a correct stand-in for it")
 
 
-@pytest.mark.requires_solutions(NOTEBOOK)
-def test_in_process_checks_are_the_notebook_front_end(reference, capfd) -> None:
-    checks_04.check_q_sample(reference.q_sample)
-    checks_04.check_ddim_sample(reference.ddim_sample, hidden=True)
-    out = capfd.readouterr()
-    assert "check_q_sample: all visible checks passed" in out.out
-    assert "check_ddim_sample: all hidden checks passed" in out.out
-    assert out.err == ""
-
-
-@pytest.mark.requires_solutions(NOTEBOOK)
-def test_checks_leave_the_callers_random_state_alone(reference) -> None:
-    torch.manual_seed(123)
-    expected = torch.rand(3)
-    torch.manual_seed(123)
-    checks_04.check_diffusion_loss(reference.diffusion_loss)
-    checks_04.check_ddpm_sample(reference.ddpm_sample)
-    assert torch.equal(torch.rand(3), expected)
-
-
 def test_exact_predictor_is_the_score_of_the_noised_mixture() -> None:
     # finite differences of log p_t against the closed-form predictor: eps* = -sqrt(1 - ab) grad log p_t
     ac = torch.tensor([0.9, 0.5, 0.1], dtype=torch.float64).numpy()
@@ -87,4 +62,3 @@ def test_exact_predictor_is_the_score_of_the_noised_mixture() -> None:
         log_p(y).backward()
         eps = model(obs, x.float(), torch.tensor([t]))[0].double()
         assert torch.allclose(eps, -(1 - ab) ** 0.5 * y.grad, atol=1e-5)
-

@@ -1,14 +1,13 @@
-"""Notebook 07's action-chunk checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): the
-integration check replays the expert and rejects a late chunk, the in-notebook front end prints what passed and
-leaves the random state alone, the probes take their seeds through the probe salt, histories are compared when
-each episode plans in a call of its own, and values a rounding error away fail with a message."""
+"""Notebook 07's action-chunk checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``) and what every
+notebook's checks do alike (``tests/test_checks_common.py``): the integration check replays the expert and rejects
+a late chunk, the probes take their seeds through the probe salt, histories are compared when each episode plans
+in a call of its own, and values a rounding error away fail with a message."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-import torch
 
 from autograder import checks_07
 from course_il.exercises import load
@@ -30,26 +29,6 @@ def test_the_integration_check_replays_the_expert_and_rejects_a_late_chunk(tmp_p
     data = checks_07.probe_chunk_integration(bad.chunk_demos, ex.receding_horizon_step)
     with pytest.raises(AssertionError, match="drift off"):
         checks_07.judge_chunk_integration(data, None)
-
-
-def test_in_process_checks_are_the_notebook_front_end(capfd) -> None:
-    ex = load(SOLUTION_07, UNITS)
-    checks_07.check_chunk_demos(ex.chunk_demos, hidden=True)
-    checks_07.check_receding_horizon_step(ex.receding_horizon_step)
-    out = capfd.readouterr()
-    assert "check_chunk_demos: all hidden checks passed" in out.out
-    assert "check_receding_horizon_step: all visible checks passed" in out.out
-    assert out.err == ""
-
-
-def test_checks_leave_the_callers_random_state_alone() -> None:
-    ex = load(SOLUTION_07, UNITS)
-    torch.manual_seed(123)
-    expected = torch.rand(3)
-    torch.manual_seed(123)
-    checks_07.check_chunk_demos(ex.chunk_demos)
-    checks_07.check_receding_horizon_step(ex.receding_horizon_step)
-    assert torch.equal(torch.rand(3), expected)
 
 
 def test_the_probes_take_their_seeds_through_probe_seed() -> None:
@@ -97,4 +76,3 @@ def test_values_a_rounding_away_fail_with_a_message_not_a_grader_error() -> None
         judge(corpus_07, "receding_horizon_step", {"receding_horizon_step": nudged_step}, "visible")
     with pytest.raises(AssertionError, match="not exactly the input's values"):
         judge(corpus_07, "chunk_demos", {"chunk_demos": nudged_chunks}, "visible")
-

@@ -1,13 +1,12 @@
-"""Notebook 07's flow-matching checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``): the exact
-velocity field the sampler's check drives it with is ``E[a - a0 | a_tau]`` (against a Monte Carlo estimate),
-Euler steps on it recover the mixture, the in-notebook front end prints what passed and leaves the random state
-alone, and the probes take their seeds through the probe salt, which the judge rebuilds under."""
+"""Notebook 07's flow-matching checks beyond the wrong-answer corpus (``tests/test_wrong_answers.py``) and what
+every notebook's checks do alike (``tests/test_checks_common.py``): the exact velocity field the sampler's check
+drives it with is ``E[a - a0 | a_tau]`` (against a Monte Carlo estimate), Euler steps on it recover the mixture,
+and the probes take their seeds through the probe salt, which the judge rebuilds under."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from autograder import checks_07_flow
 from course_il.exercises import load
@@ -50,26 +49,6 @@ def test_euler_on_the_exact_field_recovers_the_mixture_and_one_step_gives_its_me
     assert np.allclose(one, 0.0, atol=1e-12)  # from tau = 0 one step of v* = E[a] - x lands on E[a]
 
 
-def test_in_process_checks_are_the_notebook_front_end(capfd) -> None:
-    ex = load(SOLUTION_07, UNITS)
-    checks_07_flow.check_flow_matching_loss(ex.flow_matching_loss, hidden=True)
-    checks_07_flow.check_flow_sample(ex.flow_sample)
-    out = capfd.readouterr()
-    assert "check_flow_matching_loss: all hidden checks passed" in out.out
-    assert "check_flow_sample: all visible checks passed" in out.out
-    assert out.err == ""
-
-
-def test_checks_leave_the_callers_random_state_alone() -> None:
-    ex = load(SOLUTION_07, UNITS)
-    torch.manual_seed(123)
-    expected = torch.rand(3)
-    torch.manual_seed(123)
-    checks_07_flow.check_flow_matching_loss(ex.flow_matching_loss)
-    checks_07_flow.check_flow_sample(ex.flow_sample)
-    assert torch.equal(torch.rand(3), expected)
-
-
 def test_the_probes_take_their_seeds_through_probe_seed_and_the_judge_rebuilds_under_the_salt() -> None:
     from autograder import core
 
@@ -85,4 +64,3 @@ def test_the_probes_take_their_seeds_through_probe_seed_and_the_judge_rebuilds_u
     assert sample["few"]["values"] != plain_sample["few"]["values"]
     with pytest.raises(AssertionError):  # salted data judged without the salt: the rebuilt draws differ
         checks_07_flow.judge_flow_matching_loss(loss, loss)
-
