@@ -248,3 +248,66 @@ def test_the_checker_accepts_a_tree_without_cycles(tmp_path: Path) -> None:
     graph = import_graph(root, ("lib",))
     assert graph == {"lib": {"lib.a": 1}, "lib.a": {"lib.b": 1}, "lib.b": {}}
     assert import_cycles(graph) == []
+
+
+# ------------------------------------------------------------------ notebooks and their helpers
+
+NOTEBOOK_FORBIDDEN = ("course_il.experiments", "course_il.reproduce")
+"""what a notebook never imports: the experiments and the main job are the kit's consumers, not its API"""
+NOTEBOOK_EXCEPTIONS = {"07_pusht"}
+"""notebooks that still import an experiment module (07: course_il.experiments.pusht)"""
+
+
+def notebook_imports(path: Path) -> list[tuple[int, int, str]]:
+    """(cell index, line, dotted name) of every import of ``course_il`` in a notebook's code cells, at any depth.
+
+    ``from a import b`` names ``a.b``; lines of IPython magics (``%``, ``!``) are blanked before parsing."""
+    import json
+
+    cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+    found = []
+    for i, cell in enumerate(cells):
+        if cell["cell_type"] != "code":
+            continue
+        source = "".join(cell["source"])
+        lines = ["" if line.lstrip().startswith(("%", "!")) else line for line in source.splitlines()]
+        for node in ast.walk(ast.parse("\n".join(lines), filename=f"{path.name}[{i}]")):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [f"{node.module}.{alias.name}" for alias in node.names]
+            else:
+                continue
+            found += [(i, node.lineno, name) for name in names if _matches(name, "course_il")]
+    return found
+
+
+def test_notebooks_import_the_kits_public_modules_not_the_experiments() -> None:
+    notebooks = sorted((ROOT / "solutions").glob("*.ipynb"))
+    assert len(notebooks) >= 9, notebooks
+    bad = [f"{nb.name} cell {cell} line {line}: {name}" for nb in notebooks if nb.stem not in NOTEBOOK_EXCEPTIONS
+           for cell, line, name in notebook_imports(nb) if any(_matches(name, f) for f in NOTEBOOK_FORBIDDEN)]
+    assert bad == [], "notebooks import the experiments or the main job:\n" + "\n".join(bad)
+
+
+def test_the_experiment_modules_define_no_plot_helpers() -> None:
+    # what a notebook draws lives in course_il.viz; an experiment module imports it from there
+    found = [f"{name}:{node.lineno} {node.name}" for name, path in modules(ROOT, ("course_il",)).items()
+             if name.startswith("course_il.experiments")
+             for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name.startswith("plot_")]
+    assert found == []
+
+
+def test_the_notebook_checker_sees_imports_in_any_form(tmp_path: Path) -> None:
+    import json
+
+    cells = [{"cell_type": "markdown", "source": ["from course_il.experiments import gmm\n"]},
+             {"cell_type": "code", "source": ["%matplotlib inline\n", "import numpy as np\n",
+                                              "from course_il.experiments import autoregressive as ar\n"]},
+             {"cell_type": "code", "source": ["def f():\n", "    import course_il.reproduce\n",
+                                              "    from course_il.viz import plot_trajectories\n"]}]
+    path = tmp_path / "nb.ipynb"
+    path.write_text(json.dumps({"cells": cells}), encoding="utf-8")
+    assert notebook_imports(path) == [(1, 3, "course_il.experiments.autoregressive"), (2, 2, "course_il.reproduce"),
+                                      (2, 3, "course_il.viz.plot_trajectories")]
