@@ -53,6 +53,14 @@ def holders(path: Path) -> list[int]:
     return found
 
 
+def ignores_sigint(pid: int) -> bool:
+    """Does process ``pid`` ignore SIGINT (its ``SigIgn`` mask in ``/proc``)?"""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigIgn:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGINT - 1) & 1)
+    return False
+
+
 def worker_above(pid: int) -> int | None:
     """The batch's worker process above ``pid``: its topmost ancestor that multiprocessing spawned."""
     worker = None
@@ -102,10 +110,19 @@ def wait_for(condition, seconds: float) -> bool:
     return condition()
 
 
+# Starts the batch as a terminal starts a foreground job: SIGINT at its default action, whatever this process
+# inherited. A test run started in the background of a script (`bash .ci/run &`, nohup, some CI runners) ignores
+# SIGINT, an ignored signal stays ignored across exec, and Python then installs no KeyboardInterrupt handler: the
+# batch would rightly ignore the test's Ctrl-C and grade on.
+AS_FOREGROUND_JOB = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                     "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])")
+
+
 def grade_process(pattern: Path, csv_path: Path, *extra: str, cwd: Path, jobs: int = 2,
                   stderr=subprocess.PIPE) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "autograder.cli", "grade", str(pattern), "--jobs", str(jobs), "--csv", str(csv_path),
-           "--exercise", EXERCISE, "--timeout", "600", *extra]  # a held exercise must not time out on a slow machine
+    cmd = [sys.executable, "-c", AS_FOREGROUND_JOB, "-m", "autograder.cli", "grade", str(pattern),
+           "--jobs", str(jobs), "--csv", str(csv_path), "--exercise", EXERCISE,
+           "--timeout", "600", *extra]  # a held exercise must not time out on a slow machine
     return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=stderr, text=True,
                             start_new_session=True)  # its own process group, as a terminal's job
 
@@ -317,9 +334,6 @@ def test_a_killed_batch_resumes_without_regrading_and_force_regrades(tmp_path: P
 @pytest.mark.requires_solutions
 @pytest.mark.slow
 @linux_only
-@pytest.mark.xfail(strict=False, reason="open: in three clean-clone runs of make test the batch did not exit within "
-                   "90 s of Ctrl-C, while it passes alone, beside the notebook tests and in its group in one process; "
-                   "see the closing note of issue 17's stop")
 def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> None:
     subs = submissions(tmp_path / "submissions", [], ["bob"])
     marker, go = tmp_path / "aaron.running", tmp_path / "go"
@@ -330,6 +344,7 @@ def test_ctrl_c_stops_the_workers_and_the_exercise_in_flight(tmp_path: Path) -> 
     try:
         # bob's progress line, not only his row: the batch counts him done just after it writes the row
         assert wait_for(lambda: holders(marker) and graded_students(log.read_text()) == ["bob"], 180)
+        assert not ignores_sigint(proc.pid), "the batch ignores SIGINT, as a background job does: no Ctrl-C reaches it"
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
         proc.communicate(timeout=90)
     finally:

@@ -305,6 +305,33 @@ def _worker_main(conn, options: dict[str, Any], batch_pid: int | None = None) ->
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def _worker_process(conn, options: dict[str, Any], batch_pid: int | None = None) -> None:
+    """A worker process: ``_worker_main``, then its zygote stopped and the process ended at once (``os._exit``).
+
+    The interpreter's own teardown, with torch loaded, costs a worker about 0.6 CPU seconds, which a Ctrl-C on
+    a loaded machine would wait for; the worker holds nothing that needs it (its exercises' folders are gone,
+    its results went over the pipe), and the zygote's exit hook is called here.
+    """
+    code = 0
+    try:
+        _worker_main(conn, options, batch_pid)
+    except KeyboardInterrupt:  # a SIGTERM before the worker's loop: nothing to say
+        pass
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM while the zygote stops: quietly
+        zygote = sys.modules.get("autograder.grading.zygote")
+        try:
+            if zygote is not None:
+                zygote.shutdown()
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(code)
+
+
 def _death(exitcode: int | None) -> str:
     if exitcode is None:
         return "no exit status"
@@ -319,7 +346,7 @@ def _death(exitcode: int | None) -> str:
 class _Worker:
     def __init__(self, ctx, options: dict[str, Any]) -> None:
         self.conn, theirs = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(theirs, options, os.getpid()), daemon=True,
+        self.process = ctx.Process(target=_worker_process, args=(theirs, options, os.getpid()), daemon=True,
                                    name="course-il-grade-worker")
         saved = {k: os.environ.get(k) for k in WORKER_ENV}
         os.environ.update(WORKER_ENV)  # the spawned interpreter starts with them, before any import
@@ -338,24 +365,44 @@ class _Worker:
         self.task = (index, path)
         self.conn.send((index, str(path)))
 
+    def ask_to_stop(self) -> None:
+        """Ask it to exit: None when it is idle, SIGTERM when it is busy (or the pipe is gone)."""
+        if not self.process.is_alive():
+            return
+        try:
+            if self.task is None:
+                self.conn.send(None)
+                return
+        except (OSError, ValueError):
+            pass
+        self.process.terminate()
+
     def stop(self, grace: float) -> None:
         """Ask it to exit; SIGTERM when it is busy or does not; SIGKILL after ``grace`` seconds."""
-        if self.process.is_alive():
-            try:
-                if self.task is None:
-                    self.conn.send(None)
-                else:
-                    self.process.terminate()
-            except (OSError, ValueError):
-                self.process.terminate()
-            self.process.join(grace)
-            if self.process.is_alive():
-                self.process.terminate()
-                self.process.join(grace)
-            if self.process.is_alive():
-                self.process.kill()
-                self.process.join()
-        self.conn.close()
+        _stop_all([self], grace)
+
+
+def _stop_all(workers: Sequence[_Worker], grace: float) -> None:
+    """Stop every worker at once: each is asked (``ask_to_stop``), then those still running after ``grace``
+    seconds get SIGTERM, and SIGKILL after ``grace`` more. The workers wind down side by side (each kills its
+    exercise in flight and stops its zygote), so a Ctrl-C costs the slowest of them, not their sum."""
+    for w in workers:
+        w.ask_to_stop()
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        deadline = time.monotonic() + grace
+        for w in workers:
+            w.process.join(max(0.0, deadline - time.monotonic()))
+        late = [w for w in workers if w.process.is_alive()]
+        if not late:
+            break
+        for w in late:
+            if sig == signal.SIGKILL:
+                w.process.kill()
+            else:
+                w.process.terminate()
+    for w in workers:
+        w.process.join()  # SIGKILL: a matter of milliseconds
+        w.conn.close()
 
 
 def _in_workers(paths: Sequence[Path], jobs: int, options: dict[str, Any]) -> Iterator[Graded]:
@@ -416,8 +463,7 @@ def _in_workers(paths: Sequence[Path], jobs: int, options: dict[str, Any]) -> It
                     raise StaleExpectedError(payload)
                 yield payload
     finally:
-        for w in workers:
-            w.stop(grace=5.0)
+        _stop_all(workers, grace=5.0)
 
 
 def grade_each(paths: Sequence[Path], jobs: int | None = None, **options: Any) -> Iterator[Graded]:
