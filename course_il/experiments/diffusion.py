@@ -71,7 +71,8 @@ def train_diffusion(ex: Any, env_id: str, seed: int, r) -> tuple[Any, Any, float
     policy = make_diffusion_policy(ex, demos.obs.shape[1], demos.act.shape[1], r, seed=seed)
     policy.normalize_to(demos.tensors()[1])
     t0 = time.perf_counter()
-    train_loop(policy, diffusion_bc_loss, demos, r.n_steps, r.batch_size, r.lr, torch.Generator().manual_seed(seed))
+    train_loop(policy, diffusion_bc_loss, demos, r.n_steps, r.batch_size, r.lr, torch.Generator().manual_seed(seed),
+               ema=r.ema)
     return policy, demos, time.perf_counter() - t0
 
 

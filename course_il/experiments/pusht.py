@@ -143,7 +143,7 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
 
         policy = make_diffusion_policy(diffusion, x.shape[1], y.shape[1], r, seed=seed).normalize_to(y)
         losses = train_loop(policy, diffusion_bc_loss, data, r.n_steps, r.batch_size, r.lr, generator,
-                            progress=progress)
+                            ema=r.ema, progress=progress)
         act_kwargs = {"sampler": "ddim", "n_steps": r.ddim_steps}
     else:
         raise ValueError(f"unknown head {head!r}; heads: {', '.join(HEADS)}")

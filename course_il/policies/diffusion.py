@@ -287,6 +287,8 @@ class DiffusionRecipe(Recipe):
     """DDIM steps per action (network calls)"""
     clip_denoised: bool = True
     """clip the clean action implied by each prediction to the action box while sampling"""
+    ema: float | None = None
+    """decay of the moving average of the weights that sampling uses (``train_loop``'s ``ema``; None: the last weights)"""
 
     POSITIVE_INTS = ("T", "ddim_steps")
 
@@ -296,10 +298,13 @@ class DiffusionRecipe(Recipe):
             self._bad("ddim_steps", self.ddim_steps, f"at most T = {self.T}")
         if not isinstance(self.clip_denoised, bool):
             self._bad("clip_denoised", self.clip_denoised, "True or False")
+        if self.ema is not None and (isinstance(self.ema, bool) or not isinstance(self.ema, (int, float))
+                                     or not 0 < self.ema < 1):
+            self._bad("ema", self.ema, "None or a decay between 0 and 1 (e.g. 0.999)")
 
     def describe(self) -> str:
         return (super().describe().replace("MLP", "eps-MLP") + f", T = {self.T}, DDIM {self.ddim_steps} steps"
-                + (", x0 clipped" if self.clip_denoised else ""))
+                + (", x0 clipped" if self.clip_denoised else "") + (f", EMA {self.ema}" if self.ema else ""))
 
 
 DIFFUSION_FULL = DiffusionRecipe.from_recipe(FULL, name="diffusion-full", hidden=256, depth=3, n_steps=8000, lr=3e-3,
