@@ -1,7 +1,7 @@
 """The pytest front end of the grader, wherever the kit is installed:
 ``python -m autograder --submission PATH [pytest options]``.
 
-It runs pytest on the installed ``autograder`` folder (``test_NN_*.py``, one
+It runs pytest on the installed ``autograder`` folder (``test_submissions.py``, one
 test per exercise, graded by the sandboxed runner of ``course-il grade``), so
 it works from any folder, with the kit installed from a wheel as well as in a
 checkout (where ``pytest autograder --submission PATH`` does the same). A
