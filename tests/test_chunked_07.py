@@ -14,9 +14,9 @@ from torch import nn
 import course_il  # noqa: F401  (registers the environments)
 from course_il.evaluate import evaluate
 from course_il.exercises import load
-from course_il.experiments.pusht import make_env
 from course_il.experts.pusht import PushTExpert
 from course_il.policies.chunked import PUSHT_FAST, PUSHT_FULL, ChunkedAgent, PushTRecipe, chunk_dataset
+from course_il.pusht_heads import make_env
 from wrong.build import ROOT
 
 pytestmark = pytest.mark.requires_solutions("07_pusht")
@@ -41,7 +41,7 @@ def test_chunk_dataset_pads_with_the_first_observation_and_the_last_action(ex) -
 
 
 def test_chunk_dataset_of_a_dataset_equals_that_of_its_episodes(ex) -> None:
-    from course_il.experiments.pusht import collect
+    from course_il.pusht_heads import collect
 
     demos = collect(PUSHT_FAST.replace(n_demos=4), seed=3)
     a = chunk_dataset(demos, 2, 4, chunk_fn=ex.chunk_demos)

@@ -11,7 +11,7 @@ from PIL import Image
 import course_il
 from course_il.data import collect_trajectories
 from course_il.tour import expert_tour
-from course_il.viz import color_map, frames_of, plot_trajectories, save_gif, save_png
+from course_il.viz import color_map, frames_of, plot_trajectories, rollout_gif, save_gif, save_png
 from course_il.viz.plots import PALETTE
 
 GRID = "course_il/GridWorld-v0"
@@ -129,6 +129,20 @@ def test_frames_gif_and_png_round_trip(tmp_path) -> None:
         save_gif(frames, tmp_path / "x.png")
     with pytest.raises(ValueError, match="at least one frame"):
         save_gif([], tmp_path / "x.gif")
+
+
+def test_rollout_gif_writes_one_seeded_episode(tmp_path) -> None:
+    from course_il.experts import make_expert
+
+    expert = make_expert(GRID, "left")
+    gif, traj = rollout_gif("GridWorld", expert, 0, tmp_path / "a.gif", every=5, max_episode_steps=3)
+    assert len(traj) == 3 and len(traj.frames) == 4 and traj.seed == 0  # made with the keyword, and closed
+    with Image.open(gif) as im:
+        assert im.n_frames == 2 and im.info["duration"] == 50  # frames 0 and the last; 20 fps
+    env = gym.make(GRID, render_mode="rgb_array")
+    _, again = rollout_gif(env, expert, 0, tmp_path / "b.gif")
+    np.testing.assert_array_equal(again.frames[3], traj.frames[3])  # an env handed in is used, and left open
+    assert env.unwrapped.render().shape == traj.frames[0].shape
 
 
 def test_tour_on_gridworld(tmp_path, capsys) -> None:

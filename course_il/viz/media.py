@@ -10,7 +10,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from course_il.rollout import resolve_env_id, rollout
+from course_il.rollout import Trajectory, resolve_env_id, rollout
 
 
 def _check_frame(frame: Any, what: str) -> np.ndarray:
@@ -76,4 +76,21 @@ def save_png(frame: np.ndarray, path: str | os.PathLike) -> Path:
     return path
 
 
-__all__ = ["frames_of", "save_gif", "save_png"]
+def rollout_gif(env: gym.Env | str, agent: Any, seed: int, path: str | os.PathLike, *, fps: float = 20.0,
+                every: int = 1, **make_kwargs: Any) -> tuple[Path, Trajectory]:
+    """A GIF of one episode of ``agent`` from ``env.reset(seed=seed)``: (its path, the trajectory, with its
+    ``frames`` (T+1 images) and ``final_info``).
+
+    ``env``: an env made with ``render_mode="rgb_array"``, or an id / short name (then made here with
+    ``make_kwargs``, e.g. ``obs_type="keypoints"``, and closed). ``fps`` and ``every`` as in :func:`save_gif`.
+    """
+    made = gym.make(resolve_env_id(env), render_mode="rgb_array", **make_kwargs) if isinstance(env, str) else None
+    try:
+        traj = rollout(env if made is None else made, agent, seed, render=True)
+    finally:
+        if made is not None:
+            made.close()
+    return save_gif(traj.frames, path, fps=fps, every=every), traj
+
+
+__all__ = ["frames_of", "rollout_gif", "save_gif", "save_png"]

@@ -1,0 +1,159 @@
+"""Train and evaluate notebook 07's heads on PushT with the notebooks' exercise functions.
+
+The runs notebook 07 makes once and ``course-il reproduce`` repeats over the training seeds
+(``course_il.experiments.pusht``, claim C8-PushT):
+
+- :func:`make_env`: PushT with keypoint observations; :class:`ExpertAgent`: the scripted expert as a
+  batched agent; :func:`collect`: a recipe's demonstrations, in lockstep.
+- :func:`train_head`: one head (``HEADS``: MSE, GMM, diffusion, diffusion on chunks) trained with
+  ``train_loop`` on notebook 07's chunk pairs and wrapped in its receding-horizon executor (one-step heads
+  are chunks with To = Tp = Ta = 1).
+- :func:`coverage_run`: an agent's seeded, batched evaluation, per episode its maximum and final coverage;
+  :func:`mean_ci`: a mean coverage with its 95 % interval.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from course_il.evaluate import eval_seed
+from course_il.policies.chunked import PushTRecipe
+
+ENV_ID = "course_il/PushT-v0"
+HEADS = PushTRecipe.HEADS
+"""every head :func:`train_head` knows; a recipe's ``heads`` picks which run, its ``first_seed_only`` which of
+them run on its first training seed only (the full profile: the chunked head, about 2 of 7 CPU minutes per seed)"""
+
+
+def make_env(render_mode: str | None = None):
+    """PushT with keypoint observations (18 numbers: the agent's xy and the T's 8 corners)."""
+    import gymnasium as gym
+
+    return gym.make(ENV_ID, obs_type="keypoints", render_mode=render_mode)
+
+
+class ExpertAgent:
+    """The scripted expert as a batched agent (deterministic: ``reset`` does nothing)."""
+
+    def __init__(self, style: str) -> None:
+        from course_il.experts.pusht import PushTExpert
+
+        self.expert = PushTExpert(make_env(), style)
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        return self.expert.label(obs)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.expert.label(obs)
+
+
+def collect(r, seed: int):
+    """``r.n_demos`` expert episodes of the mix ``r.demos`` from the collection seed ``seed``: a ``Dataset``.
+
+    Episode ``i`` starts from ``episode_seed(seed, i)``; the styles take consecutive blocks of episodes in
+    proportion to their weights (half cw, then half ccw for "many"), each block played in lockstep.
+    """
+    from course_il.data import Dataset
+    from course_il.experts import mixes
+    from course_il.rollout import episode_seed, rollout_batch
+
+    mix = mixes(ENV_ID)[r.demos]
+    weights = dict(mix.weights)
+    counts = np.floor(np.array(list(weights.values())) / sum(weights.values()) * r.n_demos).astype(int)
+    counts[0] += r.n_demos - counts.sum()
+    trajectories, first = [], 0
+    for style, n in zip(weights, counts):
+        seeds = [episode_seed(seed, i) for i in range(first, first + int(n))]
+        for t in rollout_batch(make_env, ExpertAgent(style), seeds) if seeds else []:
+            t.style = style
+            trajectories.append(t)
+        first += int(n)
+    return Dataset.from_trajectories(trajectories, ENV_ID, mix, seed=seed)
+
+
+def chunk_of(head: str, r) -> tuple[int, int, int]:
+    """(To, Tp, Ta) of a head: one step, or the recipe's chunks."""
+    return r.chunk if head.endswith("chunks") else (1, 1, 1)
+
+
+def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = None, gmm: Any = None,
+               mse_loss: Any = None, progress: bool = False) -> tuple[Any, Any, list[float], float]:
+    """(policy, agent, losses, training seconds) of one head on ``demos``.
+
+    ``chunks``: notebook 07's functions (``chunk_demos``, ``receding_horizon_step``); ``diffusion``:
+    notebook 04's (for the diffusion heads); ``gmm``: notebook 02's (for ``GMM``); ``mse_loss``:
+    ``mse_bc_loss(policy, obs, act)`` (notebook 01's) for ``MSE``.
+    """
+    from course_il.policies.chunked import ChunkedAgent, chunk_dataset
+    from course_il.train import train_loop
+
+    to, tp, ta = chunk_of(head, r)
+    data = chunk_dataset(demos, to, tp, chunk_fn=chunks.chunk_demos)
+    x, y = data.tensors()
+    generator = torch.Generator().manual_seed(seed)
+    act_kwargs: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    if head == "MSE":
+        from course_il.policies.mlp import MLP
+
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            policy = MLP(x.shape[1], y.shape[1], r.hidden, r.depth)
+        losses = train_loop(policy, mse_loss, data, r.n_steps, r.batch_size, r.mse_lr, generator, progress=progress)
+    elif head == "GMM":
+        from course_il.policies.gmm import GMMPolicy, nll_loss
+
+        policy = GMMPolicy(x.shape[1], y.shape[1], r.n_components, r.hidden, r.depth, log_prob_fn=gmm.gmm_log_prob,
+                           sample_fn=gmm.gmm_sample, seed=seed)
+        policy.init_means_from(y)
+        losses = train_loop(policy, nll_loss, data, r.n_steps, r.batch_size, r.gmm_lr, generator, progress=progress)
+    elif head.startswith("diffusion"):
+        from course_il.policies.diffusion import diffusion_bc_loss, make_diffusion_policy
+
+        policy = make_diffusion_policy(diffusion, x.shape[1], y.shape[1], r, seed=seed).normalize_to(y)
+        losses = train_loop(policy, diffusion_bc_loss, data, r.n_steps, r.batch_size, r.lr, generator,
+                            ema=r.ema, progress=progress)
+        act_kwargs = {"sampler": "ddim", "n_steps": r.ddim_steps}
+    else:
+        raise ValueError(f"unknown head {head!r}; heads: {', '.join(HEADS)}")
+    seconds = time.perf_counter() - t0
+    agent = ChunkedAgent(policy, to, tp, ta, step_fn=chunks.receding_horizon_step, act_dim=y.shape[1] // tp,
+                         seed=seed + 1, **act_kwargs)
+    return policy, agent, [float(v) for v in losses], seconds
+
+
+def coverage_run(agent: Any, seed: int, n_eval: int, *, keep: bool = False) -> dict:
+    """Evaluate an agent on ``n_eval`` seeded episodes (batched): per-episode max and final coverage."""
+    from course_il.evaluate import evaluate
+
+    t0 = time.perf_counter()
+    res = evaluate(make_env(), agent, n_episodes=n_eval, seed=eval_seed(seed), keep_trajectories=True)
+    steps = sum(len(t) for t in res.trajectories)
+    run = {"seed": seed, "max_coverage": [float(t.final_info["max_coverage"]) for t in res.trajectories],
+           "final_coverage": [float(t.final_info["coverage"]) for t in res.trajectories],
+           "successes": int(res.n_success), "episodes": int(res.n_episodes),
+           "modes": {str(k): int(v) for k, v in res.mode_counts.items()},
+           "ms_per_action": 1000 * (time.perf_counter() - t0) / max(1, steps),
+           "plans_per_step": getattr(agent, "n_plans", 0) / max(1, steps)}
+    if keep:
+        run["result"] = res
+    return run
+
+
+def mean_ci(values: Any) -> tuple[float, float, float]:
+    """(mean, low, high): the mean of coverages ``values`` with a 95 % normal interval (1.96 standard errors),
+    clipped to [0, 1] where coverage lives."""
+    v = np.asarray(values, dtype=np.float64)
+    half = 1.96 * v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
+    return float(v.mean()), float(max(0.0, v.mean() - half)), float(min(1.0, v.mean() + half))
+
+
+__all__ = ["ENV_ID", "HEADS", "ExpertAgent", "chunk_of", "collect", "coverage_run", "make_env", "mean_ci",
+           "train_head"]
