@@ -254,8 +254,6 @@ def test_the_checker_accepts_a_tree_without_cycles(tmp_path: Path) -> None:
 
 NOTEBOOK_FORBIDDEN = ("course_il.experiments", "course_il.reproduce")
 """what a notebook never imports: the experiments and the main job are the kit's consumers, not its API"""
-NOTEBOOK_EXCEPTIONS = {"07_pusht"}
-"""notebooks that still import an experiment module (07: course_il.experiments.pusht)"""
 
 
 def notebook_imports(path: Path) -> list[tuple[int, int, str]]:
@@ -285,7 +283,7 @@ def notebook_imports(path: Path) -> list[tuple[int, int, str]]:
 def test_notebooks_import_the_kits_public_modules_not_the_experiments() -> None:
     notebooks = sorted((ROOT / "solutions").glob("*.ipynb"))
     assert len(notebooks) >= 9, notebooks
-    bad = [f"{nb.name} cell {cell} line {line}: {name}" for nb in notebooks if nb.stem not in NOTEBOOK_EXCEPTIONS
+    bad = [f"{nb.name} cell {cell} line {line}: {name}" for nb in notebooks
            for cell, line, name in notebook_imports(nb) if any(_matches(name, f) for f in NOTEBOOK_FORBIDDEN)]
     assert bad == [], "notebooks import the experiments or the main job:\n" + "\n".join(bad)
 
