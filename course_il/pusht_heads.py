@@ -101,23 +101,19 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
     act_kwargs: dict[str, Any] = {}
     t0 = time.perf_counter()
     if head == "MSE":
-        from course_il.policies.mlp import MLP
+        from course_il.policies.mlp import make_policy
 
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)
-            policy = MLP(x.shape[1], y.shape[1], r.hidden, r.depth)
+        policy = make_policy(None, x.shape[1], y.shape[1], r, seed, tanh=False)
         losses = train_loop(policy, mse_loss, data, r.n_steps, r.batch_size, r.mse_lr, generator, progress=progress)
     elif head == "GMM":
-        from course_il.policies.gmm import GMMPolicy, nll_loss
+        from course_il.policies.gmm import make_policy, nll_loss
 
-        policy = GMMPolicy(x.shape[1], y.shape[1], r.n_components, r.hidden, r.depth, log_prob_fn=gmm.gmm_log_prob,
-                           sample_fn=gmm.gmm_sample, seed=seed)
-        policy.init_means_from(y)
+        policy = make_policy(gmm, x.shape[1], y.shape[1], r, seed, actions=y)
         losses = train_loop(policy, nll_loss, data, r.n_steps, r.batch_size, r.gmm_lr, generator, progress=progress)
     elif head.startswith("diffusion"):
-        from course_il.policies.diffusion import diffusion_bc_loss, make_diffusion_policy
+        from course_il.policies.diffusion import diffusion_bc_loss, make_policy
 
-        policy = make_diffusion_policy(diffusion, x.shape[1], y.shape[1], r, seed=seed).normalize_to(y)
+        policy = make_policy(diffusion, x.shape[1], y.shape[1], r, seed).normalize_to(y)
         losses = train_loop(policy, diffusion_bc_loss, data, r.n_steps, r.batch_size, r.lr, generator,
                             ema=r.ema, progress=progress)
         act_kwargs = {"sampler": "ddim", "n_steps": r.ddim_steps}

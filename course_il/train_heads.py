@@ -48,13 +48,13 @@ def train_gmm(env_id: str, mix: str, ex, recipe, seed: int, **changes):
 def _train_gmm(env_id: str, mix: str, ex, recipe, seed: int):
     from course_il.data import collect_demos
     from course_il.experts import mixes
-    from course_il.policies.gmm import nll_loss
+    from course_il.policies.gmm import make_policy as make_gmm, nll_loss
     from course_il.train import train_bc, train_loop
 
     demos = collect_demos(env_id, mixes(env_id)[mix], recipe.n_demos, seed=seed, progress=False)
 
-    def make_policy(obs_dim: int, act_dim: int, r) -> torch.nn.Module:
-        return r.make_policy(obs_dim, act_dim, ex.gmm_log_prob, ex.gmm_sample, actions=demos.tensors()[1])
+    def make_policy(obs_dim: int, act_dim: int, r) -> torch.nn.Module:  # train_bc seeds torch's RNG around it
+        return make_gmm(ex, obs_dim, act_dim, r, seed=None, actions=demos.tensors()[1])
 
     return train_bc(env_id, mixes(env_id)[mix], train_loop, nll_loss, recipe, seed=seed, make_policy=make_policy,
                     demos=demos)
@@ -81,10 +81,11 @@ on the fifth (seed 2: 32 % success; (vy, vx): 100 %)."""
 
 
 def make_head(kind: str, env_id: str, recipe, seed: int, ex) -> Any:
-    from course_il.policies.autoregressive import HEADS, plugins
+    """A binned head (``kind``: "autoregressive" or "factorized") sized for ``env_id``, in its :data:`ORDER`."""
+    from course_il.policies.autoregressive import make_policy
+    from course_il.policies.mlp import env_dims
 
-    return HEADS[kind].for_env(env_id, n_bins=recipe.n_bins, hidden=recipe.hidden, depth=recipe.depth, seed=seed,
-                               order=ORDER.get(env_id), **plugins(ex))
+    return make_policy(ex, *env_dims(env_id), recipe, seed, kind=kind, order=ORDER.get(env_id))
 
 
 def train_head(kind: str, env_id: str, demos, recipe, seed: int, ex) -> tuple[Any, list[float], float]:

@@ -64,11 +64,11 @@ def train_diffusion(ex: Any, env_id: str, seed: int, r) -> tuple[Any, Any, float
     """(policy, demos, training seconds) of one seeded diffusion run on the many-demonstrator mix."""
     from course_il.data import collect_demos
     from course_il.experts import mixes
-    from course_il.policies.diffusion import diffusion_bc_loss, make_diffusion_policy
+    from course_il.policies.diffusion import diffusion_bc_loss, make_policy
     from course_il.train import train_loop
 
     demos = collect_demos(env_id, mixes(env_id)["many"], r.n_demos, seed=seed, progress=False)
-    policy = make_diffusion_policy(ex, demos.obs.shape[1], demos.act.shape[1], r, seed=seed)
+    policy = make_policy(ex, demos.obs.shape[1], demos.act.shape[1], r, seed=seed)
     policy.normalize_to(demos.tensors()[1])
     t0 = time.perf_counter()
     train_loop(policy, diffusion_bc_loss, demos, r.n_steps, r.batch_size, r.lr, torch.Generator().manual_seed(seed),

@@ -24,7 +24,7 @@ are the exercises of notebook 03, passed in from the solutions or from a
 student's notebook, so this module holds no answer::
 
     ex = course_il.exercises.load("solutions/03_autoregressive.ipynb")
-    policy = AutoregressivePolicy.for_env("course_il/Highway-v0", n_bins=21, **plugins(ex))
+    policy = make_policy(ex, obs_dim, act_dim, BINNED_FULL, seed=0)    # or kind="factorized"
     loss = nll_loss(policy, obs, act)                  # -mean log pi(a | s), one line
     act = policy.act(obs, generator=g)                 # (B, D) bin centres, sampled
 
@@ -125,15 +125,6 @@ class _BinnedPolicy(nn.Module):
                 torch.manual_seed(seed)
             return cls(obs_dim, int(np.prod(space.shape)), n_bins, space.low, space.high, hidden=hidden,
                        depth=depth, **kwargs)
-
-    @classmethod
-    def from_recipe(cls, obs_dim: int, act_dim: int, recipe: Recipe, low: Any = -1.0, high: Any = 1.0,
-                    **kwargs: Any) -> _BinnedPolicy:
-        """``make_policy`` for ``train_bc``: the box defaults to the kit's [-1, 1]^D."""
-        n_bins = getattr(recipe, "n_bins", 21)
-        low = np.broadcast_to(np.asarray(low, dtype=np.float32), (act_dim,))
-        high = np.broadcast_to(np.asarray(high, dtype=np.float32), (act_dim,))
-        return cls(obs_dim, act_dim, n_bins, low, high, hidden=recipe.hidden, depth=recipe.depth, **kwargs)
 
     # ---------------------------------------------------------------- what the subclasses define
 
@@ -254,6 +245,22 @@ BINNED_FAST = BinnedRecipe.from_recipe(FAST, n_steps=600, hidden=128, depth=2, l
 BINNED_DEFAULT = BINNED_FULL.replace(name="default", train_seeds=(0, 1, 2))
 
 
+def make_policy(ex: Any, obs_dim: int, act_dim: int, recipe: BinnedRecipe, seed: int | None = 0, *,
+                kind: str = "autoregressive", low: Any = -1.0, high: Any = 1.0, order: Any = None) -> _BinnedPolicy:
+    """The binned head a recipe describes (``recipe.n_bins`` bins per dimension, an MLP of ``recipe.depth``
+    hidden layers of ``recipe.hidden`` units), with ``ex``'s ``discretize``, ``undiscretize``, ``ar_log_prob``
+    and ``ar_sample`` (notebook 03's) as plug-ins, its weights drawn from ``seed`` (None: from torch's global
+    RNG). ``kind``: a key of :data:`HEADS`; ``low``, ``high``: the action box (the kit's [-1, 1]^D);
+    ``order``: the order in which the dimensions are predicted (default 0, 1, ...)."""
+    if kind not in HEADS:
+        raise ValueError(f"kind must be one of {tuple(HEADS)}, got {kind!r}")
+    with torch.random.fork_rng(devices=[], enabled=seed is not None):
+        if seed is not None:
+            torch.manual_seed(seed)
+        return HEADS[kind](obs_dim, act_dim, recipe.n_bins, low, high, hidden=recipe.hidden, depth=recipe.depth,
+                           order=order, **plugins(ex))
+
+
 def nll_loss(policy: _BinnedPolicy, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
     """The training loss of both heads: ``-mean_b log pi(bins(a_b) | s_b)`` (cross-entropy per dimension, summed)."""
     return -policy.log_prob(obs, act).mean()
@@ -266,4 +273,4 @@ def binned_agent(policy: _BinnedPolicy, seed: int = 0, temperature: float = Binn
 
 
 __all__ = ["AutoregressivePolicy", "BINNED_DEFAULT", "BINNED_FAST", "BINNED_FULL", "BinnedRecipe", "FactorizedPolicy", "HEADS",
-           "LogitsFn", "binned_agent", "nll_loss", "plugins"]
+           "LogitsFn", "binned_agent", "make_policy", "nll_loss", "plugins"]

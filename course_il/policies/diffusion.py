@@ -322,8 +322,8 @@ DIFFUSION_DEFAULT = DIFFUSION_FULL.replace(name="diffusion-default", train_seeds
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
 
 
-def make_diffusion_policy(ex: Any, obs_dim: int, act_dim: int, recipe: DiffusionRecipe, seed: int = 0,
-                          **kwargs: Any) -> DiffusionPolicy:
+def make_policy(ex: Any, obs_dim: int, act_dim: int, recipe: DiffusionRecipe, seed: int = 0,
+                **kwargs: Any) -> DiffusionPolicy:
     """The policy a recipe describes, with the exercise functions of ``ex`` (an ``Exercises`` or any
     object with ``cosine_beta_schedule``, ``diffusion_loss``, ``ddpm_sample``, ``ddim_sample``).
     Call ``policy.normalize_to(demos_act)`` before training."""
@@ -332,5 +332,9 @@ def make_diffusion_policy(ex: Any, obs_dim: int, act_dim: int, recipe: Diffusion
                                           clip_denoised=recipe.clip_denoised, **kwargs)
 
 
+make_diffusion_policy = make_policy
+"""the same function by its earlier name, which notebook 04 uses"""
+
+
 __all__ = ["DIFFUSION_DEFAULT", "DIFFUSION_FAST", "DIFFUSION_FULL", "SAMPLERS", "DiffusionPolicy", "DiffusionRecipe", "EpsNet",
-           "TimestepEmbedding", "diffusion_bc_loss", "make_diffusion_policy"]
+           "TimestepEmbedding", "diffusion_bc_loss", "make_diffusion_policy", "make_policy"]

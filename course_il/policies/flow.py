@@ -11,7 +11,7 @@ notebook 07, handed to :class:`FlowPolicy` as plug-ins (the reference solutions,
 or a student's)::
 
     ex = course_il.exercises.load("solutions/07_pusht.ipynb", ["flow_matching_loss", "flow_sample"])
-    policy = FlowPolicy.from_exercises(ex, obs_dim, act_dim, seed=0).normalize_to(demo_actions)
+    policy = make_policy(ex, obs_dim, act_dim, recipe, seed=0).normalize_to(demo_actions)
     train_loop(policy, flow_bc_loss, data, n_steps=..., batch_size=..., lr=...)
     act = policy.act(obs, generator=torch.Generator().manual_seed(0), n_steps=10)
 
@@ -23,12 +23,15 @@ the action box after sampling (the sampler itself never clips).
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
 
 from course_il.policies.diffusion import EpsNet
+
+if TYPE_CHECKING:
+    from course_il.recipe import Recipe
 
 TIME_SCALE = 1000.0
 """tau in [0, 1] is fed to the sinusoidal features as tau * 1000, the range the features resolve"""
@@ -132,6 +135,17 @@ class FlowPolicy(nn.Module):
             self.train(was_training)
         x = x * self.scale + self.center
         return torch.maximum(torch.minimum(x, self.act_high), self.act_low)  # (B, D)
+
+
+def make_policy(ex: Any, obs_dim: int, act_dim: int, recipe: Recipe, seed: int = 0, **kwargs: Any) -> FlowPolicy:
+    """The :class:`FlowPolicy` a recipe describes (a :class:`VelocityNet` of ``recipe.depth`` hidden layers of
+    ``recipe.hidden`` units, initialised from ``seed``), with ``ex``'s ``flow_matching_loss`` and
+    ``flow_sample`` (notebook 07's). Euler steps per sample: ``n_steps``, else the recipe's ``ddim_steps`` (as
+    many network calls as the diffusion head's DDIM), else 10. Call ``policy.normalize_to(demos_act)`` before
+    training."""
+    n_steps = kwargs.pop("n_steps", getattr(recipe, "ddim_steps", 10))
+    return FlowPolicy.from_exercises(ex, obs_dim, act_dim, hidden=recipe.hidden, depth=recipe.depth, seed=seed,
+                                     n_steps=n_steps, **kwargs)
 
 
 def flow_bc_loss(policy: FlowPolicy, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:

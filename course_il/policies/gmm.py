@@ -35,12 +35,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from course_il.policies.mlp import MLP
+from course_il.policies.mlp import MLP, env_dims
 from course_il.recipe import FAST, FULL, Recipe
 
 LogProbFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
@@ -220,13 +222,9 @@ class GMMRecipe(Recipe):
 
     def make_policy(self, obs_dim: int, act_dim: int, log_prob_fn: LogProbFn, sample_fn: SampleFn,
                     seed: int | None = None, actions: torch.Tensor | None = None) -> GMMPolicy:
-        """The :class:`GMMPolicy` this recipe describes, with the two plug-ins; with ``mean_init="data"``
-        and the demonstrated ``actions`` (N, D), its means start at K of them (``init_means_from``)."""
-        policy = GMMPolicy(obs_dim, act_dim, self.n_components, self.hidden, self.depth, log_prob_fn=log_prob_fn,
-                           sample_fn=sample_fn, min_std=self.min_std, logit_scale=self.logit_scale, seed=seed)
-        if self.mean_init == "data" and actions is not None:
-            policy.init_means_from(actions)
-        return policy
+        """:func:`make_policy` with the two plug-ins passed one by one (notebook 08 builds its head so)."""
+        ex = SimpleNamespace(gmm_log_prob=log_prob_fn, gmm_sample=sample_fn)
+        return make_policy(ex, obs_dim, act_dim, self, seed, actions=actions)
 
 
 GMM_FULL = GMMRecipe.from_recipe(FULL, name="gmm-full", n_components=5, hidden=128, n_steps=6000, lr=2e-3)
@@ -243,17 +241,26 @@ GMM_DEFAULT = GMM_FULL.replace(name="gmm-default", train_seeds=(0, 1, 2), n_eval
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds."""
 
 
-def gmm_policy_for_env(env_id: str, n_components: int = 5, hidden: int = 64, depth: int = 2, **kwargs) -> GMMPolicy:
-    """A :class:`GMMPolicy` sized for a continuous-action environment."""
-    import gymnasium as gym
-    import numpy as np
+def make_policy(ex: Any, obs_dim: int, act_dim: int, recipe: Recipe, seed: int | None = 0, *,
+                actions: torch.Tensor | None = None) -> GMMPolicy:
+    """The :class:`GMMPolicy` a recipe describes, with ``ex``'s ``gmm_log_prob`` and ``gmm_sample`` (notebook
+    02's) as plug-ins, its weights drawn from ``seed`` (None: from torch's global RNG); with
+    ``mean_init="data"`` and the demonstrated ``actions`` (N, D), its means start at K of them
+    (``init_means_from``). ``recipe``: a :class:`GMMRecipe`, or any recipe with ``n_components``
+    (``PushTRecipe``), whose missing head fields take :class:`GMMRecipe`'s defaults."""
+    policy = GMMPolicy(obs_dim, act_dim, recipe.n_components, recipe.hidden, recipe.depth,
+                       log_prob_fn=ex.gmm_log_prob, sample_fn=ex.gmm_sample,
+                       min_std=getattr(recipe, "min_std", GMMRecipe.min_std),
+                       logit_scale=getattr(recipe, "logit_scale", GMMRecipe.logit_scale), seed=seed)
+    if getattr(recipe, "mean_init", GMMRecipe.mean_init) == "data" and actions is not None:
+        policy.init_means_from(actions)
+    return policy
 
-    env = gym.make(env_id)
-    obs_dim = int(np.prod(env.observation_space.shape))
-    act_dim = int(np.prod(env.action_space.shape))
-    env.close()
-    return GMMPolicy(obs_dim, act_dim, n_components, hidden, depth, **kwargs)
+
+def gmm_policy_for_env(env_id: str, n_components: int = 5, hidden: int = 64, depth: int = 2, **kwargs) -> GMMPolicy:
+    """A :class:`GMMPolicy` sized for a continuous-action environment (the checks of notebook 02 build theirs so)."""
+    return GMMPolicy(*env_dims(env_id), n_components, hidden, depth, **kwargs)
 
 
 __all__ = ["ACT_MODES", "GMM_DEFAULT", "GMM_FAST", "GMM_FULL", "GMMPolicy", "GMMRecipe", "gmm_policy_for_env",
-           "nll_loss"]
+           "make_policy", "nll_loss"]

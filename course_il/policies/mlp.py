@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
 import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
+
+if TYPE_CHECKING:
+    from course_il.recipe import Recipe
 
 
 class MLP(nn.Module):
@@ -49,19 +55,45 @@ class MLPPolicy(nn.Module):
         return torch.tanh(self.body(obs))  # (B, D)
 
 
+def make_policy(ex: Any, obs_dim: int, act_dim: int, recipe: Recipe, seed: int | None = 0, *,
+                tanh: bool = True) -> nn.Module:
+    """The behavior-cloning head a recipe describes: an :class:`MLPPolicy` (obs (B, O) -> act (B, D), tanh
+    into the action box) of ``recipe.depth`` hidden layers of ``recipe.hidden`` units, its weights drawn from
+    ``seed`` (None: from torch's global RNG). ``tanh=False``: the bare :class:`MLP`, unbounded (PushT's MSE
+    head, whose executor clips). ``ex`` is not used: this head takes no plug-in, and its loss (notebook 01's
+    ``mse_bc_loss``) goes to ``train_loop``."""
+    return _seeded(lambda: (MLPPolicy if tanh else MLP)(obs_dim, act_dim, recipe.hidden, recipe.depth), seed)
+
+
+def env_dims(env_id: str) -> tuple[int, int]:
+    """(obs_dim, act_dim) of an environment with a ``Box`` observation and action space: a head's sizes."""
+    env = gym.make(env_id)
+    obs_dim = int(np.prod(env.observation_space.shape))
+    act_dim = int(np.prod(env.action_space.shape))
+    env.close()
+    return obs_dim, act_dim
+
+
 def policy_for_env(env_id: str, hidden: int = 64, depth: int = 2, seed: int | None = None) -> MLPPolicy:
-    """An ``MLPPolicy`` sized for a continuous-action environment, initialised from ``seed``."""
+    """An ``MLPPolicy`` sized for a continuous-action environment, initialised from ``seed``.
+
+    Kept beside :func:`make_policy` for notebooks 06 and 08 and the checks, which size the policy by the env."""
     env = gym.make(env_id)
     if not isinstance(env.action_space, gym.spaces.Box):
         raise ValueError(f"{env_id} has a {type(env.action_space).__name__} action space; MLPPolicy needs a Box")
     obs_dim = int(np.prod(env.observation_space.shape))
     act_dim = int(np.prod(env.action_space.shape))
     env.close()
-    if seed is not None:
-        with torch.random.fork_rng():
-            torch.manual_seed(seed)
-            return MLPPolicy(obs_dim, act_dim, hidden, depth)
-    return MLPPolicy(obs_dim, act_dim, hidden, depth)
+    return _seeded(lambda: MLPPolicy(obs_dim, act_dim, hidden, depth), seed)
+
+
+def _seeded(build: Callable[[], nn.Module], seed: int | None) -> nn.Module:
+    """``build()`` with torch's RNG seeded with ``seed`` and given back afterwards (None: the global RNG, as is)."""
+    if seed is None:
+        return build()
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return build()
 
 
 PAD_ROWS = 64
