@@ -25,9 +25,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, fail, install_stand_ins, integration_demos, isolated_rng,
-                             load_expected, plain, print_stand_ins, probe_seed, preload_stand_ins, run_in_process,
-                             type_name)
+from autograder.core import (Check, allclose, close, evaluation_record, fail, install_stand_ins, integration_demos,
+                             isolated_rng, judge_success, plain, probe_seed, run_in_process, run_integration,
+                             seeded_parameters, timed_fit, type_name, warm_checks)
 from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
@@ -46,10 +46,7 @@ class _ProbeNet(nn.Module):
         super().__init__()
         self.l1 = nn.Linear(obs_dim, hidden)
         self.l2 = nn.Linear(hidden, act_dim)
-        rng = np.random.default_rng(probe_seed(seed))
-        with torch.no_grad():
-            for p in self.parameters():
-                p.copy_(torch.from_numpy(rng.normal(0.0, 0.6, size=tuple(p.shape)).astype(np.float32)))
+        seeded_parameters(self, seed, std=0.6)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.l2(torch.tanh(self.l1(obs)))  # (B, D)
@@ -550,15 +547,8 @@ ACTION_ERROR_MAX = 0.05    # mean |pi(s) - a| over the demonstrations after trai
 
 
 def warm() -> None:
-    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks), and
-    read the stored expected data, which the stand-ins' self-checks judge with (an isolated child cannot read
-    the file: it keeps the zygote's copy)."""
-    integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
-    try:
-        load_expected(NOTEBOOK)
-    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
-        pass
-    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    """The integration probe's demonstrations, the expected data and the stand-ins (``core.warm_checks``)."""
+    warm_checks(NOTEBOOK, (ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"]))
 
 
 def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
@@ -576,10 +566,8 @@ def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., An
     t0 = time.perf_counter()
     demos = integration_demos(ENV_ID, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
     policy = policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"], seed=cfg["seed"])  # seeds its own init: the global RNG is still fresh
-    t_fit = time.perf_counter()
-    losses = _as_floats(fit(policy, mse_bc_loss, demos, cfg["n_steps"], batch_size=cfg["batch_size"],
-                            lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"])))
-    t_train = time.perf_counter() - t_fit
+    out, t_train = timed_fit(fit, policy, mse_bc_loss, demos, cfg)
+    losses = _as_floats(out)
     obs, act = demos.tensors()
     with torch.no_grad():
         policy.eval()
@@ -590,9 +578,7 @@ def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., An
         "n_transitions": len(demos),
         "final_loss": float(np.mean([x for x in losses[-50:] if x is not None])) if losses else None,
         "action_error": action_error,
-        "success_rate": float(result.success_rate),
-        "n_success": int(result.n_success),
-        "end_reasons": {str(k): int(v) for k, v in result.end_reasons.items()},
+        **evaluation_record(result),
         "seconds_training": t_train,
         "seconds_total": time.perf_counter() - t0,
     }
@@ -607,21 +593,14 @@ def judge_bc_integration(data: dict[str, Any], expected: dict[str, Any] | None =
              f"demonstrations ({data['n_transitions']} transitions of one demonstrator)",
              expected=f"mean |policy(obs) - act| <= {ACTION_ERROR_MAX}", got=f"{err:.4g}",
              hint="both unit checks above should pass first; then check that fit really minimises loss_fn")
-    rate = data["success_rate"]
-    if rate < SUCCESS_MIN:
-        reasons = ", ".join(f"{k}: {v}" for k, v in data["end_reasons"].items())
-        fail(f"the policy trained with your functions reaches the goal in {data['n_success']} of {cfg['n_eval']} "
-             f"seeded episodes ({rate:.0%}); the threshold is {SUCCESS_MIN:.0%}",
-             expected=f"success >= {SUCCESS_MIN:.0%}", got=f"{rate:.0%} ({reasons})",
-             hint="the reference solution passes with this budget; compare your fit with the hints of Exercise 2")
+    judge_success(data, SUCCESS_MIN, "the policy",
+                  hint="the reference solution passes with this budget; compare your fit with the hints of Exercise 2")
 
 
 def check_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any]) -> None:
     """Train behavior cloning with the student's two functions and require the success threshold."""
-    data = run_in_process(CHECKS["bc_integration"], (mse_bc_loss, fit), NOTEBOOK, quiet=True)
-    print(f"check_bc_integration: passed: success {data['success_rate']:.0%} (threshold {SUCCESS_MIN:.0%}), "
-          f"mean |pi(s) - a| {data['action_error']:.3f}, {data['seconds_total']:.1f} s")
-    print_stand_ins(CHECKS["bc_integration"], data)
+    run_integration(CHECKS["bc_integration"], (mse_bc_loss, fit), NOTEBOOK, SUCCESS_MIN,
+                    lambda data: f"mean |pi(s) - a| {data['action_error']:.3f}")
 
 
 # ====================================================================== stand-ins

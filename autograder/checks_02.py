@@ -38,8 +38,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import (Check, fail, install_stand_ins, integration_demos, isolated_rng, plain, print_stand_ins,
-                             probe_seed, preload_stand_ins, run_in_process, type_name)
+from autograder.core import (Check, evaluation_record, fail, install_stand_ins, integration_demos, isolated_rng,
+                             judge_success, plain, probe_seed, run_in_process, run_integration, timed_fit, type_name,
+                             warm_checks)
 
 NOTEBOOK = "02_gaussian_mixtures"
 LOG_2PI = math.log(2 * math.pi)
@@ -661,10 +662,8 @@ its minibatches and initialisation are the check's, but its float rounding is it
 
 
 def warm() -> None:
-    """Collect the integration probe's demonstrations and load the stand-ins (the grader's zygote calls this
-    before it forks: an isolated child cannot read solutions/)."""
-    integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
-    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    """The integration probe's demonstrations, the expected data and the stand-ins (``core.warm_checks``)."""
+    warm_checks(NOTEBOOK, (ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"]))
 
 
 def probe_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable[..., Any],
@@ -691,20 +690,14 @@ def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dic
     def nll(policy, obs, act):
         return -policy.log_prob(obs, act).mean()
 
-    t_fit = time.perf_counter()
-    losses = train_loop(policy, nll, demos, cfg["n_steps"], cfg["batch_size"], cfg["lr"],
-                        torch.Generator().manual_seed(cfg["seed"]))
-    t_train = time.perf_counter() - t_fit
+    losses, t_train = timed_fit(train_loop, policy, nll, demos, cfg)
     agent = TorchAgent(policy, seed=cfg["seed"], mode="sample", temperature=cfg["temperature"])
     result = evaluate(ENV_ID, agent, n_episodes=cfg["n_eval"], seed=cfg["eval_seed"])
     return {
         "config": dict(cfg),
         "n_transitions": len(demos),
         "final_loss": float(np.mean(losses[-50:])),
-        "success_rate": float(result.success_rate),
-        "n_success": int(result.n_success),
-        "modes": {str(k): int(v) for k, v in result.mode_counts.items()},
-        "end_reasons": {str(k): int(v) for k, v in result.end_reasons.items()},
+        **evaluation_record(result),
         "seconds_training": t_train,
         "seconds_total": time.perf_counter() - t0,
     }
@@ -712,26 +705,18 @@ def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dic
 
 def judge_gmm_integration(data: dict[str, Any], expected: dict[str, Any] | None = None, hidden: bool = False) -> None:
     """The GMM policy trained with the student's functions gets round the course often enough."""
-    cfg = data["config"]
     if not math.isfinite(data["final_loss"]):
         fail("training the GMM policy with your gmm_log_prob gave a non-finite loss",
              expected="a finite negative log-likelihood", got=data["final_loss"],
              hint="both unit checks above should pass first")
-    rate = data["success_rate"]
-    if rate < SUCCESS_MIN:
-        reasons = ", ".join(f"{k}: {v}" for k, v in data["end_reasons"].items())
-        fail(f"the GMM policy trained with your functions reaches the goal in {data['n_success']} of {cfg['n_eval']} "
-             f"seeded episodes ({rate:.0%}); the threshold is {SUCCESS_MIN:.0%}",
-             expected=f"success >= {SUCCESS_MIN:.0%}", got=f"{rate:.0%} ({reasons})",
-             hint="the reference solution passes with this budget; make both unit checks pass first")
+    judge_success(data, SUCCESS_MIN, "the GMM policy",
+                  hint="the reference solution passes with this budget; make both unit checks pass first")
 
 
 def check_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable[..., Any]) -> None:
     """Train a GMM policy with the student's two functions and require the success threshold."""
-    data = run_in_process(CHECKS["gmm_integration"], (gmm_log_prob, gmm_sample), NOTEBOOK, quiet=True)
-    print(f"check_gmm_integration: passed: success {data['success_rate']:.0%} (threshold {SUCCESS_MIN:.0%}), "
-          f"modes {data['modes']}, {data['seconds_total']:.1f} s")
-    print_stand_ins(CHECKS["gmm_integration"], data)
+    run_integration(CHECKS["gmm_integration"], (gmm_log_prob, gmm_sample), NOTEBOOK, SUCCESS_MIN,
+                    lambda data: f"modes {data['modes']}")
 
 
 # ====================================================================== stand-ins

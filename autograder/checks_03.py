@@ -39,8 +39,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import (Check, allclose, fail, install_stand_ins, integration_demos, isolated_rng, load_expected,
-                             plain, print_stand_ins, probe_seed, preload_stand_ins, run_in_process, type_name)
+from autograder.core import (Check, allclose, evaluation_record, fail, install_stand_ins, integration_demos,
+                             isolated_rng, judge_success, plain, probe_seed, run_in_process, run_integration, timed_fit,
+                             type_name, warm_checks)
 
 NOTEBOOK = "03_autoregressive"
 ALPHA_TOTAL = 1e-3
@@ -904,15 +905,8 @@ SUCCESS_MIN = 0.8
 
 
 def warm() -> None:
-    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks), and
-    read the stored expected data, which the helpers' own checks judge with before a stand-in replaces one
-    (an isolated child cannot read the file: it keeps the zygote's copy)."""
-    integration_demos(INTEGRATION["env_id"], INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
-    try:
-        load_expected(NOTEBOOK)
-    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
-        pass
-    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    """The integration probe's demonstrations, the expected data and the stand-ins (``core.warm_checks``)."""
+    warm_checks(NOTEBOOK, (INTEGRATION["env_id"], INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"]))
 
 
 def probe_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[..., Any],
@@ -936,20 +930,14 @@ def _probe_ar_integration(discretize, undiscretize, ar_log_prob, ar_sample, cfg:
                                           seed=cfg["seed"], order=cfg["order"], discretize_fn=discretize,
                                           undiscretize_fn=undiscretize,
                                           log_prob_fn=ar_log_prob, sample_fn=ar_sample)
-    t_fit = time.perf_counter()
-    losses = train_loop(policy, nll_loss, demos, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"], lr=cfg["lr"],
-                        generator=torch.Generator().manual_seed(cfg["seed"]))
-    t_train = time.perf_counter() - t_fit
+    losses, t_train = timed_fit(train_loop, policy, nll_loss, demos, cfg)
     result = evaluate(env_id, binned_agent(policy, seed=probe_seed(cfg["seed"]), temperature=cfg["temperature"]),
                       n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]))
     return {
         "config": dict(cfg),
         "n_transitions": len(demos),
         "final_loss": float(np.mean(losses[-50:])) if losses else None,
-        "success_rate": float(result.success_rate),
-        "n_success": int(result.n_success),
-        "end_reasons": {str(k): int(v) for k, v in result.end_reasons.items()},
-        "modes": {str(k): int(v) for k, v in result.mode_counts.items()},
+        **evaluation_record(result),
         "seconds_training": t_train,
         "seconds_total": time.perf_counter() - t0,
     }
@@ -963,23 +951,15 @@ def judge_ar_integration(data: dict[str, Any], expected: dict[str, Any] | None =
         fail(f"training the autoregressive head with your functions gave a non-finite loss ({cfg['n_steps']} steps)",
              expected="a finite negative log-likelihood", got=f"{loss}",
              hint="the unit checks above should pass first; ar_log_prob must stay finite (log_softmax, not log(softmax))")
-    rate = data["success_rate"]
-    if rate < SUCCESS_MIN:
-        reasons = ", ".join(f"{k}: {v}" for k, v in data["end_reasons"].items())
-        fail(f"the autoregressive policy trained with your functions succeeds in {data['n_success']} of "
-             f"{cfg['n_eval']} seeded episodes ({rate:.0%}); the threshold is {SUCCESS_MIN:.0%}",
-             expected=f"success >= {SUCCESS_MIN:.0%}", got=f"{rate:.0%} ({reasons})",
-             hint="the reference solution passes with this budget; check the unit exercises' hints")
+    judge_success(data, SUCCESS_MIN, "the autoregressive policy", reached="succeeds",
+                  hint="the reference solution passes with this budget; check the unit exercises' hints")
 
 
 def check_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[..., Any],
                          ar_log_prob: Callable[..., Any], ar_sample: Callable[..., Any]) -> None:
     """Train the kit's autoregressive head with the student's four functions; require the success threshold."""
-    data = run_in_process(CHECKS["ar_integration"], (discretize, undiscretize, ar_log_prob, ar_sample), NOTEBOOK,
-                          quiet=True)
-    print(f"check_ar_integration: passed: success {data['success_rate']:.0%} (threshold {SUCCESS_MIN:.0%}), "
-          f"modes {data['modes']}, {data['seconds_total']:.1f} s")
-    print_stand_ins(CHECKS["ar_integration"], data)
+    run_integration(CHECKS["ar_integration"], (discretize, undiscretize, ar_log_prob, ar_sample), NOTEBOOK,
+                    SUCCESS_MIN, lambda data: f"modes {data['modes']}")
 
 
 # ====================================================================== stand-ins

@@ -41,9 +41,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, fail, first_line, install_stand_ins, integration_demos,
-                             isolated_rng, load_expected, loss_record, plain, print_stand_ins, probe_seed,
-                             preload_stand_ins, run_in_process, student_line, type_name)
+from autograder.core import (Check, allclose, close, evaluation_record, fail, first_line, install_stand_ins,
+                             integration_demos, isolated_rng, judge_success, loss_record, plain, probe_seed,
+                             run_in_process, run_integration, seeded_parameters, student_line, timed_fit, type_name,
+                             warm_checks)
 
 NOTEBOOK = "04_diffusion"
 
@@ -339,10 +340,7 @@ class _ProbeEps(nn.Module):
         self.l1 = nn.Linear(obs_dim + act_dim + 1, hidden)
         self.l2 = nn.Linear(hidden, act_dim)
         self.T = T
-        rng = np.random.default_rng(probe_seed(seed))
-        with torch.no_grad():
-            for p in self.parameters():
-                p.copy_(torch.from_numpy(rng.normal(0.0, 0.5, size=tuple(p.shape)).astype(np.float32)))
+        seeded_parameters(self, seed, std=0.5)
         self.calls: list[dict[str, Any]] = []
 
     def forward(self, obs: torch.Tensor, x_t: torch.Tensor, t: Any) -> torch.Tensor:
@@ -1055,15 +1053,8 @@ SIDE_SHARE = (0.2, 0.8)    # share of forks passed on the left: both ways round
 
 
 def warm() -> None:
-    """Collect the integration probe's demonstrations (the grader's zygote calls this before it forks), and
-    read the stored expected data, which the stand-ins' self-checks judge with (an isolated child cannot read
-    the file: it keeps the zygote's copy)."""
-    integration_demos(ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"])
-    try:
-        load_expected(NOTEBOOK)
-    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
-        pass
-    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    """The integration probe's demonstrations, the expected data and the stand-ins (``core.warm_checks``)."""
+    warm_checks(NOTEBOOK, (ENV_ID, INTEGRATION["mix"], INTEGRATION["n_demos"], INTEGRATION["seed"]))
 
 
 def probe_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
@@ -1090,20 +1081,14 @@ def _probe_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss:
     betas = cosine_beta_schedule(cfg["T"])
     policy = DiffusionPolicy(net, betas, loss_fn=diffusion_loss, ddpm_sample=ddpm_sample, seed=cfg["seed"],
                              sampler=cfg["sampler"]).normalize_to(demos.tensors()[1])
-    t_fit = time.perf_counter()
-    losses = train_loop(policy, diffusion_bc_loss, demos, n_steps=cfg["n_steps"], batch_size=cfg["batch_size"],
-                        lr=cfg["lr"], generator=torch.Generator().manual_seed(cfg["seed"]))
-    t_train = time.perf_counter() - t_fit
+    losses, t_train = timed_fit(train_loop, policy, diffusion_bc_loss, demos, cfg)
     result = evaluate(ENV_ID, TorchAgent(policy, seed=cfg["seed"]), n_episodes=cfg["n_eval"], seed=cfg["eval_seed"],
                       keep_trajectories=True)
     sides = "".join(str((tr.final_info or {}).get("fork_sides", "")) for tr in result.trajectories or [])
     return {
         "config": dict(cfg),
         "final_loss": float(np.mean(losses[-100:])) if losses else None,
-        "success_rate": float(result.success_rate),
-        "n_success": int(result.n_success),
-        "modes": {str(k): int(v) for k, v in result.mode_counts.items()},
-        "end_reasons": {str(k): int(v) for k, v in result.end_reasons.items()},
+        **evaluation_record(result),
         "left_share": sides.count("L") / len(sides) if sides else None,
         "seconds_training": t_train,
         "seconds_total": time.perf_counter() - t0,
@@ -1112,18 +1097,12 @@ def _probe_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss:
 
 def judge_diffusion_integration(data: dict[str, Any], expected: dict[str, Any] | None = None,
                                 hidden: bool = False) -> None:
-    cfg = data["config"]
     loss = data["final_loss"]
     if loss is None or not np.isfinite(loss):
         fail("training the diffusion policy with your functions gave a NaN or infinite loss",
              expected="a finite loss", got=loss, hint="the unit checks above should pass first")
-    rate = data["success_rate"]
-    if rate < SUCCESS_MIN:
-        reasons = ", ".join(f"{k}: {v}" for k, v in data["end_reasons"].items())
-        fail(f"the diffusion policy trained with your functions reaches the goal in {data['n_success']} of "
-             f"{cfg['n_eval']} seeded episodes ({rate:.0%}); the threshold is {SUCCESS_MIN:.0%}",
-             expected=f"success >= {SUCCESS_MIN:.0%}", got=f"{rate:.0%} ({reasons})",
-             hint="the reference solution passes with this budget; the unit checks above should pass first")
+    judge_success(data, SUCCESS_MIN, "the diffusion policy",
+                  hint="the reference solution passes with this budget; the unit checks above should pass first")
     share = data["left_share"]
     if share is None or not SIDE_SHARE[0] <= share <= SIDE_SHARE[1]:
         fail("the diffusion policy does not use both ways round the obstacles",
@@ -1135,12 +1114,8 @@ def judge_diffusion_integration(data: dict[str, Any], expected: dict[str, Any] |
 def check_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
                                 ddpm_sample: Callable[..., Any]) -> None:
     """Train the kit's diffusion policy with the student's functions and require the success threshold."""
-    data = run_in_process(CHECKS["diffusion_integration"], (cosine_beta_schedule, diffusion_loss, ddpm_sample),
-                          NOTEBOOK, quiet=True)
-    share = data["left_share"]
-    print(f"check_diffusion_integration: passed: success {data['success_rate']:.0%} (threshold {SUCCESS_MIN:.0%}), "
-          f"left at {share:.0%} of the forks, {data['seconds_total']:.1f} s")
-    print_stand_ins(CHECKS["diffusion_integration"], data)
+    run_integration(CHECKS["diffusion_integration"], (cosine_beta_schedule, diffusion_loss, ddpm_sample), NOTEBOOK,
+                    SUCCESS_MIN, lambda data: f"left at {data['left_share']:.0%} of the forks")
 
 
 # ====================================================================== stand-ins

@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import (Check, fail, install_stand_ins, isolated_rng, load_expected, plain, print_stand_ins,
-                             probe_seed, preload_stand_ins, run_in_process, type_name)
+from autograder.core import (Check, fail, install_stand_ins, isolated_rng, plain, print_stand_ins, probe_seed,
+                             run_in_process, type_name, warm_checks)
 
 NOTEBOOK = "07_pusht"
 
@@ -623,13 +623,8 @@ def check_chunk_integration(chunk_demos: Callable[..., Any], receding_horizon_st
 
 
 def warm() -> None:
-    """Read the stored expected data (the grader's zygote calls this before it forks), which the helpers' own
-    checks judge with before a stand-in replaces one (an isolated child cannot read the file)."""
-    try:
-        load_expected(NOTEBOOK)
-    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
-        pass
-    preload_stand_ins(NOTEBOOK)  # the instructor's grading: solutions/ read before the children start
+    """The expected data and the stand-ins (``core.warm_checks``): the integration check collects nothing."""
+    warm_checks(NOTEBOOK)
 
 
 # ====================================================================== stand-ins

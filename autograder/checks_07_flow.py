@@ -59,7 +59,7 @@ import torch
 from torch import nn
 
 from autograder.core import (Check, allclose, close, fail, first_line, isolated_rng, loss_record, plain, probe_seed,
-                             run_in_process, student_line, type_name)
+                             run_in_process, seeded_parameters, student_line, type_name)
 
 NOTEBOOK = "07_pusht"
 
@@ -104,10 +104,7 @@ class _ProbeVelocity(nn.Module):
         super().__init__()
         self.l1 = nn.Linear(obs_dim + act_numel + 1, hidden)
         self.l2 = nn.Linear(hidden, act_numel)
-        rng = np.random.default_rng(probe_seed(seed))
-        with torch.no_grad():
-            for p in self.parameters():
-                p.copy_(torch.from_numpy(rng.normal(0.0, 0.5, size=tuple(p.shape)).astype(np.float32)))
+        seeded_parameters(self, seed, std=0.5)
         self.calls: list[dict[str, Any]] = []
 
     def forward(self, obs: torch.Tensor, a_tau: torch.Tensor, tau: Any) -> torch.Tensor:

@@ -26,6 +26,7 @@ import json
 import math
 import sys
 import threading
+import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -235,6 +236,17 @@ def isolated_rng(seed: int):
         yield
 
 
+def seeded_parameters(module: Any, seed: int, std: float) -> None:
+    """Set every parameter of a probe's small network ``module`` to N(0, std^2) draws of numpy's generator seeded
+    with ``probe_seed(seed)``, in ``parameters()`` order: the same weights with every torch version."""
+    import torch
+
+    rng = np.random.default_rng(probe_seed(seed))
+    with torch.no_grad():
+        for p in module.parameters():
+            p.copy_(torch.from_numpy(rng.normal(0.0, std, size=tuple(p.shape)).astype(np.float32)))
+
+
 def first_line(exc: BaseException, limit: int = 300) -> str:
     """The first line of an exception's message (at most ``limit`` characters): what a probe records of it."""
     return (str(exc).strip().splitlines() or [""])[0][:limit]
@@ -270,6 +282,68 @@ def integration_demos(env_id: str, mix: str, n_demos: int, seed: int):
     that changes its dataset in place from changing the next call's (a notebook runs its checks in
     one kernel)."""
     return copy.deepcopy(_collected_demos(str(env_id), str(mix), int(n_demos), int(seed)))
+
+
+def warm_checks(notebook: str, demos: tuple[str, str, int, int] | None = None) -> None:
+    """A checks module's ``warm()``, which the grader's zygote calls before it forks the module's children:
+    collect the integration probe's demonstrations (``integration_demos(*demos)``: env id, mix, episodes,
+    seed), read the stored expected data, which the helpers' own checks judge with before a stand-in
+    replaces one (an isolated child cannot read the file: it keeps the zygote's copy), and on the
+    instructor's grading load the stand-ins (solutions/ read before the children start)."""
+    if demos is not None:
+        integration_demos(*demos)
+    try:
+        load_expected(notebook)
+    except FileNotFoundError:  # no expected data yet: the student's own helpers are used
+        pass
+    preload_stand_ins(notebook)
+
+
+def timed_fit(fit: Callable[..., Any], policy: Any, loss_fn: Callable[..., Any], demos: Any,
+              cfg: dict[str, Any]) -> tuple[Any, float]:
+    """``(what fit returned, seconds)`` of an integration probe's training: ``fit(policy, loss_fn, demos,
+    n_steps, batch_size=, lr=, generator=)`` (the student's ``fit`` or the kit's ``train_loop``) with the
+    budget's ``n_steps``, ``batch_size`` and ``lr``, minibatches drawn from a generator seeded with its ``seed``."""
+    import torch
+
+    t0 = time.perf_counter()
+    losses = fit(policy, loss_fn, demos, cfg["n_steps"], batch_size=cfg["batch_size"], lr=cfg["lr"],
+                 generator=torch.Generator().manual_seed(cfg["seed"]))
+    return losses, time.perf_counter() - t0
+
+
+def evaluation_record(result: Any) -> dict[str, Any]:
+    """An integration probe's plain data of its evaluation (an ``EvalResult``): success rate and count,
+    mode and end-reason counts."""
+    return {
+        "success_rate": float(result.success_rate),
+        "n_success": int(result.n_success),
+        "modes": {str(k): int(v) for k, v in result.mode_counts.items()},
+        "end_reasons": {str(k): int(v) for k, v in result.end_reasons.items()},
+    }
+
+
+def judge_success(data: dict[str, Any], success_min: float, policy: str, hint: str,
+                  reached: str = "reaches the goal") -> None:
+    """Fail unless the integration probe's trained policy (``evaluation_record`` data and its ``config``'s
+    ``n_eval``) succeeded in at least ``success_min`` of the seeded episodes; ``policy`` names it."""
+    rate = data["success_rate"]
+    if rate < success_min:
+        reasons = ", ".join(f"{k}: {v}" for k, v in data["end_reasons"].items())
+        fail(f"{policy} trained with your functions {reached} in {data['n_success']} of {data['config']['n_eval']} "
+             f"seeded episodes ({rate:.0%}); the threshold is {success_min:.0%}",
+             expected=f"success >= {success_min:.0%}", got=f"{rate:.0%} ({reasons})", hint=hint)
+
+
+def run_integration(check: Check, fns: tuple[Callable[..., Any], ...], notebook: str, success_min: float,
+                    detail: Callable[[dict[str, Any]], str]) -> dict[str, Any]:
+    """An integration check in the notebook: run it (``run_in_process``, quietly), then print one line,
+    ``check_<name>: passed: success 85% (threshold 80%), <detail(data)>, 12.3 s``, and the stand-ins' note."""
+    data = run_in_process(check, fns, notebook, quiet=True)
+    print(f"check_{check.name}: passed: success {data['success_rate']:.0%} (threshold {success_min:.0%}), "
+          f"{detail(data)}, {data['seconds_total']:.1f} s")
+    print_stand_ins(check, data)
+    return data
 
 
 # ------------------------------------------------------------------ expected data
