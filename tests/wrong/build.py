@@ -1,10 +1,12 @@
 """Make modified copies of a notebook for tests: replace the source of cells by grade_id; and ``Wrong``,
-the one type of a wrong-answer corpus entry (``tests/wrong/corpus_*.py``)."""
+the one type of a wrong-answer corpus entry (``tests/wrong/corpus_*.py``), with the corpora's makers of
+entries (``written``: a cell written out whole; ``edited``: edits of the reference cell; ``edit``)."""
 
 from __future__ import annotations
 
 import copy
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -91,6 +93,38 @@ class Wrong:
         if self.solution is None:
             return self.code
         return apply_edits(self.name, self.cell, _reference_cells(self.solution)[self.cell], self.edits)
+
+
+def edit(src: str, **replace: str) -> str:
+    """``src`` with each ``old=new`` replacement applied in turn; ``__`` in a keyword stands for a space (``**{...}``
+    takes any text); an ``old`` that is not found is a corpus out of date with its reference source."""
+    for old, new in replace.items():
+        old = old.replace("__", " ")
+        assert old in src, old
+        src = src.replace(old, new)
+    return src
+
+
+def written(cell: str, signature: str, check: str | None = None, prefix: str = "") -> Callable[[str, str, str], Wrong]:
+    """The maker of a corpus's wrong answers to ``cell`` written out whole: ``make(name, says, body)`` is the
+    ``Wrong`` named ``prefix + name`` whose code is ``signature + body``, which ``check`` (by default the cell's own
+    check, of the same name) must reject with a message that says ``says``."""
+
+    def make(name: str, says: str, body: str) -> Wrong:
+        return Wrong(prefix + name, cell, check or cell, says, signature + body)
+
+    return make
+
+
+def edited(solution: Path) -> Callable[..., Wrong]:
+    """The maker of a corpus's wrong answers edited into the reference cells of ``solution``:
+    ``make(name, cell, says, *edits, check=None)`` is the ``Wrong`` that applies the ``(old, new)`` edits to cell
+    ``cell``, which ``check`` (by default the cell's own) must reject with a message that says ``says``."""
+
+    def make(name: str, cell: str, says: str, *edits: tuple[str, str], check: str | None = None) -> Wrong:
+        return Wrong(name, cell, check or cell, says, edits=tuple(edits), solution=solution)
+
+    return make
 
 
 def judge(corpus, check: str, functions, case: str) -> None:

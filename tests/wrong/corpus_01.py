@@ -9,7 +9,7 @@ so a wrong answer rejected for the wrong reason fails the test.
 from __future__ import annotations
 
 from autograder import checks_01
-from wrong.build import Wrong, solution_path
+from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "01_behavior_cloning"
 SOLUTION = solution_path(NOTEBOOK)
@@ -20,16 +20,8 @@ NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (as
 RIGHT: dict[str, dict[str, str]] = {}  # correct answers written another way: name -> {cell: code}
 
 
-_LOSS_SIG = "import torch\n\ndef mse_bc_loss(policy, obs, act):\n"
-_FIT_SIG = "import torch\n\ndef fit(policy, loss_fn, dataset, n_steps, batch_size=256, lr=1e-3, generator=None):\n"
-
-
-def _loss(name: str, says: str, body: str) -> Wrong:
-    return Wrong(name, "mse_bc_loss", "mse_bc_loss", says, _LOSS_SIG + body)
-
-
-def _fit(name: str, says: str, body: str) -> Wrong:
-    return Wrong(name, "fit", "fit", says, _FIT_SIG + body)
+_loss = written("mse_bc_loss", "import torch\n\ndef mse_bc_loss(policy, obs, act):\n")
+_fit = written("fit", "import torch\n\ndef fit(policy, loss_fn, dataset, n_steps, batch_size=256, lr=1e-3, generator=None):\n")
 
 
 _GOOD_LOOP = """\
@@ -47,12 +39,7 @@ _GOOD_LOOP = """\
 
 
 def _loop(**replace: str) -> str:
-    src = _GOOD_LOOP
-    for old, new in replace.items():
-        old = old.replace("__", " ")
-        assert old in src, old
-        src = src.replace(old, new)
-    return src
+    return edit(_GOOD_LOOP, **replace)
 
 
 CORPUS: tuple[Wrong, ...] = (

@@ -9,7 +9,7 @@ so a wrong answer rejected for the wrong reason fails the test.
 from __future__ import annotations
 
 from autograder import checks_02
-from wrong.build import Wrong, solution_path
+from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "02_gaussian_mixtures"
 SOLUTION = solution_path(NOTEBOOK)
@@ -20,16 +20,10 @@ NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (as
 RIGHT: dict[str, dict[str, str]] = {}  # correct answers written another way: name -> {cell: code}
 # (a sampler that draws differently: tests/test_checks_02.py, over 20 seeds)
 
-_LP_SIG = "import math\nimport torch\n\ndef gmm_log_prob(logits, means, log_stds, act):\n"
-_S_SIG = "import torch\n\ndef gmm_sample(logits, means, log_stds, generator=None):\n"
-
-
-def _lp(name: str, says: str, body: str) -> Wrong:
-    return Wrong(f"log_prob_{name}", "gmm_log_prob", "gmm_log_prob", says, _LP_SIG + body)
-
-
-def _s(name: str, says: str, body: str) -> Wrong:
-    return Wrong(f"sample_{name}", "gmm_sample", "gmm_sample", says, _S_SIG + body)
+_lp = written("gmm_log_prob", "import math\nimport torch\n\ndef gmm_log_prob(logits, means, log_stds, act):\n",
+              prefix="log_prob_")
+_s = written("gmm_sample", "import torch\n\ndef gmm_sample(logits, means, log_stds, generator=None):\n",
+             prefix="sample_")
 
 
 _GOOD_LP = """\
@@ -50,20 +44,12 @@ _GOOD_S = """\
 """
 
 
-def _edit(src: str, **replace: str) -> str:
-    for old, new in replace.items():
-        old = old.replace("__", " ")
-        assert old in src, old
-        src = src.replace(old, new)
-    return src
-
-
 def _lp_edit(**replace: str) -> str:
-    return _edit(_GOOD_LP, **replace)
+    return edit(_GOOD_LP, **replace)
 
 
 def _s_edit(**replace: str) -> str:
-    return _edit(_GOOD_S, **replace)
+    return edit(_GOOD_S, **replace)
 
 
 CORPUS: tuple[Wrong, ...] = (

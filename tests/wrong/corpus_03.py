@@ -9,7 +9,7 @@ so a wrong answer rejected for the wrong reason fails the test.
 from __future__ import annotations
 
 from autograder import checks_03
-from wrong.build import Wrong, solution_path
+from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "03_autoregressive"
 SOLUTION = solution_path(NOTEBOOK)
@@ -20,25 +20,11 @@ NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (as
 
 
 _DISC = "import torch\n\ndef discretize(act, low, high, n_bins):\n"
-_UNDISC = "import torch\n\ndef undiscretize(bins, low, high, n_bins):\n"
-_LP = "import torch\n\ndef ar_log_prob(logits_fn, obs, bins):\n"
-_SAMPLE = "import torch\n\ndef ar_sample(logits_fn, obs, n_dims, generator=None, temperature=1.0):\n"
-
-
-def _disc(name: str, says: str, body: str) -> Wrong:
-    return Wrong(name, "discretize", "discretize", says, _DISC + body)
-
-
-def _undisc(name: str, says: str, body: str) -> Wrong:
-    return Wrong(name, "undiscretize", "discretize", says, _UNDISC + body)
-
-
-def _lp(name: str, says: str, body: str) -> Wrong:
-    return Wrong(name, "ar_log_prob", "ar_log_prob", says, _LP + body)
-
-
-def _sample(name: str, says: str, body: str) -> Wrong:
-    return Wrong(name, "ar_sample", "ar_sample", says, _SAMPLE + body)
+_disc = written("discretize", _DISC)
+# discretize's check judges undiscretize too
+_undisc = written("undiscretize", "import torch\n\ndef undiscretize(bins, low, high, n_bins):\n", check="discretize")
+_lp = written("ar_log_prob", "import torch\n\ndef ar_log_prob(logits_fn, obs, bins):\n")
+_sample = written("ar_sample", "import torch\n\ndef ar_sample(logits_fn, obs, n_dims, generator=None, temperature=1.0):\n")
 
 
 _GOOD_LP = """\
@@ -64,20 +50,12 @@ _GOOD_SAMPLE = """\
 """
 
 
-def _edit(src: str, **replace: str) -> str:
-    for old, new in replace.items():
-        old = old.replace("__", " ")
-        assert old in src, old
-        src = src.replace(old, new)
-    return src
-
-
 def _lp_edit(**replace: str) -> str:
-    return _edit(_GOOD_LP, **replace)
+    return edit(_GOOD_LP, **replace)
 
 
 def _sample_edit(**replace: str) -> str:
-    return _edit(_GOOD_SAMPLE, **replace)
+    return edit(_GOOD_SAMPLE, **replace)
 
 
 CORPUS: tuple[Wrong, ...] = (

@@ -10,7 +10,7 @@ wrong answer rejected for the wrong reason fails the test.
 from __future__ import annotations
 
 from autograder import checks_04
-from wrong.build import Wrong, solution_path
+from wrong.build import Wrong, edited, solution_path
 
 NOTEBOOK = "04_diffusion"
 SOLUTION = SOLUTION_04 = solution_path(NOTEBOOK)
@@ -20,8 +20,7 @@ MINIMUM = 3  # wrong answers per check in UNITS, at least
 NEIGHBOURS = False  # not asserted: ddpm_sample runs the notebook's ddpm_step (tests/test_checks_04.py)
 
 
-def _w(name: str, cell: str, says: str, *edits: tuple[str, str], check: str | None = None) -> Wrong:
-    return Wrong(name, cell, check or cell, says, edits=tuple(edits), solution=SOLUTION)
+_w = edited(SOLUTION)
 
 
 _S, _Q, _L, _P, _D, _I = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample",

@@ -8,7 +8,7 @@ must reject it and ``says`` a phrase its message must contain (case-insensitive)
 from __future__ import annotations
 
 from autograder import checks_05
-from wrong.build import Wrong, solution_path
+from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "05_covariate_shift"
 SOLUTION = solution_path(NOTEBOOK)
@@ -17,16 +17,9 @@ UNITS = ('state_visitation', 'expected_mistakes')  # the exercises' checks the c
 MINIMUM = 3  # wrong answers per check in UNITS, at least
 NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
 
-_VISIT_SIG = "import numpy as np\n\ndef state_visitation(trajectories, shape):\n"
+_visit = written("state_visitation", "import numpy as np\n\ndef state_visitation(trajectories, shape):\n")
 _MISTAKES_SIG = "def expected_mistakes(env, policy, expert, horizon, n_episodes, seed):\n"
-
-
-def _visit(name: str, says: str, body: str) -> Wrong:
-    return Wrong(name, "state_visitation", "state_visitation", says, _VISIT_SIG + body)
-
-
-def _mistakes(name: str, says: str, body: str) -> Wrong:
-    return Wrong(name, "expected_mistakes", "expected_mistakes", says, _MISTAKES_SIG + body)
+_mistakes = written("expected_mistakes", _MISTAKES_SIG)
 
 
 _GOOD_VISIT = """\
@@ -59,20 +52,12 @@ _GOOD_MISTAKES = """\
 """
 
 
-def _edit(src: str, **replace: str) -> str:
-    for old, new in replace.items():
-        old = old.replace("__", " ")
-        assert old in src, old
-        src = src.replace(old, new)
-    return src
-
-
 def _v(**replace: str) -> str:
-    return _edit(_GOOD_VISIT, **replace)
+    return edit(_GOOD_VISIT, **replace)
 
 
 def _m(**replace: str) -> str:
-    return _edit(_GOOD_MISTAKES, **replace)
+    return edit(_GOOD_MISTAKES, **replace)
 
 
 CORPUS: tuple[Wrong, ...] = (

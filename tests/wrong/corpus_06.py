@@ -8,7 +8,7 @@ reject it and ``says`` a phrase its message must contain (case-insensitive).
 from __future__ import annotations
 
 from autograder import checks_06
-from wrong.build import Wrong, solution_path
+from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "06_dagger"
 SOLUTION = solution_path(NOTEBOOK)
@@ -60,20 +60,12 @@ _GOOD_HG = """\
 """
 
 
-def _edit(src: str, **replace: str) -> str:
-    for old, new in replace.items():
-        old = old.replace("__", " ")
-        assert old in src, old
-        src = src.replace(old, new)
-    return src
-
-
 def _dagger(name: str, says: str, **replace: str) -> Wrong:
-    return Wrong(name, "dagger", "dagger", says, _DAGGER_SIG + _edit(_GOOD_DAGGER, **replace))
+    return written("dagger", _DAGGER_SIG)(name, says, edit(_GOOD_DAGGER, **replace))
 
 
 def _hg(name: str, says: str, **replace: str) -> Wrong:
-    return Wrong(name, "hg_dagger", "hg_dagger", says, _HG_SIG + _edit(_GOOD_HG, **replace))
+    return written("hg_dagger", _HG_SIG)(name, says, edit(_GOOD_HG, **replace))
 
 
 CORPUS: tuple[Wrong, ...] = (

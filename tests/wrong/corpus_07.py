@@ -11,7 +11,7 @@ cells that solve the exercise another way.
 from __future__ import annotations
 
 from autograder import checks_07
-from wrong.build import Wrong, solution_path
+from wrong.build import Wrong, edited, solution_path
 
 NOTEBOOK = "07_pusht"
 SOLUTION = solution_path(NOTEBOOK)
@@ -21,8 +21,7 @@ MINIMUM = 5  # wrong answers per check in UNITS, at least
 NEIGHBOURS = False  # not asserted for this corpus
 
 
-def _w(name: str, cell: str, says: str, *edits: tuple[str, str]) -> Wrong:
-    return Wrong(name, cell, cell, says, edits=tuple(edits), solution=SOLUTION)
+_w = edited(SOLUTION)
 
 
 _C, _R = "chunk_demos", "receding_horizon_step"

@@ -10,7 +10,7 @@ cells that solve an exercise another way.
 from __future__ import annotations
 
 from autograder import checks_07_flow
-from wrong.build import Wrong, solution_path
+from wrong.build import Wrong, edited, solution_path
 
 NOTEBOOK = "07_pusht"
 SOLUTION = solution_path(NOTEBOOK)
@@ -20,8 +20,7 @@ MINIMUM = 8  # wrong answers per check in UNITS, at least
 NEIGHBOURS = False  # not asserted for this corpus
 
 
-def _w(name: str, cell: str, says: str, *edits: tuple[str, str]) -> Wrong:
-    return Wrong(name, cell, cell, says, edits=tuple(edits), solution=SOLUTION)
+_w = edited(SOLUTION)
 
 
 _L, _S = "flow_matching_loss", "flow_sample"
