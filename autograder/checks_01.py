@@ -26,8 +26,8 @@ import torch
 from torch import nn
 
 from autograder.core import (Check, allclose, close, evaluation_record, fail, install_stand_ins, integration_demos,
-                             isolated_rng, judge_success, plain, probe_seed, run_in_process, run_integration,
-                             seeded_parameters, timed_fit, type_name, warm_checks)
+                             isolated_rng, judge_success, loss_record, plain, probe_seed, run_in_process,
+                             run_integration, seeded_parameters, timed_fit, type_name, warm_checks)
 from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
@@ -88,28 +88,11 @@ def _probe_loss_once(mse_bc_loss: Callable[..., Any], batch: int, obs_dim: int, 
             act = net(obs).clone()
     obs_before, act_before = obs.clone(), act.clone()
     out = mse_bc_loss(net, obs, act)
-    rec: dict[str, Any] = {"B": batch, "O": obs_dim, "D": act_dim, "type": type_name(out)}
-    if isinstance(out, torch.Tensor):
-        flat = out.detach().reshape(-1).double()
-        rec.update(
-            shape=list(out.shape),
-            dtype=str(out.dtype).replace("torch.", ""),
-            requires_grad=bool(out.requires_grad),
-            has_grad_fn=out.grad_fn is not None,
-            value=float(flat[0]) if flat.numel() == 1 else None,
-            values=plain(flat[:64]),
-        )
-        if out.requires_grad and out.numel() == 1:
-            try:
-                out.backward()
-                rec["grads"] = _grads(net)
-            except RuntimeError as exc:  # e.g. a graph the student already freed
-                rec["backward_error"] = str(exc).split("\n")[0]
-    else:
-        try:
-            rec["value"] = float(out)
-        except (TypeError, ValueError):
-            rec["value"] = None
+    rec: dict[str, Any] = {"B": batch, "O": obs_dim, "D": act_dim}
+    if isinstance(out, torch.Tensor):  # read before loss_record's backward
+        rec.update(dtype=str(out.dtype).replace("torch.", ""), has_grad_fn=out.grad_fn is not None,
+                   values=plain(out.detach().reshape(-1).double()[:64]))
+    rec.update(loss_record(out, net, grads=_grads))  # the gradients' values, which the judge compares
     rec["inputs_unchanged"] = bool(torch.equal(obs, obs_before) and torch.equal(act, act_before))
     return rec
 

@@ -117,11 +117,11 @@ def type_name(value: Any) -> str:
     return f"{module}.{cls.__qualname__}"
 
 
-def loss_record(out: Any, model: Any) -> dict[str, Any]:
+def loss_record(out: Any, model: Any, grads: Callable[[Any], Any] | None = None) -> dict[str, Any]:
     """What a student's loss function returned, as plain data for a judge: ``type``; for a tensor its
     ``shape``, ``requires_grad`` and ``value`` (one element's), and after ``out.backward()`` which of
-    ``model``'s parameters got a non-zero gradient (``grads``) or the error it raised (``backward_error``);
-    for anything else ``value`` as a float, or None."""
+    ``model``'s parameters got a non-zero gradient (``grads``; ``grads(model)`` instead where given) or the
+    error it raised (``backward_error``); for anything else ``value`` as a float, or None."""
     import torch
 
     rec: dict[str, Any] = {"type": type_name(out)}
@@ -131,8 +131,9 @@ def loss_record(out: Any, model: Any) -> dict[str, Any]:
         if out.requires_grad and out.numel() == 1:
             try:
                 out.backward()
-                rec["grads"] = [p.grad is not None and bool(torch.any(p.grad != 0)) for p in model.parameters()]
-            except RuntimeError as exc:
+                rec["grads"] = (grads(model) if grads is not None else
+                                [p.grad is not None and bool(torch.any(p.grad != 0)) for p in model.parameters()])
+            except RuntimeError as exc:  # e.g. a graph the student already freed
                 rec["backward_error"] = str(exc).split("\n")[0]
     else:
         try:
