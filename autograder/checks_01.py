@@ -26,8 +26,8 @@ import torch
 from torch import nn
 
 from autograder.core import (Check, allclose, close, evaluation_record, fail, install_stand_ins, integration_demos,
-                             isolated_rng, judge_success, loss_record, plain, probe_seed, run_in_process,
-                             run_integration, seeded_parameters, timed_fit, type_name, warm_checks)
+                             isolated_rng, judge_success, loss_record, plain, probe_seed, require_expected,
+                             run_in_process, run_integration, seeded_parameters, timed_fit, type_name, warm_checks)
 from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
@@ -142,8 +142,7 @@ def _judge_loss_value(name: str, got: dict[str, Any], exp: dict[str, Any]) -> No
 
 def judge_mse_bc_loss(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """Verdict on ``probe_mse_bc_loss`` data; ``expected`` is the same probe's data for the reference."""
-    if expected is None:
-        raise ValueError("judge_mse_bc_loss needs the expected data of the reference solution")
+    require_expected(expected, "judge_mse_bc_loss")
     main = data["main"]
     b, d = main["B"], main["D"]
     # 1. the kind of value: a 0-dim tensor on the autograd graph
@@ -405,8 +404,7 @@ def _probe_fit(fit: Callable[..., Any], case: dict[str, Any]) -> dict[str, Any]:
 
 def judge_fit(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """Verdict on ``probe_fit`` data; ``expected`` is the same probe's data for the reference ``fit``."""
-    if expected is None:
-        raise ValueError("judge_fit needs the expected data of the reference solution")
+    require_expected(expected, "judge_fit")
     args, main = data["args"], data["main"]
     n, bs, lr = args["n_steps"], args["batch_size"], args["lr"]
     # 1. what comes back: a list of n_steps Python floats

@@ -40,8 +40,8 @@ import numpy as np
 import torch
 
 from autograder.core import (Check, allclose, evaluation_record, fail, install_stand_ins, integration_demos,
-                             isolated_rng, judge_success, plain, probe_seed, run_in_process, run_integration, timed_fit,
-                             type_name, warm_checks)
+                             isolated_rng, judge_success, plain, probe_seed, require_expected, run_in_process,
+                             run_integration, timed_fit, type_name, warm_checks)
 
 NOTEBOOK = "03_autoregressive"
 ALPHA_TOTAL = 1e-3
@@ -338,8 +338,7 @@ def _first_diff(got: np.ndarray, right: np.ndarray, inputs: np.ndarray, what: st
 
 def judge_discretize(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """Verdict on ``probe_discretize`` data; ``expected`` is the reference solution's probe data."""
-    if expected is None:
-        raise ValueError("judge_discretize needs the expected data of the reference solution")
+    require_expected(expected, "judge_discretize")
     cases = _DISC_CASES["hidden" if hidden else "visible"]
     for name in cases:  # main first: its message is the most telling
         _judge_disc_case(name, data[name], expected[name], cases[name])

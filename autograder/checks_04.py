@@ -43,8 +43,8 @@ from torch import nn
 
 from autograder.core import (Check, allclose, close, evaluation_record, fail, first_line, install_stand_ins,
                              integration_demos, isolated_rng, judge_success, loss_record, plain, probe_seed,
-                             run_in_process, run_integration, seeded_parameters, student_line, timed_fit, type_name,
-                             warm_checks)
+                             require_expected, run_in_process, run_integration, seeded_parameters, student_line,
+                             timed_fit, type_name, warm_checks)
 
 NOTEBOOK = "04_diffusion"
 
@@ -129,8 +129,7 @@ def _implied_alphas_cumprod(betas: list[float]) -> np.ndarray:
 
 def judge_cosine_beta_schedule(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """The betas of the cosine schedule, clipped at 0.999 (Nichol & Dhariwal 2021, eq. 17)."""
-    if expected is None:
-        raise ValueError("judge_cosine_beta_schedule needs the expected data of the reference solution")
+    require_expected(expected, "judge_cosine_beta_schedule")
     formula = ("alpha_bar(t) = f(t) / f(0) with f(t) = cos^2(((t / T + s) / (1 + s)) * pi / 2) on the grid "
                "t = 0, 1, ..., T, and betas[t] = 1 - alpha_bar(t + 1) / alpha_bar(t), clipped to at most 0.999")
     for name, rec in data.items():
@@ -257,8 +256,7 @@ def probe_q_sample(q_sample: Callable[..., Any], hidden: bool = False) -> dict[s
 
 def judge_q_sample(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """x_t = sqrt(alpha_bar[t]) x0 + sqrt(1 - alpha_bar[t]) noise, row by row."""
-    if expected is None:
-        raise ValueError("judge_q_sample needs the expected data of the reference solution")
+    require_expected(expected, "judge_q_sample")
     formula = "x_t = sqrt(ab) * x0 + sqrt(1 - ab) * noise with ab = alphas_cumprod[t].unsqueeze(-1), shape (B, 1)"
     for name, rec in data.items():
         B, D = rec["B"], rec["D"]
@@ -406,8 +404,7 @@ def probe_diffusion_loss(diffusion_loss: Callable[..., Any], hidden: bool = Fals
 def judge_diffusion_loss(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """A scalar on the graph; the model sees (obs, x_t, t) with x_t = q_sample(act, t, eps); the value is
     mean_b sum_d (eps_model(...) - eps)^2; t uniform on 0..T-1 and eps standard normal, both from the generator."""
-    if expected is None:
-        raise ValueError("judge_diffusion_loss needs the expected data of the reference solution")
+    require_expected(expected, "judge_diffusion_loss")
     c, main = data["case"], data["main"]
     B, D, T = c["B"], c["D"], c["T"]
     how = ("t = torch.randint(0, T, (B,), generator=generator), then noise = torch.randn(act.shape, "
@@ -606,8 +603,7 @@ def probe_ddpm_step(ddpm_step: Callable[..., Any], hidden: bool = False) -> dict
 
 def judge_ddpm_step(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """Mean (x_t - beta_t / sqrt(1 - ab_t) eps) / sqrt(alpha_t), std sqrt(beta~_t), no noise at t = 0."""
-    if expected is None:
-        raise ValueError("judge_ddpm_step needs the expected data of the reference solution")
+    require_expected(expected, "judge_ddpm_step")
     c = data["case"]
     B, D = c["B"], c["D"]
     betas, ac = np.asarray(data["betas"], dtype=np.float64), np.asarray(data["ac"], dtype=np.float64)
@@ -912,8 +908,7 @@ def _judge_generator(data: dict[str, Any], values: list[float] | None, what: str
 
 def judge_ddpm_sample(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """T calls at t = T-1, ..., 0 in that order; the mixture recovered; reproducible from the generator."""
-    if expected is None:
-        raise ValueError("judge_ddpm_sample needs the expected data of the reference solution")
+    require_expected(expected, "judge_ddpm_sample")
     mix, main = data["mixture"], data["main"]
     T = mix["T"]
     draw = ("x = torch.randn((B, act_dim), generator=generator), then for t = T-1, ..., 1 a fresh "
@@ -948,8 +943,7 @@ def judge_ddpm_sample(data: dict[str, Any], expected: dict[str, Any] | None, hid
 def judge_ddim_sample(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """n_steps calls at the strided timesteps, descending from T-1 to 0; with all T steps the mixture is
     recovered; deterministic given x_T (eta = 0), so the strided result equals the reference's."""
-    if expected is None:
-        raise ValueError("judge_ddim_sample needs the expected data of the reference solution")
+    require_expected(expected, "judge_ddim_sample")
     mix = data["mixture"]
     T, n = mix["T"], mix["ddim_steps"]
     draw = "x = torch.randn((B, act_dim), generator=generator), and no other random draw (eta = 0)"

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from autograder.core import Check, allclose, close, fail, plain, probe_seed, run_in_process, type_name
+from autograder.core import (Check, allclose, close, fail, plain, probe_seed, require_expected, run_in_process,
+                             type_name)
 
 NOTEBOOK = "05_covariate_shift"
 
@@ -212,8 +213,7 @@ def _judge_visit_case(name: str, rec: dict[str, Any], exp: dict[str, Any], shape
 
 def judge_state_visitation(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """Verdict on ``probe_state_visitation`` data; ``expected`` is the same probe's data for the reference."""
-    if expected is None:
-        raise ValueError("judge_state_visitation needs the expected data of the reference solution")
+    require_expected(expected, "judge_state_visitation")
     shape = tuple(data["shape"])
     for name in ("one_step", "lengths", "main", "swap"):
         _judge_visit_case(name, data[name], expected[name], shape)
@@ -385,8 +385,7 @@ _SPEC = ("for each episode i: env.reset(seed=seed + i), policy.reset(seed + i); 
 
 def judge_expected_mistakes(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """Verdict on ``probe_expected_mistakes`` data; ``expected`` is the same probe's data for the reference."""
-    if expected is None:
-        raise ValueError("judge_expected_mistakes needs the expected data of the reference solution")
+    require_expected(expected, "judge_expected_mistakes")
     for name, rec in data.items():
         if rec["value"] is None:
             fail(f"expected_mistakes must return a number (the mean number of mistakes), {name} case",

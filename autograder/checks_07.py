@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from autograder.core import (Check, fail, install_stand_ins, isolated_rng, plain, print_stand_ins, probe_seed,
-                             run_in_process, type_name, warm_checks)
+                             require_expected, run_in_process, type_name, warm_checks)
 
 NOTEBOOK = "07_pusht"
 
@@ -178,8 +178,7 @@ def _diagnose_rows(got: np.ndarray, ok: np.ndarray, ref: np.ndarray, lengths: li
 
 def judge_chunk_demos(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """Histories and chunks of every step, padded within their episode, laid out step-major."""
-    if expected is None:
-        raise ValueError("judge_chunk_demos needs the expected data of the reference solution")
+    require_expected(expected, "judge_chunk_demos")
     layout = ("row t is torch.cat([obs[t - To + 1], ..., obs[t]]) (oldest first), and the chunk "
               "torch.cat([act[t], ..., act[t + Tp - 1]]); indices clamped to the step's own episode")
     for name, rec in data.items():
@@ -408,8 +407,7 @@ def _rows_by_step(calls: list, per_step: list[int]) -> list[list]:
 
 def judge_receding_horizon_step(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """The actions of the scripted batch equal the reference's: replan every Ta steps, from the updated history."""
-    if expected is None:
-        raise ValueError("judge_receding_horizon_step needs the expected data of the reference solution")
+    require_expected(expected, "judge_receding_horizon_step")
     rule = ("history <- [history[1:], obs] (obs repeated To times where k == -1); episodes with k == -1 or "
             "k >= action_horizon get a new plan from chunk_fn(history.reshape(n, -1)) and k = 0; "
             "action = plan[k]; k += 1")

@@ -59,7 +59,7 @@ import torch
 from torch import nn
 
 from autograder.core import (Check, allclose, close, fail, first_line, isolated_rng, loss_record, plain, probe_seed,
-                             run_in_process, seeded_parameters, student_line, type_name)
+                             require_expected, run_in_process, seeded_parameters, student_line, type_name)
 
 NOTEBOOK = "07_pusht"
 
@@ -294,8 +294,7 @@ def _diagnose_path(x: np.ndarray, act: np.ndarray, a0: np.ndarray, tau: np.ndarr
 def judge_flow_matching_loss(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """A scalar on the graph; v_model(obs, a_tau, tau) once with tau (B,) float32 and a_tau = tau a + (1 - tau) a0;
     the value mean_b sum (v - (a - a0))^2; a0 then tau drawn from the generator, in that order."""
-    if expected is None:
-        raise ValueError("judge_flow_matching_loss needs the expected data of the reference solution")
+    require_expected(expected, "judge_flow_matching_loss")
     for name, rec in data.items():
         c, run = rec["case"], rec["run"]
         B, shape = c["B"], tuple(c["shape"])
@@ -704,8 +703,7 @@ def _judge_start(rec: dict[str, Any], what: str) -> None:
 def judge_flow_sample(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
     """Euler steps at tau = k / n_steps from the generator's noise; the mixture recovered with many steps, the
     judge's own Euler integration of the exact field matched with few; the generator used, once."""
-    if expected is None:
-        raise ValueError("judge_flow_sample needs the expected data of the reference solution")
+    require_expected(expected, "judge_flow_sample")
     mix = data["mixture"]
     D = len(mix["means"][0])
     for key in ("few", "one_step"):  # a few steps first: their times tell the schedule apart best

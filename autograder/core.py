@@ -83,6 +83,13 @@ def _show(value: Any) -> str:
     return str(value)
 
 
+def require_expected(expected: dict[str, Any] | None, judge: str) -> None:
+    """Refuse to judge without the reference solution's data: ``ValueError`` naming ``judge`` when ``expected``
+    is None (a judge that compares with the stored expected data was called without them)."""
+    if expected is None:
+        raise ValueError(f"{judge} needs the expected data of the reference solution")
+
+
 def close(a: float | None, b: float | None, rtol: float = 1e-5, atol: float = 1e-7) -> bool:
     """``|a - b| <= atol + rtol * |b|`` for finite numbers; None or NaN never close."""
     if a is None or b is None:
