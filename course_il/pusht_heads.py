@@ -113,7 +113,8 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
     elif head.startswith("diffusion"):
         from course_il.policies.diffusion import diffusion_bc_loss, make_policy
 
-        policy = make_policy(diffusion, x.shape[1], y.shape[1], r, seed).normalize_to(y)
+        sized = r.replace(hidden=r.diffusion_hidden) if r.diffusion_hidden else r
+        policy = make_policy(diffusion, x.shape[1], y.shape[1], sized, seed).normalize_to(y)
         losses = train_loop(policy, diffusion_bc_loss, data, r.n_steps, r.batch_size, r.lr, generator,
                             ema=r.ema, progress=progress)
         act_kwargs = {"sampler": "ddim", "n_steps": r.ddim_steps}

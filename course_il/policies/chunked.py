@@ -205,6 +205,8 @@ class PushTRecipe(DiffusionRecipe):
     """Adam learning rate of the mixture head"""
     n_components: int = 5
     """mixture components K of the GMM head"""
+    diffusion_hidden: int | None = None
+    """width of the diffusion heads' eps-MLP (None: ``hidden``, the MSE and mixture heads' width)"""
     heads: tuple[str, ...] = ("MSE", "GMM", "diffusion", "diffusion, chunks")
     """the heads C8-PushT trains (``course_il.experiments.pusht.HEADS``; the claim's own, "diffusion", always)"""
     first_seed_only: tuple[str, ...] = ("diffusion, chunks",)
@@ -229,6 +231,9 @@ class PushTRecipe(DiffusionRecipe):
             v = getattr(self, name)
             if not isinstance(v, tuple) or any(h not in self.HEADS for h in v):
                 self._bad(name, v, f"a tuple of heads among {self.HEADS}")
+        h = self.diffusion_hidden
+        if h is not None and (isinstance(h, bool) or not isinstance(h, int) or h < 1):
+            self._bad("diffusion_hidden", h, "None or an integer >= 1")
         if "diffusion" not in self.heads or "diffusion" in self.first_seed_only:
             self._bad("heads", self.heads, "the claim's head 'diffusion' on every seed")
 
@@ -239,13 +244,19 @@ class PushTRecipe(DiffusionRecipe):
 
     def describe(self) -> str:
         return (f"{self.n_demos} demos ('{self.demos}'), {self.n_steps} Adam steps (batch {self.batch_size}), "
-                f"MLPs {self.depth}x{self.hidden}, diffusion T = {self.T} / DDIM {self.ddim_steps}, "
+                f"MLPs {self.depth}x{self.hidden}"
+                + (f" (diffusion's eps-MLP {self.depth}x{self.diffusion_hidden})" if self.diffusion_hidden else "")
+                + f", diffusion T = {self.T} / DDIM {self.ddim_steps}, "
                 f"chunks (To, Tp, Ta) = {self.chunk}, {len(self.train_seeds)} seeds x {self.n_eval} episodes")
 
 
 PUSHT_FULL = PushTRecipe(name="pusht-full", n_demos=1000, n_steps=15000, batch_size=256, lr=3e-3, hidden=256, depth=3,
-                         T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4))
-"""Notebook 07 and ``course-il reproduce`` (measured in ``benchmarks/pusht_imitation.py``; see docs/exercises.md)."""
+                         diffusion_hidden=128, T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4))
+"""Notebook 07 and ``course-il reproduce`` (measured in ``benchmarks/pusht_imitation.py``; see docs/exercises.md).
+
+The diffusion head's eps-MLP is 3 x 128: on training seeds 0-2 of the default profile (60 episodes each) it
+reached mean max coverage 0.70 [0.66, 0.74] (per seed 0.73 0.71 0.67) against 3 x 256's 0.71 [0.67, 0.76]
+(0.67 0.76 0.71), at about 0.4 of the CPU per step; 25,000 steps gave 0.76 and 0.69 on seeds 0 and 1."""
 
 PUSHT_FAST = PUSHT_FULL.replace(name="pusht-fast", n_demos=40, n_steps=300, hidden=128, T=20, ddim_steps=5,
                                 n_eval=8, train_seeds=(0,))

@@ -307,9 +307,23 @@ class DiffusionRecipe(Recipe):
                 + (", x0 clipped" if self.clip_denoised else "") + (f", EMA {self.ema}" if self.ema else ""))
 
 
-DIFFUSION_FULL = DiffusionRecipe.from_recipe(FULL, name="diffusion-full", hidden=256, depth=3, n_steps=8000, lr=3e-3,
+DIFFUSION_FULL = DiffusionRecipe.from_recipe(FULL, name="diffusion-full", hidden=128, depth=3, n_steps=12000, lr=3e-3,
                                              n_eval=50)
-"""The diffusion head's full budget (``course-il reproduce``, the notebook); see docs/exercises.md."""
+"""The diffusion head's full budget (``course-il reproduce``, the notebook); see docs/exercises.md.
+
+Calibrated on training seeds 0-2 (many demonstrators, 50 episodes per seed), success DDPM-100 / DDIM-10:
+
+| eps-MLP | Adam steps | CPU per step | ObstacleAvoid | Highway |
+|---|---:|---:|---|---|
+| 3 x 256 (the recipe before) | 8000 | 1 | 92 % / 64 % | 45 % / 34 % |
+| 3 x 256, EMA 0.999 | 8000 | 1 | 92 % / 56 % | |
+| 3 x 256, EMA 0.999 | 4000 | 1 | 75 % / 50 % | |
+| 3 x 128 | 8000 | 0.36-0.45 | 87 % / 84 % | |
+| 4 x 128 | 8000 | 0.55 | 97 % / 82 % | |
+| **3 x 128** | **12000** | 0.36-0.45 | **93 % / 88 %** | **60 % / 49 %** |
+
+CPU per step: one thread, batch 256, relative to 3 x 256 (two measurements). The narrower network trains in about half the CPU time and samples better, DDIM most of all; the moving
+average of the weights did not help this MLP."""
 
 DIFFUSION_FAST = DiffusionRecipe.from_recipe(FAST, name="diffusion-fast", hidden=256, depth=3, n_steps=3000, lr=3e-3,
                                              n_demos=40, n_eval=20, train_seeds=(0,), T=20, ddim_steps=5)
