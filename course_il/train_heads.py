@@ -18,11 +18,8 @@ from typing import Any
 
 import torch
 
-from course_il.decisions import DecisionStates, inconsistent_rate
+from course_il.decisions import HIGHWAY, OBSTACLE, DecisionStates, inconsistent_rate
 from course_il.evaluate import eval_seed, evaluate
-
-HIGHWAY = "course_il/Highway-v0"
-OBSTACLE = "course_il/ObstacleAvoid-v0"
 
 
 # ------------------------------------------------------------------ Gaussian mixtures (notebook 02)
@@ -81,11 +78,21 @@ on the fifth (seed 2: 32 % success; (vy, vx): 100 %)."""
 
 
 def make_head(kind: str, env_id: str, recipe, seed: int, ex) -> Any:
-    """A binned head (``kind``: "autoregressive" or "factorized") sized for ``env_id``, in its :data:`ORDER`."""
-    from course_il.policies.autoregressive import make_policy
-    from course_il.policies.mlp import env_dims
+    """A binned head (``kind``: "autoregressive" or "factorized") sized for ``env_id`` (its observation and
+    action sizes, and its action box as the bins' bounds), in its :data:`ORDER`."""
+    import gymnasium as gym
+    import numpy as np
 
-    return make_policy(ex, *env_dims(env_id), recipe, seed, kind=kind, order=ORDER.get(env_id))
+    from course_il.policies.autoregressive import make_policy
+
+    env = gym.make(env_id)
+    obs_dim = int(np.prod(env.observation_space.shape))
+    space = env.action_space
+    env.close()
+    if not isinstance(space, gym.spaces.Box):
+        raise ValueError(f"{env_id} has a {type(space).__name__} action space; a binned head needs a Box")
+    return make_policy(ex, obs_dim, int(np.prod(space.shape)), recipe, seed, kind=kind, low=space.low,
+                       high=space.high, order=ORDER.get(env_id))
 
 
 def train_head(kind: str, env_id: str, demos, recipe, seed: int, ex) -> tuple[Any, list[float], float]:
