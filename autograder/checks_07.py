@@ -567,7 +567,7 @@ def probe_chunk_integration(chunk_demos: Callable[..., Any], receding_horizon_st
     lookup through ``receding_horizon_step`` from the same start states, and compares the coverage."""
     import time
 
-    from course_il.experiments.pusht import ExpertAgent, make_env
+    from course_il.pusht_heads import ExpertAgent, make_env
     from course_il.policies.chunked import ChunkedAgent, chunk_dataset
     from course_il.rollout import episode_seed, rollout_batch
 

@@ -208,7 +208,7 @@ class PushTRecipe(DiffusionRecipe):
     diffusion_hidden: int | None = None
     """width of the diffusion heads' eps-MLP (None: ``hidden``, the MSE and mixture heads' width)"""
     heads: tuple[str, ...] = ("MSE", "GMM", "diffusion", "diffusion, chunks")
-    """the heads C8-PushT trains (``course_il.experiments.pusht.HEADS``; the claim's own, "diffusion", always)"""
+    """the heads C8-PushT trains (``course_il.pusht_heads.HEADS``; the claim's own, "diffusion", always)"""
     first_seed_only: tuple[str, ...] = ("diffusion, chunks",)
     """heads trained on the first training seed only: measured beside the claim, not part of it"""
 
