@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from course_il.evaluate import eval_seed, format_table, wilson_interval  # eval_seed: also the experiments'
+from course_il.evaluate import format_table, wilson_interval
 from course_il.recipe import PROFILES, Recipe, profile
 
 HEADS_COLUMNS = ["head", "env", "data", "success [95% CI]", "worst seed", "modes", "train s", "ms/action"]
@@ -505,5 +505,5 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "counts", "eval_seed", "shards", "holds_word", "plan_jobs", "run_job", "run_jobs", "fmt_rate", "fmt_worst", "head_row", "pooled",
+__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "counts", "shards", "holds_word", "plan_jobs", "run_job", "run_jobs", "fmt_rate", "fmt_worst", "head_row", "pooled",
            "pooled_high", "rate", "registry", "reproduce"]

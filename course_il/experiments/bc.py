@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from course_il.reproduce import (Claim, Context, counts, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
+from course_il.evaluate import eval_seed
+from course_il.reproduce import (Claim, Context, counts, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
                                  pooled_high)
 
 OBSTACLE = "course_il/ObstacleAvoid-v0"

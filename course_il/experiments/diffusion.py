@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from course_il.reproduce import (Claim, Context, counts, eval_seed, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled)
+from course_il.evaluate import eval_seed
+from course_il.reproduce import Claim, Context, counts, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled
 
 OBSTACLE = "course_il/ObstacleAvoid-v0"
 HIGHWAY = "course_il/Highway-v0"
@@ -288,7 +289,7 @@ def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, 
 
 def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
     from course_il.evaluate import format_table
-    from course_il.experiments.gmm import train_gmm
+    from course_il.train_heads import train_gmm
 
     ex = ctx.exercises(NOTEBOOK)
     gex = ctx.exercises(GMM_NOTEBOOK)
