@@ -25,11 +25,12 @@ ROOT = Path(__file__).resolve().parents[1]
 def bench(seconds: float = 1.0, seed: int = 0, n_eval: int = 50) -> list[dict]:
     """One row per head: training seconds, success, ms per action, and whether the goal is met."""
     from course_il.data import collect_demos
+    from course_il.decisions import OBSTACLE
     from course_il.evaluate import evaluate
     from course_il.exercises import load
-    from course_il.experiments.autoregressive import OBSTACLE, train_head
     from course_il.experts import mixes
     from course_il.policies.autoregressive import BINNED_FULL, binned_agent
+    from course_il.train_heads import train_head
 
     torch.set_num_threads(1)
     ex = load(ROOT / "solutions" / "03_autoregressive.ipynb")

@@ -29,10 +29,9 @@ def bench(seconds: float = 1.0, seed: int = 0) -> list[dict]:
 
     from course_il.evaluate import evaluate
     from course_il.exercises import load
-    from course_il.experiments.dagger import unsafe_state
     from course_il.experts import make_expert
     from course_il.interactive import DAGGER_FULL as R
-    from course_il.interactive import constant_beta, drive, expert_demos, make_fit
+    from course_il.interactive import constant_beta, drive, expert_demos, make_fit, unsafe_state
     from course_il.policies import TorchAgent, policy_for_env
     from course_il.policies.discrete import CellTableAgent, make_discrete_policy
     from course_il.rollout import episode_seed, rollout

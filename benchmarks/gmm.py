@@ -24,9 +24,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def bench(seconds: float = 1.0, seed: int = 0, n_eval: int = 50) -> list[dict]:
     """One row per way of acting: training seconds, success, ms per action, and whether the goal is met."""
+    from course_il.decisions import OBSTACLE
+    from course_il.evaluate import fork_sides
     from course_il.exercises import load
-    from course_il.experiments.gmm import OBSTACLE, evaluate_head, fork_sides, train_gmm
     from course_il.policies.gmm import GMM_FULL
+    from course_il.train_heads import evaluate_head, train_gmm
 
     torch.set_num_threads(1)
     ex = load(ROOT / "solutions" / "02_gaussian_mixtures.ipynb")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_il.experiments import dagger as E
+from course_il.interactive import unsafe_state
 
 
 def test_slope_of_power_laws() -> None:
@@ -57,9 +58,9 @@ def test_unsafe_state_rule() -> None:
     def obs(y=0.0, dx=50.0, dv=0.0):
         return np.array([y / 5.25, 0.0, 0.2, dx / 100.0, dv / 20.0], dtype=np.float32)
 
-    assert not E.unsafe_state(obs(), {})
-    assert E.unsafe_state(obs(y=1.0), {}) and E.unsafe_state(obs(y=3.5 - 0.9), {})
-    assert not E.unsafe_state(obs(y=3.5 + 0.5), {})  # near the left lane's centre
-    assert E.unsafe_state(obs(dx=10.0, dv=-5.0), {})  # (10 - 4.5) / 5 = 1.1 s to collision
-    assert not E.unsafe_state(obs(dx=30.0, dv=-5.0), {})  # 5.1 s
-    assert not E.unsafe_state(obs(y=3.5, dx=10.0, dv=-5.0), {})  # another lane
+    assert not unsafe_state(obs(), {})
+    assert unsafe_state(obs(y=1.0), {}) and unsafe_state(obs(y=3.5 - 0.9), {})
+    assert not unsafe_state(obs(y=3.5 + 0.5), {})  # near the left lane's centre
+    assert unsafe_state(obs(dx=10.0, dv=-5.0), {})  # (10 - 4.5) / 5 = 1.1 s to collision
+    assert not unsafe_state(obs(dx=30.0, dv=-5.0), {})  # 5.1 s
+    assert not unsafe_state(obs(y=3.5, dx=10.0, dv=-5.0), {})  # another lane

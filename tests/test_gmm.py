@@ -118,7 +118,8 @@ def test_recipe() -> None:
 
 
 def test_experiment_helpers() -> None:
-    from course_il.experiments.gmm import decision_obs, fork_sides, side_share
+    from course_il.decisions import decision_obs
+    from course_il.evaluate import fork_sides, side_share
 
     obs = decision_obs()
     assert obs.shape == (3,) and abs(obs[1]) < 1e-6

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from course_il.experiments import pusht
+from course_il.pusht_heads import HEADS
 from course_il.reproduce import Context, registry
 
 pytestmark = pytest.mark.requires_solutions
@@ -36,13 +37,13 @@ def test_fast_profile_runs_and_reports(tmp_path: Path) -> None:
     ctx = Context(impl=root / "solutions", recipe=FAST.with_seeds((0,)), out_dir=tmp_path, profile="fast")
     (claim,) = pusht.pusht_heads(ctx)
     assert claim.id == "C8-PushT" and claim.holds in (True, False)
-    assert set(pusht.HEADS) <= set(claim.measured)
-    for head in pusht.HEADS:
+    assert set(HEADS) <= set(claim.measured)
+    for head in HEADS:
         m = claim.measured[head]
         assert 0 <= m["ci95"][0] <= m["mean"] <= m["ci95"][1] <= 1 and m["episodes"] == ctx.recipe_for("pusht").n_eval
     assert np.isclose(claim.measured["diffusion, chunks"]["plans_per_step"], 1 / ctx.recipe_for("pusht").action_horizon,
                       atol=0.05)
-    assert len(ctx.heads) == len(pusht.HEADS) and "C8-PushT" in ctx.sections[0]
+    assert len(ctx.heads) == len(HEADS) and "C8-PushT" in ctx.sections[0]
     for name in ("c8_pusht_heads.png", "c8_pusht_expert.gif", "c8_pusht_diffusion.gif"):
         assert (tmp_path / name).stat().st_size > 1000, name
         assert name in ctx.sections[0]

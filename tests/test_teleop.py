@@ -216,8 +216,7 @@ def test_without_a_takeover_there_are_no_human_segments() -> None:
 def test_hg_dagger_runs_with_a_human_expert() -> None:
     """Notebook 06's hg_dagger, with the person (here scripted) as the safety driver on the Highway."""
     from course_il.exercises import load
-    from course_il.experiments.dagger import unsafe_state
-    from course_il.interactive import expert_demos, make_fit
+    from course_il.interactive import expert_demos, make_fit, unsafe_state
     from course_il.policies import policy_for_env
 
     import torch

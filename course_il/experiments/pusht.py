@@ -32,9 +32,8 @@ from typing import Any
 import numpy as np
 
 from course_il.evaluate import eval_seed
-# the heads' training and evaluation, shared with notebook 07 (HEADS and make_env: also read from here)
-from course_il.pusht_heads import (ENV_ID, HEADS, ExpertAgent, chunk_of, collect, coverage_run, make_env,  # noqa: F401
-                                   mean_ci, train_head)
+# the heads' training and evaluation, shared with notebook 07
+from course_il.pusht_heads import ENV_ID, ExpertAgent, chunk_of, collect, coverage_run, mean_ci, train_head
 from course_il.reproduce import Claim, Context, counts, head_row, pooled
 from course_il.viz.media import rollout_gif
 
