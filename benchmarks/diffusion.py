@@ -1,9 +1,9 @@
 """Diffusion policies (notebook 04): training time to the success threshold, and DDIM against DDPM speed.
 
 The diffusion policy is trained with the full diffusion recipe
-(``course_il.policies.diffusion.DIFFUSION_FULL``: eps-MLP 3 x 256, T = 100 cosine
-steps, actions standardised, x0 clipped while sampling) on many-demonstrator
-ObstacleAvoid with the reference exercise functions from ``solutions/``, in
+(``course_il.policies.diffusion.DIFFUSION_FULL``: eps-MLP 3 x 128, 12,000 Adam
+steps, T = 100 cosine steps, actions standardised, x0 clipped while sampling) on
+many-demonstrator ObstacleAvoid with the reference exercise functions from ``solutions/``, in
 chunks of Adam steps; after each chunk it is evaluated (DDPM, seeded episodes)
 until it reaches the threshold. Goals (issue 10): the threshold within 120 s of
 training on one thread; DDIM with 10 steps samples >= 5x faster than DDPM with
