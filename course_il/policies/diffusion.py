@@ -329,7 +329,8 @@ DIFFUSION_FAST = DiffusionRecipe.from_recipe(FAST, name="diffusion-fast", hidden
                                              n_demos=40, n_eval=20, train_seeds=(0,), T=20, ddim_steps=5)
 """The fast profile (COURSE_IL_FAST=1): CI and nbgrader run the notebook with it. Its numbers point the way
 without reaching the claims' thresholds: calibrated on ObstacleAvoid, seeds 0-2, 20 episodes each, DDPM
-70 % and DDIM-5 55 % (MSE: 0 %); 1000 steps gave DDPM 0 %."""
+70 % and DDIM-5 55 % (MSE: 0 %); 1000 steps gave DDPM 0 %. Its eps-MLP stays 3 x 256 (the full recipe's is
+3 x 128) on purpose: that calibration was measured at 3 x 256."""
 
 
 DIFFUSION_DEFAULT = DIFFUSION_FULL.replace(name="diffusion-default", train_seeds=(0, 1, 2))
