@@ -32,7 +32,7 @@ def bench(seconds: float = 1.0, seed: int = 0, n_eval: int = 20, budgets: tuple[
     from course_il.experiments.diffusion import OBSTACLE
     from course_il.experts import mixes
     from course_il.policies import TorchAgent
-    from course_il.policies.diffusion import DIFFUSION_FULL, diffusion_bc_loss, make_diffusion_policy
+    from course_il.policies.diffusion import DIFFUSION_FULL, diffusion_bc_loss, make_policy
     from course_il.train import train_loop
 
     torch.set_num_threads(1)
@@ -44,7 +44,7 @@ def bench(seconds: float = 1.0, seed: int = 0, n_eval: int = 20, budgets: tuple[
     policy = None
     for n_steps in budgets:
         # a fresh run for each budget: the learning rate decays over the whole run
-        policy = make_diffusion_policy(ex, demos.obs.shape[1], demos.act.shape[1], r.replace(n_steps=n_steps), seed=seed)
+        policy = make_policy(ex, demos.obs.shape[1], demos.act.shape[1], r.replace(n_steps=n_steps), seed=seed)
         policy.normalize_to(demos.tensors()[1])
         t0 = time.perf_counter()
         train_loop(policy, diffusion_bc_loss, demos, n_steps, r.batch_size, r.lr, torch.Generator().manual_seed(seed))

@@ -97,11 +97,11 @@ def test_make_policy_builds_the_recipes_head_from_its_seed(name: str) -> None:
 
 
 def test_the_names_kept_for_the_notebooks_build_the_same_heads() -> None:
-    from course_il.policies import autoregressive, diffusion, gmm, mlp
+    from course_il import train_heads
+    from course_il.policies import autoregressive, gmm, mlp
     from course_il.policies.chunked import PUSHT_FAST
 
     ex = _plugins()
-    assert diffusion.make_diffusion_policy is diffusion.make_policy  # notebook 04's name
     r = gmm.GMM_FAST
     acts = torch.linspace(-1, 1, 40).reshape(20, 2)
     assert _same(r.make_policy(6, 2, ex.gmm_log_prob, ex.gmm_sample, seed=3, actions=acts),
@@ -114,6 +114,9 @@ def test_the_names_kept_for_the_notebooks_build_the_same_heads() -> None:
                           **autoregressive.plugins(ex))
         new = autoregressive.make_policy(ex, *mlp.env_dims(HIGHWAY), b, 3, kind=kind, order=(1, 0))
         assert type(new) is cls and new.order == (1, 0) and _same(old, new)
+        old = cls.for_env(HIGHWAY, n_bins=b.n_bins, hidden=b.hidden, depth=b.depth, seed=3,  # the env's action box
+                          order=train_heads.ORDER[HIGHWAY], **autoregressive.plugins(ex))
+        assert _same(old, train_heads.make_head(kind, HIGHWAY, b, 3, ex))
     with torch.random.fork_rng(devices=[]):  # PushT's MSE head: the bare MLP, as pusht_heads built it
         torch.manual_seed(3)
         old = MLP(36, 16, PUSHT_FAST.hidden, PUSHT_FAST.depth)

@@ -347,9 +347,5 @@ def make_policy(ex: Any, obs_dim: int, act_dim: int, recipe: DiffusionRecipe, se
                                           clip_denoised=recipe.clip_denoised, **kwargs)
 
 
-make_diffusion_policy = make_policy
-"""the same function by its earlier name, which notebook 04 uses"""
-
-
 __all__ = ["DIFFUSION_DEFAULT", "DIFFUSION_FAST", "DIFFUSION_FULL", "SAMPLERS", "DiffusionPolicy", "DiffusionRecipe", "EpsNet",
-           "TimestepEmbedding", "diffusion_bc_loss", "make_diffusion_policy", "make_policy"]
+           "TimestepEmbedding", "diffusion_bc_loss", "make_policy"]
