@@ -104,6 +104,35 @@ def test_the_recipe_validates_and_describes_itself() -> None:
     assert "chunks (To, Tp, Ta) = (2, 8, 4)" in PUSHT_FULL.describe()
 
 
+@pytest.mark.parametrize("hidden", [0, -1, True, 128.0, "128"])
+def test_the_recipe_rejects_a_bad_diffusion_width(hidden) -> None:
+    with pytest.raises(ValueError, match="PushTRecipe.diffusion_hidden must be"):
+        PushTRecipe(diffusion_hidden=hidden)
+
+
+def test_the_recipe_takes_a_diffusion_width_and_names_it_only_when_set() -> None:
+    assert PushTRecipe(diffusion_hidden=None).diffusion_hidden is None
+    assert PushTRecipe(diffusion_hidden=128).diffusion_hidden == 128 and PUSHT_FULL.diffusion_hidden == 128
+    assert "eps-MLP 3x128" in PUSHT_FULL.describe()
+    assert "eps-MLP" not in PUSHT_FULL.replace(diffusion_hidden=None).describe()
+
+
+@pytest.mark.requires_solutions("04_diffusion")
+@pytest.mark.parametrize("head", ["diffusion", "diffusion, chunks"])
+@pytest.mark.parametrize("width", [None, 24])
+def test_the_diffusion_heads_eps_mlp_is_diffusion_hidden_wide(ex, head, width) -> None:
+    from course_il.pusht_heads import train_head
+
+    diffusion = load(ROOT / "solutions" / "04_diffusion.ipynb",
+                     ["cosine_beta_schedule", "diffusion_loss", "ddpm_sample", "ddim_sample"])
+    r = PUSHT_FAST.replace(n_steps=1, batch_size=4, hidden=20, depth=2, diffusion_hidden=width, T=5, ddim_steps=2)
+    rng = np.random.default_rng(0)
+    episodes = [(rng.standard_normal((6, 18)).astype(np.float32), rng.uniform(-1, 1, (6, 2)).astype(np.float32))]
+    policy, *_ = train_head(head, episodes, r, seed=0, chunks=ex, diffusion=diffusion)
+    widths = {m.out_features for m in policy.eps_net.net if isinstance(m, nn.Linear)}
+    assert widths == {width or r.hidden, policy.eps_net.act_dim}
+
+
 class ExpertChunks(nn.Module):
     """The PushT expert's label at the newest observation, repeated over the chunk (an oracle chunk policy)."""
 

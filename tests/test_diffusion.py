@@ -93,6 +93,18 @@ def test_recipe_validates_and_describes() -> None:
     assert "T = 100" in DIFFUSION_FULL.describe()
 
 
+@pytest.mark.parametrize("ema", [1.0, True, 0, 1.5, -0.5, "0.999"])
+def test_recipe_rejects_a_bad_ema(ema) -> None:
+    with pytest.raises(ValueError, match="DiffusionRecipe.ema must be"):
+        DiffusionRecipe(ema=ema)
+
+
+def test_recipe_takes_an_ema_and_names_it_only_when_set() -> None:
+    assert DiffusionRecipe(ema=0.999).ema == 0.999 and DiffusionRecipe(ema=None).ema is None
+    assert "EMA 0.999" in DIFFUSION_FULL.replace(ema=0.999).describe()
+    assert DIFFUSION_FULL.ema is None and "EMA" not in DIFFUSION_FULL.describe()
+
+
 # make test: the nbgrader round trip of 04 grades the solved release in full and the untouched one 0 with
 # course-il grade
 @pytest.mark.slow
