@@ -131,12 +131,26 @@ def test_frames_gif_and_png_round_trip(tmp_path) -> None:
         save_gif([], tmp_path / "x.gif")
 
 
-def test_rollout_gif_writes_one_seeded_episode(tmp_path) -> None:
+def test_rollout_gif_writes_one_seeded_episode(tmp_path, monkeypatch) -> None:
     from course_il.experts import make_expert
+    from course_il.viz import media
 
+    made, make = [], gym.make
+
+    def recording_make(*args, **kwargs):
+        env = make(*args, **kwargs)
+        closed, close = [], env.close
+        env.close = lambda: (closed.append(True), close())[1]
+        made.append((kwargs, closed))
+        return env
+
+    monkeypatch.setattr(media.gym, "make", recording_make)
     expert = make_expert(GRID, "left")
     gif, traj = rollout_gif("GridWorld", expert, 0, tmp_path / "a.gif", every=5, max_episode_steps=3)
-    assert len(traj) == 3 and len(traj.frames) == 4 and traj.seed == 0  # made with the keyword, and closed
+    monkeypatch.undo()
+    assert len(traj) == 3 and len(traj.frames) == 4 and traj.seed == 0
+    rendering = [(kw["max_episode_steps"], closed) for kw, closed in made if kw.get("render_mode") == "rgb_array"]
+    assert rendering == [(3, [True])]  # the env it made: with the keyword, and closed
     with Image.open(gif) as im:
         assert im.n_frames == 2 and im.info["duration"] == 50  # frames 0 and the last; 20 fps
     env = gym.make(GRID, render_mode="rgb_array")
