@@ -250,6 +250,7 @@ def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     from course_il.viz import figure_for, plot_trajectories
 
@@ -273,6 +274,7 @@ def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, 
     ax.set(xscale="log", xticks=steps, xticklabels=[str(n) for n in steps], ylim=(-0.02, 1.02),
            xlabel="denoising steps per action", ylabel="success rate",
            title="ObstacleAvoid, many demonstrators: success and time against DDIM steps")
+    ax.xaxis.set_minor_formatter(NullFormatter())  # the log axis's own labels (3x10^0, ...) would cover the steps'
     ax2 = ax.twinx()
     ax2.plot(steps, [sweep_ms[n] for n in steps], color="tab:red", marker="s", alpha=0.6)
     ax2.set_ylabel("ms per action (batched)", color="tab:red")
