@@ -2,8 +2,7 @@
 
 Both predict the noise of a PushT action chunk (To = 2 keypoint observations of
 18 numbers, Tp = 8 actions of 2): the ε-MLP over the flattened chunk
-(``course_il.policies.diffusion.EpsNet``, 3 x 128, what C8-PushT trains:
-``PushTRecipe.diffusion_hidden``; and 3 x 256, its former size) and the
+(``course_il.policies.diffusion.EpsNet``, 3 x 256, what C8-PushT trains) and the
 1-D temporal U-Net with FiLM (``course_il.policies.unet.ChunkUNet``) at the
 issue's size (64/128/256 channels, kernel 5) and at a quarter of it
 (32/64/128). Timed: one Adam step on a batch of 256 (what training pays per
@@ -11,7 +10,7 @@ step), and one network pass for 60 rows (what a sampler pays per denoising
 step when 60 episodes are evaluated in lockstep).
 
 The measurement decides where the U-Net can run: C8-PushT trains 15,000 steps
-per seed, so a head that costs 40x the 3 x 256 MLP per step does not fit the default
+per seed, so a head that costs 40x the MLP per step does not fit the default
 profile's minutes.
 Run: ``python benchmarks/denoisers.py``.
 """
@@ -44,8 +43,7 @@ def bench(seconds: float = 1.0) -> list[dict]:
 
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    nets = {"eps-MLP 3x128 (C8-PushT's)": EpsNet(OBS, ACT, 128, 3),
-            "eps-MLP 3x256 (C8-PushT's former size)": EpsNet(OBS, ACT, 256, 3),
+    nets = {"eps-MLP 3x256 (C8-PushT's)": EpsNet(OBS, ACT, 256, 3),
             "U-Net 64/128/256, kernel 5": ChunkUNet(OBS, ACT, TP, (64, 128, 256)),
             "U-Net 32/64/128, kernel 5": ChunkUNet(OBS, ACT, TP, (32, 64, 128))}
     obs, x, t = torch.randn(256, OBS), torch.randn(256, ACT), torch.randint(0, 100, (256,))

@@ -251,12 +251,14 @@ class PushTRecipe(DiffusionRecipe):
 
 
 PUSHT_FULL = PushTRecipe(name="pusht-full", n_demos=1000, n_steps=15000, batch_size=256, lr=3e-3, hidden=256, depth=3,
-                         diffusion_hidden=128, T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4))
+                         T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4))
 """Notebook 07 and ``course-il reproduce`` (measured in ``benchmarks/pusht_imitation.py``; see docs/exercises.md).
 
-The diffusion head's eps-MLP is 3 x 128: on training seeds 0-2 of the default profile (60 episodes each) it
-reached mean max coverage 0.70 [0.66, 0.74] (per seed 0.73 0.71 0.67) against 3 x 256's 0.71 [0.67, 0.76]
-(0.67 0.76 0.71), at about 0.4 of the CPU per step; 25,000 steps gave 0.76 and 0.69 on seeds 0 and 1."""
+Every head is 3 x 256. A 3 x 128 eps-MLP for the diffusion head (``diffusion_hidden=128``, at about 0.4 of
+the CPU per step) matched it on the calibration seeds 0-2 of the default profile (mean max coverage 0.70
+[0.66, 0.74] against 0.71 [0.67, 0.76]) but not on the fresh seeds 10-12 of the full profile (0.68, 0.66,
+0.64 against 3 x 256's 0.71 pooled over seeds 10-14), so the diffusion head keeps the width of the others.
+The mixture needs its width too: 3 x 128 gave 0.73 / 0.70 on seeds 0 and 1 against 0.78 / 0.91."""
 
 PUSHT_FAST = PUSHT_FULL.replace(name="pusht-fast", n_demos=40, n_steps=300, hidden=128, T=20, ddim_steps=5,
                                 n_eval=8, train_seeds=(0,))
