@@ -323,7 +323,9 @@ Calibrated on training seeds 0-2 (many demonstrators, 50 episodes per seed), suc
 | **3 x 128** | **12000** | 0.36-0.45 | **93 % / 88 %** | **60 % / 49 %** |
 
 CPU per step: one thread, batch 256, relative to 3 x 256 (two measurements). The narrower network trains in about half the CPU time and samples better, DDIM most of all; the moving
-average of the weights did not help this MLP."""
+average of the weights did not help this MLP. On the fresh seeds 10-14 (``--full --seeds 10,11,12,13,14``):
+DDPM 94 % / DDIM-10 81 % on ObstacleAvoid and 73 % / 47 % on the Highway, against 3 x 256's 92 % / 64 % and
+60 % / 38 % (docs/exercises.md)."""
 
 DIFFUSION_FAST = DiffusionRecipe.from_recipe(FAST, name="diffusion-fast", hidden=256, depth=3, n_steps=3000, lr=3e-3,
                                              n_demos=40, n_eval=20, train_seeds=(0,), T=20, ddim_steps=5)
