@@ -112,9 +112,10 @@ def test_the_recipe_rejects_a_bad_diffusion_width(hidden) -> None:
 
 def test_the_recipe_takes_a_diffusion_width_and_names_it_only_when_set() -> None:
     assert PushTRecipe(diffusion_hidden=None).diffusion_hidden is None
-    assert PushTRecipe(diffusion_hidden=128).diffusion_hidden == 128 and PUSHT_FULL.diffusion_hidden == 128
-    assert "eps-MLP 3x128" in PUSHT_FULL.describe()
-    assert "eps-MLP" not in PUSHT_FULL.replace(diffusion_hidden=None).describe()
+    assert PushTRecipe(diffusion_hidden=128).diffusion_hidden == 128
+    # every profile keeps the diffusion head as wide as the others (3 x 128 missed C8 on fresh seeds)
+    assert PUSHT_FULL.diffusion_hidden is None and "eps-MLP" not in PUSHT_FULL.describe()
+    assert "eps-MLP 3x128" in PUSHT_FULL.replace(diffusion_hidden=128).describe()
 
 
 @pytest.mark.requires_solutions("04_diffusion")
