@@ -18,14 +18,14 @@ _RESULTS = pytest.StashKey[list]()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
+    from autograder.grading.options import add_option
+
     group = parser.getgroup("course_il", "course_il autograder")
     group.addoption("--submission", action="append", default=None, metavar="PATH", type=Path,
                     help="a notebook to grade, or a folder of NN_name.ipynb notebooks (may be repeated)")
-    group.addoption("--grade-timeout", type=float, default=None, metavar="S",
-                    help="wall-clock seconds for every exercise (default: each exercise's own, as in "
-                         "course-il grade; course-il grade --list shows them)")
-    group.addoption("--grade-memory-mb", type=int, default=None, metavar="N",
-                    help="memory limit per exercise in MB, 0 for none (default: course-il grade's)")
+    # course-il grade's --timeout and --memory-mb, prefixed (pytest plugins may own --timeout)
+    add_option(group, "timeout", flags=("--grade-timeout",), dest="grade_timeout")
+    add_option(group, "memory-mb", flags=("--grade-memory-mb",), dest="grade_memory_mb")
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -72,17 +72,20 @@ def submissions(request: pytest.FixtureRequest):
     return pick
 
 
-def grading_limits(timeout: float | None, memory_mb: int | None) -> tuple[float | None, int | None]:
-    """``(timeout, memory_mb)`` for the runner from the options, as ``course-il grade`` takes them: a
-    timeout of None gives each exercise its own (``Exercise.timeout``), and a memory limit of None is the
-    default, 0 no limit (None), as in ``course-il grade --memory-mb 0``."""
-    from autograder.grading import DEFAULT_MEMORY_MB
+def grading_limits(timeout: list[str] | None, memory_mb: int) -> dict:
+    """``grade_notebook``'s ``timeout`` and ``memory_mb`` from ``--grade-timeout`` (as ``--timeout``: S or ID=S,
+    repeated; none gives each exercise its own) and ``--grade-memory-mb`` (0: no limit), parsed by
+    ``GradeOptions`` as ``course-il grade`` parses its options; a bad one is a ``pytest.UsageError``."""
+    import argparse
 
-    if timeout is not None and timeout <= 0:
-        raise pytest.UsageError(f"--grade-timeout must be > 0 seconds, got {timeout:g}")
-    if memory_mb is not None and memory_mb < 0:
-        raise pytest.UsageError(f"--grade-memory-mb must be >= 0 (0: no limit), got {memory_mb}")
-    return timeout, (DEFAULT_MEMORY_MB if memory_mb is None else (memory_mb or None))
+    from autograder.grading.options import GradeOptions
+
+    try:
+        options = GradeOptions.from_args(argparse.Namespace(timeout=timeout, memory_mb=memory_mb))
+    except ValueError as exc:
+        raise pytest.UsageError(str(exc).replace("--timeout", "--grade-timeout").replace("--memory-mb", "--grade-memory-mb")) from None
+    kwargs = options.grade_kwargs()
+    return {"timeout": kwargs["timeout"], "memory_mb": kwargs["memory_mb"]}
 
 
 @pytest.fixture(scope="session")
@@ -90,11 +93,10 @@ def grade_exercise(request: pytest.FixtureRequest):
     """``grade_exercise(path, exercise) -> ExerciseResult``, recorded for the points summary."""
     from autograder.grading import grade_notebook
 
-    timeout, memory = grading_limits(request.config.getoption("--grade-timeout"),
-                                     request.config.getoption("--grade-memory-mb"))
+    limits = grading_limits(request.config.getoption("--grade-timeout"), request.config.getoption("--grade-memory-mb"))
 
     def grade(path: Path, exercise):
-        result = grade_notebook(path, timeout=timeout, memory_mb=memory, exercise_ids=[exercise.id]).results[0]
+        result = grade_notebook(path, **limits, exercise_ids=[exercise.id]).results[0]
         request.config.stash[_RESULTS].append((path, result))
         return result
 

@@ -460,11 +460,12 @@ def test_pytest_front_end_limits_match_the_cli() -> None:
     from autograder.grading import DEFAULT_MEMORY_MB
 
     # no --grade-timeout: each exercise's own timeout, as course-il grade without --timeout
-    assert grading_limits(None, None) == (None, DEFAULT_MEMORY_MB)
-    assert grading_limits(None, 0) == (None, None)  # 0: no limit, as --memory-mb 0
-    assert grading_limits(5.0, 512) == (5.0, 512)
+    assert grading_limits(None, DEFAULT_MEMORY_MB) == {"timeout": None, "memory_mb": DEFAULT_MEMORY_MB}
+    assert grading_limits(None, 0) == {"timeout": None, "memory_mb": None}  # 0: no limit, as --memory-mb 0
+    assert grading_limits(["5"], 512) == {"timeout": 5.0, "memory_mb": 512}
+    assert grading_limits(["01.fit=7"], 512)["timeout"]["01.fit"] == 7.0  # ID=S, as course-il grade --timeout
     with pytest.raises(pytest.UsageError, match="--grade-timeout must be > 0"):
-        grading_limits(0.0, None)
+        grading_limits(["0"], DEFAULT_MEMORY_MB)
     with pytest.raises(pytest.UsageError, match="--grade-memory-mb must be >= 0"):
         grading_limits(None, -1)
 

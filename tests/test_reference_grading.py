@@ -12,7 +12,7 @@ salts and the release scores 0; a reference folder that cannot give the
 reference outputs stops the grading before any student code runs.
 
 (b) needs the sandbox's isolation (an unprivileged uid that cannot read
-``solutions/``): where ``run_probes`` cannot isolate, it is skipped, saying so.
+``solutions/``): where ``run_isolated`` cannot isolate, it is skipped, saying so.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def isolation(request, monkeypatch) -> str:
     if request.param == "salt only":
         from autograder.grading import runner
 
-        monkeypatch.setattr(runner, "_isolation", lambda hide: {})
+        monkeypatch.setattr(runner, "isolation_options", lambda reference: {})
     return request.param
 
 
@@ -287,7 +287,7 @@ def test_a_reference_folder_without_the_notebook_stops_before_any_student_code(t
     from autograder.grading import runner
 
     calls = []
-    monkeypatch.setattr(runner, "run_probes", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(runner, "run_isolated", calls.append)
     (tmp_path / "empty").mkdir()
     with pytest.raises(ReferenceFailed, match="has no 01_behavior_cloning.ipynb"):
         grade_notebook(RELEASE_01, reference=tmp_path / "empty", salt=3)
@@ -312,10 +312,7 @@ def test_a_machine_that_cannot_isolate_stops_the_instructors_path(monkeypatch, c
     calls = []
     monkeypatch.setattr(sandbox, "isolation_problem", lambda: "needs root to switch to that user (uid 1000)")
 
-    def run_probes(path, exercise_id, cases, timeout=60.0, memory_mb=None, *, salt=0, isolate=False, hide=()):
-        calls.append(exercise_id)
-
-    monkeypatch.setattr(runner, "run_probes", run_probes)
+    monkeypatch.setattr(runner, "run_isolated", lambda spec: calls.append(spec.exercise_id))
     with pytest.raises(ReferenceFailed, match="needs root to switch to that user.*container"):
         grade_notebook(RELEASE_01, exercise_ids=[LOSS], reference=SOLUTIONS, salt=3)
     assert run_grade([str(RELEASE_01), "--reference", str(SOLUTIONS)]) == 2

@@ -45,16 +45,16 @@ def own_timeouts(monkeypatch):
 
 @pytest.fixture
 def applied(monkeypatch) -> dict[str, float]:
-    """The timeout ``run_probes`` was given per exercise id; each exercise 'times out' at once."""
+    """The timeout ``run_isolated`` was given per exercise id; each exercise 'times out' at once."""
     from autograder.grading import runner
 
     seen: dict[str, float] = {}
 
-    def run_probes(path, exercise_id, cases, timeout=None, memory_mb=None, **extra):
-        seen[exercise_id] = timeout
+    def run_isolated(spec):
+        seen[spec.exercise_id] = spec.timeout
         return ProbeRun(status="timeout", seconds=0.0)
 
-    monkeypatch.setattr(runner, "run_probes", run_probes)
+    monkeypatch.setattr(runner, "run_isolated", run_isolated)
     return seen
 
 

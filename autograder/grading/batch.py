@@ -249,19 +249,6 @@ def grade_one(path: Path, options: dict[str, Any]) -> Graded:
                       note=f"{path}: the grader failed: {type(exc).__name__}: {exc}", grader_failed=True)
 
 
-def _set_pdeathsig() -> None:
-    """Linux: SIGTERM this worker when the batch process dies (even by SIGKILL), so nothing grades on."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
@@ -276,12 +263,13 @@ def _worker_main(conn, options: dict[str, Any], batch_pid: int | None = None) ->
     SIGTERM on the batch's death; pid 1 is no sign of that: the batch is pid 1 in a container).
     """
     from autograder.grading import sandbox
+    from autograder.grading.supervisor import die_with_parent
 
     sandbox._said_portable = True  # the batch says it once for all its workers
     os.environ.update(WORKER_ENV)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _raise_interrupt)
-    _set_pdeathsig()
+    die_with_parent(signal.SIGTERM)  # the batch dies (even by SIGKILL): nothing grades on
     if batch_pid is not None and os.getppid() != batch_pid:  # the batch died before the line above
         return
     if "torch" in sys.modules:
@@ -332,17 +320,6 @@ def _worker_process(conn, options: dict[str, Any], batch_pid: int | None = None)
             os._exit(code)
 
 
-def _death(exitcode: int | None) -> str:
-    if exitcode is None:
-        return "no exit status"
-    if exitcode < 0:
-        try:
-            return f"signal {signal.Signals(-exitcode).name}"
-        except ValueError:
-            return f"signal {-exitcode}"
-    return f"exit code {exitcode}"
-
-
 class _Worker:
     def __init__(self, ctx, options: dict[str, Any]) -> None:
         self.conn, theirs = ctx.Pipe()
@@ -377,10 +354,6 @@ class _Worker:
             pass
         self.process.terminate()
 
-    def stop(self, grace: float) -> None:
-        """Ask it to exit; SIGTERM when it is busy or does not; SIGKILL after ``grace`` seconds."""
-        _stop_all([self], grace)
-
 
 def _stop_all(workers: Sequence[_Worker], grace: float) -> None:
     """Stop every worker at once: each is asked (``ask_to_stop``), then those still running after ``grace``
@@ -409,7 +382,7 @@ def _in_workers(paths: Sequence[Path], jobs: int, options: dict[str, Any]) -> It
     import multiprocessing
     from multiprocessing.connection import wait
 
-    from autograder.grading.sandbox import say_portable
+    from autograder.grading.sandbox import exit_description, say_portable
 
     say_portable()
     # spawn, not fork: a fresh interpreter on every platform, and nothing of this process's state copied
@@ -422,14 +395,14 @@ def _in_workers(paths: Sequence[Path], jobs: int, options: dict[str, Any]) -> It
             for i, w in enumerate(workers):
                 if w.task is None and todo:
                     if not w.process.is_alive():  # died while idle (the OOM killer): a new one
-                        w.stop(1.0)
+                        _stop_all([w], 1.0)
                         workers[i] = w = _Worker(ctx, options)
                     task = todo.popleft()
                     try:
                         w.send(*task)
                     except OSError:  # it died just now: the file goes back to the queue, to a new worker
                         w.task = None
-                        w.stop(1.0)
+                        _stop_all([w], 1.0)
                         workers[i] = _Worker(ctx, options)
                         todo.appendleft(task)
             busy = [w for w in workers if w.task is not None]
@@ -448,11 +421,11 @@ def _in_workers(paths: Sequence[Path], jobs: int, options: dict[str, Any]) -> It
                     message = None
                 if message is None:  # the worker died with this file in hand
                     w.process.join(5)
-                    why = _death(w.process.exitcode)
+                    why = exit_description(w.process.exitcode)
                     error = (f"the process grading this file died ({why}) before it finished: does the "
                              "submission kill its parent process, or use far more memory than the limit?")
                     w.task = None
-                    w.stop(1.0)
+                    _stop_all([w], 1.0)
                     workers[workers.index(w)] = _Worker(ctx, options)
                     yield Graded(path, ungradable(path, error, options.get("exercise_ids")),
                                  note=f"{path}: {error}")

@@ -362,11 +362,6 @@ def choose_notebook(submission: Path, notebook: str) -> tuple[Path | None, str]:
                   f"submit only {want}.")
 
 
-def _grade_supports_reference(python: str) -> bool:
-    proc = subprocess.run([python, "-m", "autograder.cli", "grade", "--help"], capture_output=True, text=True, timeout=120)
-    return "--reference" in proc.stdout
-
-
 def run(root: Path, notebook: str, *, timeout: float | Mapping[str, float], memory_mb: int, reference: Path | None,
         budget: float = RUN_BUDGET_SECONDS, python: str = sys.executable) -> dict[str, Any]:
     """Grade the submission below ``root`` and write ``root/results/results.json``; return what was written.
@@ -406,11 +401,8 @@ def _grade_submission(root: Path, notebook: str, *, timeout: float | Mapping[str
         return failure(f"{chosen.name} is the notebook of {found}, but this assignment is {notebook}: "
                        f"submit {notebook}.ipynb.")
     cmd = [python, "-m", "autograder.cli", "grade", str(chosen), *timeout_args(timeout), "--memory-mb", str(memory_mb)]
-    if reference is not None and _grade_supports_reference(python):
+    if reference is not None:  # the bundle's own wheel: a course-il grade with the instructor's path
         cmd += ["--reference", str(reference)]
-    elif reference is not None:  # a kit older than the instructor's path: graded against the stored data
-        print("warning: this course-il grade has no --reference option: graded against the expected data stored "
-              "in the kit, which a submission can read (install a newer kit)", flush=True)
     with tempfile.TemporaryDirectory(prefix="course_il_gradescope_") as tmp:
         os.chmod(tmp, 0o700)
         out_json = Path(tmp) / "results.json"

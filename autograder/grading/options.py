@@ -62,11 +62,13 @@ OPTIONS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
 }
 
 
-def add_option(parser: argparse.ArgumentParser, name: str, **changes: Any) -> argparse.Action:
-    """Declare the grading option ``name`` (a key of ``OPTIONS``) on ``parser``; ``changes`` override its
-    keyword arguments (another help text, ``type=float`` for one timeout for all, ``required=True``)."""
-    flags, kwargs = OPTIONS[name]
-    return parser.add_argument(*flags, **{**kwargs, **changes})
+def add_option(parser: Any, name: str, flags: tuple[str, ...] | None = None, **changes: Any) -> Any:
+    """Declare the grading option ``name`` (a key of ``OPTIONS``) on ``parser`` (an argparse parser, or a
+    pytest option group: ``addoption``); ``changes`` override its keyword arguments (another help text,
+    ``type=float`` for one timeout for all, ``required=True``), ``flags`` its flags (pytest's ``--grade-timeout``)."""
+    default_flags, kwargs = OPTIONS[name]
+    add = getattr(parser, "add_argument", None) or parser.addoption
+    return add(*(flags or default_flags), **{**kwargs, **changes})
 
 
 def parse_timeouts(values: Sequence[str] | None) -> float | dict[str, float] | None:

@@ -126,29 +126,6 @@ def solution_notebook(solutions: str | Path, notebook: str) -> Path:
     return path
 
 
-def _die_with_parent() -> None:  # preexec_fn: a killed grader leaves no reference process behind (Linux)
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def _env() -> dict[str, str]:
-    import autograder
-    import course_il
-
-    env = dict(os.environ)
-    # the same settings as a grading child, so that the reference computes what a correct submission computes
-    env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", OMP_WAIT_POLICY="PASSIVE", MPLBACKEND="Agg",
-               COURSE_IL_FAST="1", PYTHONHASHSEED="0", PYTHONUNBUFFERED="1", TQDM_DISABLE="1")
-    roots = {str(Path(course_il.__file__).resolve().parent.parent), str(Path(autograder.__file__).resolve().parent.parent)}
-    env["PYTHONPATH"] = os.pathsep.join([*sorted(roots), *filter(None, [env.get("PYTHONPATH")])])
-    return env
-
-
 def reference_outputs(
     solutions: str | Path,
     notebook: str,
@@ -165,6 +142,8 @@ def reference_outputs(
     fails on it.
     """
     from autograder import contract
+    from autograder.grading.sandbox import child_env
+    from autograder.grading.supervisor import die_with_parent
 
     path = solution_notebook(solutions, notebook)
     known = {ex.check for ex in contract.exercises(notebook)}
@@ -183,9 +162,11 @@ def reference_outputs(
         cmd = [sys.executable, "-m", "autograder.grading.reference", str(path), notebook, str(int(salt)), str(out),
                *missing]
         try:
-            proc = subprocess.run(cmd, env=_env(), stdin=subprocess.DEVNULL, capture_output=True, text=True,
+            # the environment of a grading child: the reference computes what a correct submission computes
+            proc = subprocess.run(cmd, env=child_env(), stdin=subprocess.DEVNULL, capture_output=True, text=True,
                                   timeout=timeout, cwd=str(reference_dir()),
-                                  preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+                                  # a killed grader leaves no reference process behind (Linux)
+                                  preexec_fn=(lambda: die_with_parent(9)) if sys.platform.startswith("linux") else None)
         except subprocess.TimeoutExpired:
             raise ReferenceUnavailable(f"the reference outputs of {notebook} (salt {salt}) took more than "
                                        f"{timeout:g} s") from None
@@ -201,13 +182,6 @@ def reference_outputs(
             tmp.write_text(json.dumps(computed[name], allow_nan=True), encoding="utf-8")
             os.replace(tmp, file)  # atomic: another worker reads all of it or nothing
     return {c: _CACHE[(digest, notebook, salt, c)] for c in wanted}
-
-
-def clear_cache() -> None:
-    """Forget the reference outputs computed so far, in memory and in ``reference_dir()``."""
-    _CACHE.clear()
-    for file in reference_dir().glob("*.json"):
-        file.unlink(missing_ok=True)
 
 
 # ------------------------------------------------------------------ the reference process

@@ -1,7 +1,7 @@
 """Grade notebooks: which assignment a file is, each exercise in its sandbox, the verdicts.
 
 ``grade_notebook(path)`` runs every exercise of the notebook's contract
-(``autograder.contract``) in its own child process (``sandbox.run_probes``),
+(``autograder.contract``) in its own child process (``sandbox.run_isolated``),
 judges the returned data here, in the parent, and returns a ``NotebookResult``.
 An exercise is all-or-nothing, like the nbgrader test cell with the same points.
 
@@ -49,7 +49,8 @@ from autograder import contract
 from autograder.core import ExpectedDataError, expected_for, salted, schema_problem
 from course_il.exercises import ExerciseLoadError, exercise_cells, read_notebook
 from autograder.grading.options import Timeouts
-from autograder.grading.sandbox import ProbeRun, run_probes
+from autograder.grading import sandbox
+from autograder.grading.sandbox import ProbeRun, ProbeSpec, run_isolated
 from autograder.limits import DEFAULT_MEMORY_MB, GradingError
 
 
@@ -325,22 +326,15 @@ def hidden_paths(reference: str | Path) -> tuple[Path, ...]:
     return tuple(dict.fromkeys(paths))
 
 
-def _isolation(hide: tuple[Path, ...]) -> dict[str, Any]:
-    """``isolate=True, hide=...`` for ``run_probes``; ``ReferenceFailed`` when this machine cannot isolate."""
-    from autograder.grading import sandbox
-
+def isolation_options(reference: str | Path) -> dict[str, Any]:
+    """The ``ProbeSpec`` fields of the instructor's path for this reference folder (``isolate``, ``hide``),
+    or ``ReferenceFailed`` when this machine cannot isolate (checked before anything runs)."""
     problem = sandbox.isolation_problem()
     if problem:
         raise ReferenceFailed(f"the instructor's path (--reference) runs the student's code as an unprivileged "
                               f"user, which {problem}: run it as root on Linux or in a container where you are root "
                               "(Gradescope's autograder, a JupyterHub grader pod, Docker)")
-    return {"isolate": True, "hide": hide}
-
-
-def isolation_options(reference: str | Path) -> dict[str, Any]:
-    """The ``run_probes`` options of the instructor's path for this reference folder (``isolate``, ``hide``),
-    or ``ReferenceFailed`` when this machine cannot isolate (checked before anything runs)."""
-    return _isolation(hidden_paths(reference))
+    return {"isolate": True, "hide": hidden_paths(reference)}
 
 
 def grade_notebook(
@@ -403,7 +397,7 @@ def grade_notebook(
     try:
         for ex in selected:
             seconds = timeout_for(ex, timeout)
-            run = run_probes(path, ex.id, ex.cases, timeout=seconds, memory_mb=memory_mb or None, **extra)
+            run = run_isolated(ProbeSpec(path, ex.id, ex.cases, timeout=seconds, memory_mb=memory_mb or None, **extra))
             out.results.append(_verdict(ex, run, seconds, memory_mb, refs[ex.check] if refs is not None else None,
                                         used_salt))
             failed = {r.message for r in out.results}

@@ -1,9 +1,10 @@
 """Run one exercise's probes on a student's notebook in a supervised child process.
 
-API::
+API (the one entry of the process stack: supervisor, zygote and child sit behind it)::
 
-    run_probes(notebook, exercise_id, cases, timeout=60.0, memory_mb=3072, *, salt=0,
-               isolate=False, hide=()) -> ProbeRun
+    run_isolated(ProbeSpec(notebook, exercise_id, cases, timeout=60.0, memory_mb=3072,
+                           salt=0, isolate=False, hide=())) -> ProbeRun
+    run_probes(notebook, exercise_id, cases, ...)   # the same, the fields as arguments
 
 ``ProbeRun.status`` is ``"ok"`` (``cases`` holds one record per case that ran),
 ``"load_error"`` (``load_error``), ``"timeout"``, ``"crashed"`` (``returncode``,
@@ -123,15 +124,36 @@ class ProbeRun:
 
     def crash_description(self) -> str:
         """``exit code 1`` or ``signal SIGSEGV`` (for a negative return code)."""
-        rc = self.returncode
-        if rc is None:
-            return "no exit status"
-        if rc < 0:
-            try:
-                return f"signal {signal.Signals(-rc).name}"
-            except ValueError:
-                return f"signal {-rc}"
-        return f"exit code {rc}"
+        return exit_description(self.returncode)
+
+
+def exit_description(rc: int | None) -> str:
+    """A process's return code in words: ``exit code 1``, ``signal SIGSEGV`` (negative), ``no exit status``."""
+    if rc is None:
+        return "no exit status"
+    if rc < 0:
+        try:
+            return f"signal {signal.Signals(-rc).name}"
+        except ValueError:
+            return f"signal {-rc}"
+    return f"exit code {rc}"
+
+
+@dataclass(frozen=True)
+class ProbeSpec:
+    """One exercise for ``run_isolated``: the probes of ``exercise_id`` for ``cases`` on ``notebook``, within
+    ``timeout`` wall-clock seconds and ``memory_mb`` of address space (None: no limit); ``salt``
+    (``autograder.core.set_probe_salt``) shifts every probe seed, 0 keeps the stored cases; ``isolate`` runs
+    the student's code as an unprivileged user with ``hide`` unreadable (see the module docstring)."""
+
+    notebook: str | Path
+    exercise_id: str
+    cases: tuple[str, ...]
+    timeout: float = DEFAULT_TIMEOUT
+    memory_mb: int | None = DEFAULT_MEMORY_MB
+    salt: int = 0
+    isolate: bool = False
+    hide: tuple[Path, ...] = ()
 
 
 # ------------------------------------------------------------------ validating what a child wrote
@@ -257,7 +279,9 @@ def read_result(path: Path, limit: int = RESULT_LIMIT) -> Any | None:
 # ------------------------------------------------------------------ how children are started
 
 
-def _child_env() -> dict[str, str]:
+def child_env() -> dict[str, str]:
+    """This process's environment as a grading child (or the reference process) gets it: one passive torch
+    thread, the fast profile, and the same ``course_il`` and ``autograder`` on ``PYTHONPATH``."""
     env = dict(os.environ)
     # Torch's OpenMP threads busy-wait: one thread, passive, on a shared 2-core machine.
     env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", OMP_WAIT_POLICY="PASSIVE", MPLBACKEND="Agg",
@@ -278,8 +302,8 @@ _SECRET_WORDS = ("TOKEN", "SECRET", "PASSWORD", "PASSWD", "CREDENTIAL", "API_KEY
 
 
 def _helper_env() -> dict[str, str]:
-    """``_child_env()`` without the variables whose names say they hold a secret (``*_TOKEN``, ``*_SECRET*``, ...)."""
-    return {k: v for k, v in _child_env().items() if not any(word in k.upper() for word in _SECRET_WORDS)}
+    """``child_env()`` without the variables whose names say they hold a secret (``*_TOKEN``, ``*_SECRET*``, ...)."""
+    return {k: v for k, v in child_env().items() if not any(word in k.upper() for word in _SECRET_WORDS)}
 
 
 def use_zygote() -> bool:
@@ -366,13 +390,9 @@ def _reachable_by_others(path: Path) -> bool:
         return False
 
 
-def _grading_error(message: str) -> Exception:
-    return GradingError(message)
-
-
 def _isolation_error(problem: str) -> Exception:
     uid, _ = grading_user()
-    return _grading_error(
+    return GradingError(
         f"isolated grading (the --reference path) runs the student's code as an unprivileged user (uid {uid}) and "
         f"{problem}. Run it as root on Linux (e.g. `sudo course-il grade --reference solutions/ ...`) or inside a "
         "container where you are root (Docker, Gradescope's autograder, a JupyterHub grader pod); "
@@ -393,14 +413,11 @@ def _tail(path: Path) -> str:
 
 def _abort(pids: list[int]) -> None:
     """Kill a supervisor that did not report in time, and everything under it."""
-    from autograder.grading.supervisor import descendants
+    from autograder.grading.supervisor import _kill, descendants
 
     for pid in pids:
         for p in [*descendants(pid), pid]:
-            try:
-                os.kill(p, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+            _kill(p)
 
 
 def _read_status(fd: int, allowance: float) -> tuple[dict[str, Any] | None, bool]:
@@ -543,29 +560,26 @@ def _run_spawned(spec: dict[str, Any], root: Path, out: Path, err: Path) -> dict
             "setup_error": None, "leftovers": 0}
 
 
-def run_probes(
-    notebook: str | Path,
-    exercise_id: str,
-    cases: tuple[str, ...],
-    timeout: float = DEFAULT_TIMEOUT,
-    memory_mb: int | None = DEFAULT_MEMORY_MB,
-    *,
-    salt: int = 0,
-    isolate: bool = False,
-    hide: tuple[Path, ...] = (),
-) -> ProbeRun:
-    """Load ``notebook`` in a child process and run the probes of ``exercise_id`` for ``cases``.
+def run_probes(notebook: str | Path, exercise_id: str, cases: tuple[str, ...], timeout: float = DEFAULT_TIMEOUT,
+               memory_mb: int | None = DEFAULT_MEMORY_MB, *, salt: int = 0, isolate: bool = False,
+               hide: tuple[Path, ...] = ()) -> ProbeRun:
+    """``run_isolated`` with the fields of its ``ProbeSpec`` as arguments."""
+    return run_isolated(ProbeSpec(notebook, exercise_id, tuple(cases), timeout, memory_mb, salt, isolate, tuple(hide)))
 
-    The child stops at the first case whose probe raises (grading is all-or-nothing).
-    ``salt`` (``autograder.core.set_probe_salt``) shifts every probe seed; 0 keeps the stored cases.
-    ``isolate`` runs the student's code as an unprivileged user with ``hide`` unreadable (see the module
-    docstring); it raises ``GradingError`` where that is impossible (not root, not Linux) or when a
-    hidden path cannot be hidden.
+
+def run_isolated(spec: ProbeSpec) -> ProbeRun:
+    """Load ``spec.notebook`` in a supervised child process and run the probes of ``spec.exercise_id`` for
+    ``spec.cases``; what came back, validated.
+
+    The child stops at the first case whose probe raises (grading is all-or-nothing). Raises ``GradingError``
+    where ``isolate`` is impossible (not root, not Linux) or when a hidden path cannot be hidden.
     """
+    exercise_id, cases, timeout, memory_mb, isolate = (spec.exercise_id, spec.cases, spec.timeout, spec.memory_mb,
+                                                       spec.isolate)
     if timeout <= 0:
         raise ValueError(f"timeout must be > 0 seconds, got {timeout}")
-    notebook = Path(notebook).resolve()
-    hidden = [str(Path(p).resolve()) for p in hide]
+    notebook = Path(spec.notebook).resolve()
+    hidden = [str(Path(p).resolve()) for p in spec.hide]
     uid, gid = grading_user()
     if isolate:
         problem = isolation_problem()
@@ -582,21 +596,21 @@ def run_probes(
                 hidden.append(str(own))
         else:
             nb_path, result, blank, workdir = notebook, root / "result.json", root / "blank", notebook.parent
-        spec = {"notebook": str(nb_path), "exercise": exercise_id, "cases": list(cases), "salt": int(salt),
+        job = {"notebook": str(nb_path), "exercise": exercise_id, "cases": list(cases), "salt": int(spec.salt),
                 "result": str(result), "timeout": float(timeout), "memory_mb": int(memory_mb) if memory_mb else None,
                 "isolate": bool(isolate), "hide": hidden, "uid": uid, "gid": gid, "workdir": str(workdir),
                 "blank": str(blank), "pidns": _use_pid_namespace(),
-                "env": None if isolate else _child_env()}  # the grader's environment now, not the zygote's
+                "env": None if isolate else child_env()}  # the grader's environment now, not the zygote's
         t0 = time.perf_counter()
         if portable_reason() is not None:
             say_portable()
-            report, stuck = _run_spawned(spec, root, out, err), False
+            report, stuck = _run_spawned(job, root, out, err), False
         else:
-            report, stuck = _run_supervised(spec, root, out, err, timeout)
+            report, stuck = _run_supervised(job, root, out, err, timeout)
         seconds = time.perf_counter() - t0
         report = report or {}
         if report.get("setup_error"):
-            raise _grading_error(f"the grading sandbox of {exercise_id} could not be set up: {report['setup_error']}")
+            raise GradingError(f"the grading sandbox of {exercise_id} could not be set up: {report['setup_error']}")
         run = ProbeRun(status="crashed", returncode=report.get("returncode"), seconds=float(report.get("seconds", seconds)),
                        stdout_tail=_tail(out), stderr_tail=_tail(err), leftovers=int(report.get("leftovers", 0)))
         if not report and not stuck:

@@ -151,11 +151,22 @@ def _reap() -> list[int]:
         pids.append(pid)
 
 
-def _kill(pid: int, sig: int = signal.SIGKILL) -> None:
+def _kill(pid: int, sig: int = signal.SIGKILL, *, group: bool = False) -> None:
+    """``kill`` (``killpg`` with ``group``) a process that may be gone already."""
     try:
-        os.kill(pid, sig)
+        (os.killpg if group else os.kill)(pid, sig)
     except (ProcessLookupError, PermissionError):
         pass
+
+
+def die_with_parent(sig: int) -> None:
+    """Linux: have the kernel send ``sig`` to this process when its parent dies (even by SIGKILL); safe in a
+    ``preexec_fn`` (libc from the loaded process, no library search)."""
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(sig), 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
 
 
 def sweep(pid: int | None = None, seconds: float = SWEEP_SECONDS) -> int:
@@ -322,20 +333,14 @@ def _init(spec: dict[str, Any], fds: dict[str, int], in_namespace: bool) -> NoRe
     timed_out = status is None and not setup_error
     if status is None:
         if not in_namespace:
-            try:
-                os.killpg(worker, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+            _kill(worker, group=True)
         _kill(worker)
         _, status = os.waitpid(worker, 0)
     seconds = time.monotonic() - t0
     if in_namespace:
         leftovers = _sweep_namespace()
     else:
-        try:  # the worker's own group first (the only sweep where there is no /proc)
-            os.killpg(worker, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
+        _kill(worker, group=True)  # the worker's own group first (the only sweep where there is no /proc)
         leftovers = sweep()
     returncode = -os.WTERMSIG(status) if os.WIFSIGNALED(status) else os.WEXITSTATUS(status)
     _write_line(status_fd, {"returncode": returncode, "timed_out": timed_out, "seconds": seconds,
