@@ -1,7 +1,7 @@
 """Grading: the sandboxed runner, verdicts, reports, Gradescope results, nbgrader glue.
 
 ``grade_notebook(path)`` grades one notebook file exercise by exercise, each in
-its own child process (``sandbox``), and returns a ``NotebookResult``;
+its own child process (``sandbox.run_isolated``), and returns a ``NotebookResult``;
 ``format_result`` and ``write_gradescope`` present it; ``release`` builds the
 student release with nbgrader and the expected data.
 
@@ -17,26 +17,13 @@ from typing import Any
 
 from autograder.limits import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, SAFE_PATH, GradingError
 
-_LAZY = {
-    "GRADER_ERROR": "autograder.grading.runner",
-    "REJECTED": "autograder.grading.runner",
-    "ReferenceFailed": "autograder.grading.runner",
-    "draw_salt": "autograder.grading.runner",
-    "reference_outputs": "autograder.grading.reference",
-    "ExerciseResult": "autograder.grading.runner",
-    "NotebookResult": "autograder.grading.runner",
-    "StaleExpectedError": "autograder.grading.runner",
-    "check_expected": "autograder.grading.runner",
-    "grade_notebook": "autograder.grading.runner",
-    "identify": "autograder.grading.runner",
-    "ungradable": "autograder.grading.runner",
-    "ProbeRun": "autograder.grading.sandbox",
-    "run_probes": "autograder.grading.sandbox",
-    "format_result": "autograder.grading.report",
-    "gradescope_results": "autograder.grading.report",
-    "results_file_names": "autograder.grading.report",
-    "write_gradescope": "autograder.grading.report",
-}
+_LAZY = {name: f"autograder.grading.{module}" for module, names in {
+    "runner": ("GRADER_ERROR", "REJECTED", "ReferenceFailed", "draw_salt", "ExerciseResult", "NotebookResult",
+               "StaleExpectedError", "check_expected", "grade_notebook", "identify", "ungradable"),
+    "reference": ("reference_outputs",),
+    "sandbox": ("ProbeRun", "ProbeSpec", "run_isolated", "run_probes"),
+    "report": ("format_result", "gradescope_results", "results_file_names", "write_gradescope"),
+}.items() for name in names}
 
 __all__ = ["DEFAULT_MEMORY_MB", "DEFAULT_TIMEOUT", "SAFE_PATH", "GradingError", *_LAZY]
 
