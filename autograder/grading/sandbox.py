@@ -76,7 +76,7 @@ from typing import Any
 
 import autograder.core
 import course_il
-from autograder.limits import DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, SAFE_PATH, GradingError
+from autograder.limits import CHILD_ENV, DEFAULT_MEMORY_MB, DEFAULT_TIMEOUT, SAFE_PATH, GradingError
 
 _TAIL = 3000  # characters of the child's stdout/stderr kept for a crash report
 RESULT_LIMIT = 20 * 1024 * 1024  # bytes of results JSON the parent reads at most
@@ -282,10 +282,7 @@ def read_result(path: Path, limit: int = RESULT_LIMIT) -> Any | None:
 def child_env() -> dict[str, str]:
     """This process's environment as a grading child (or the reference process) gets it: one passive torch
     thread, the fast profile, and the same ``course_il`` and ``autograder`` on ``PYTHONPATH``."""
-    env = dict(os.environ)
-    # Torch's OpenMP threads busy-wait: one thread, passive, on a shared 2-core machine.
-    env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", OMP_WAIT_POLICY="PASSIVE", MPLBACKEND="Agg",
-               COURSE_IL_FAST="1", PYTHONHASHSEED="0", PYTHONUNBUFFERED="1", TQDM_DISABLE="1")
+    env = {**os.environ, **CHILD_ENV}
     # The child must import the same course_il and autograder as the parent, installed or not.
     roots = {str(Path(course_il.__file__).resolve().parent.parent), str(Path(autograder.core.__file__).resolve().parent.parent)}
     env["PYTHONPATH"] = os.pathsep.join([*sorted(roots), *filter(None, [env.get("PYTHONPATH")])])

@@ -47,6 +47,8 @@ import time
 from pathlib import Path
 from typing import Any, NoReturn
 
+from autograder.limits import CHILD_ENV
+
 FILE_LIMIT_MB = 256  # largest file (stdout, stderr, results) a worker may write
 NPROC_LIMIT = 256  # processes and threads of the grading uid (isolate=True only)
 SWEEP_SECONDS = 5.0  # how long the sweep keeps killing what a fork loop keeps starting
@@ -352,11 +354,10 @@ def _init(spec: dict[str, Any], fds: dict[str, int], in_namespace: bool) -> NoRe
 
 
 def clean_env(home: str) -> dict[str, str]:
-    """The whole environment of an isolated worker: no secrets, one torch thread, ``HOME`` = its directory."""
+    """The whole environment of an isolated worker: no secrets, ``CHILD_ENV``, ``HOME`` = its directory."""
     keep = {k: os.environ[k] for k in ("PATH", "LANG", "LC_ALL", "TZ", "PYTHONPATH", "VIRTUAL_ENV") if k in os.environ}
-    return {**keep, "HOME": home, "TMPDIR": home, "USER": "grader", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-            "OMP_WAIT_POLICY": "PASSIVE", "MPLBACKEND": "Agg", "MPLCONFIGDIR": home, "COURSE_IL_FAST": "1",
-            "PYTHONHASHSEED": "0", "PYTHONUNBUFFERED": "1", "TQDM_DISABLE": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+    return {**keep, "HOME": home, "TMPDIR": home, "USER": "grader", **CHILD_ENV, "MPLCONFIGDIR": home,
+            "PYTHONDONTWRITEBYTECODE": "1"}
 
 
 def _hide(paths: list[str], blank: str) -> None:
