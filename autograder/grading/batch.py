@@ -510,14 +510,16 @@ class Progress:
             self._shown = True
 
     def clear(self) -> None:
-        if self.tty and self._shown:
-            self.stream.write("\r\033[K")
-            self.stream.flush()
-            self._shown = False
+        """Erase the bar (it is drawn again at the next ``advance``)."""
+        self._leave("\r\033[K")
 
     def close(self) -> None:
+        """End the bar's line."""
+        self._leave("\n")
+
+    def _leave(self, text: str) -> None:
         if self.tty and self._shown:
-            self.stream.write("\n")
+            self.stream.write(text)
             self.stream.flush()
             self._shown = False
 

@@ -142,13 +142,10 @@ def serve(fd: int) -> None:
             msg, fds, _, _ = socket.recv_fds(sock, _MAX_SPEC, 3)
         except OSError:
             break
-        if not msg:
-            for fd_ in fds:
-                os.close(fd_)
-            break
-        if len(fds) != 3:
-            for fd_ in fds:
-                os.close(fd_)
+        if not msg or len(fds) != 3:  # the grader closed the socket, or a request without its three descriptors
+            supervisor._close(*fds)
+            if not msg:
+                break
             continue
         spec = json.loads(msg)
         _warm(spec.get("exercise"), warmed)
@@ -157,8 +154,7 @@ def serve(fd: int) -> None:
             sock.close()
             supervisor.supervise(spec, dict(zip(("status", "stdout", "stderr"), fds)))
         active.add(pid)
-        for fd_ in fds:
-            os.close(fd_)
+        supervisor._close(*fds)
     # the grader is gone: nothing of ours may stay
     for pid in active:
         supervisor._kill(pid)
