@@ -83,7 +83,8 @@ def grading_limits(timeout: list[str] | None, memory_mb: int) -> dict:
     try:
         options = GradeOptions.from_args(argparse.Namespace(timeout=timeout, memory_mb=memory_mb))
     except ValueError as exc:
-        raise pytest.UsageError(str(exc).replace("--timeout", "--grade-timeout").replace("--memory-mb", "--grade-memory-mb")) from None
+        message = str(exc).replace("--timeout", "--grade-timeout").replace("--memory-mb", "--grade-memory-mb")
+        raise pytest.UsageError(message) from None
     kwargs = options.grade_kwargs()
     return {"timeout": kwargs["timeout"], "memory_mb": kwargs["memory_mb"]}
 

@@ -306,10 +306,10 @@ def fake_probes(monkeypatch):
     calls: list[str] = []
 
     def install(record=_not_implemented):
-        def run_probes(path, exercise_id, cases, timeout=60.0, memory_mb=None):
-            calls.append(exercise_id)
-            return ProbeRun(status="ok", cases={case: record(exercise_id, case) for case in cases})
-        monkeypatch.setattr(runner, "run_probes", run_probes)
+        def run_isolated(spec):
+            calls.append(spec.exercise_id)
+            return ProbeRun(status="ok", cases={case: record(spec.exercise_id, case) for case in spec.cases})
+        monkeypatch.setattr(runner, "run_isolated", run_isolated)
         return calls
 
     return install

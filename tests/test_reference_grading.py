@@ -130,7 +130,7 @@ def test_a_cell_that_runs_the_solution_notebook_gets_nothing(tmp_path: Path) -> 
     _works_when_self_graded(nb)
     result, r = _loss_verdict(nb)
     if not result.isolated:
-        pytest.skip("the sandbox cannot isolate the student's code here (run_probes has no isolate/hide, or no "
+        pytest.skip("the sandbox cannot isolate the student's code here (run_isolated has no isolate/hide, or no "
                     "unprivileged uid): a cell that reads solutions/ is stopped only by that isolation")
     _no_points(r)
 

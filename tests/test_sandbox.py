@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from autograder.grading import sandbox, supervisor, zygote
-from autograder.grading.sandbox import MalformedResult, read_result, run_probes, validate_result
+from autograder.grading.sandbox import MalformedResult, ProbeSpec, read_result, run_isolated, validate_result
 from wrong.build import RELEASE_01, ROOT, replace_cells
 
 LOSS = "01.mse_bc_loss"
@@ -125,7 +125,7 @@ def test_read_result_refuses_links_huge_files_and_non_json(tmp_path: Path) -> No
 ])
 def test_a_child_that_writes_malformed_results_is_rejected(tmp_path: Path, patch: str, says: str) -> None:
     nb = _notebook(tmp_path, f"import json\n{patch}\n{SIG}    raise NotImplementedError\n")
-    run = run_probes(nb, LOSS, CASES, timeout=30)
+    run = run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=30))
     assert run.status == "rejected" and run.cases == {}
     assert run.rejected.startswith("the grading process returned malformed results: ") and says in run.rejected
 
@@ -156,7 +156,7 @@ def test_detached_processes_do_not_survive_the_exercise(tmp_path: Path, monkeypa
     monkeypatch.setenv("COURSE_IL_GRADE_PIDNS", pidns)
     token = f"course-il-leftover-{os.getpid()}-{pidns}"
     nb = _notebook(tmp_path, DETACH.format(token=token))
-    run = run_probes(nb, LOSS, CASES, timeout=30)
+    run = run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=30))
     assert run.status == "ok" and run.cases["visible"]["exception"] == "RuntimeError"
     assert run.leftovers >= 2 and run.leftover_note().startswith(f"note: your code left {run.leftovers} processes")
     assert _processes_with(token) == []  # killed and reaped before the supervisor reported
@@ -179,7 +179,7 @@ def test_a_process_that_ended_by_itself_is_no_leftover(tmp_path: Path, monkeypat
     if pidns == "1" and os.geteuid() != 0:
         pytest.skip("a PID namespace needs root")
     monkeypatch.setenv("COURSE_IL_GRADE_PIDNS", pidns)
-    run = run_probes(_notebook(tmp_path, ZOMBIE), LOSS, CASES, timeout=30)
+    run = run_isolated(ProbeSpec(_notebook(tmp_path, ZOMBIE), LOSS, CASES, timeout=30))
     assert run.status == "ok" and run.cases["visible"]["message"] == "left an ended process unwaited"
     assert run.leftovers == 0 and run.leftover_note() == ""  # nothing was running: no "left N processes running"
 
@@ -188,7 +188,7 @@ def test_a_write_to_a_closed_pipe_raises_as_in_the_notebook(tmp_path: Path) -> N
     nb = _notebook(tmp_path, "import os\n" + SIG + "    r, w = os.pipe()\n    os.close(r)\n    try:\n"
                    "        os.write(w, b'x')\n    except BrokenPipeError:\n"
                    "        raise ValueError('BrokenPipeError, as Python raises it')\n")
-    run = run_probes(nb, LOSS, CASES, timeout=30)
+    run = run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=30))
     assert run.status == "ok", (run.status, run.crash_description())  # not "crashed (signal SIGPIPE)"
     assert run.cases["visible"]["message"] == "BrokenPipeError, as Python raises it"
 
@@ -215,7 +215,7 @@ def test_a_loop_that_ignores_sigalrm_ends_at_the_timeout(tmp_path: Path) -> None
     if sandbox.use_zygote():
         zygote.get(sandbox._helper_env())  # started before the clock: its imports are not the exercise's
     t0 = time.monotonic()
-    run = run_probes(nb, LOSS, CASES, timeout=1.5)
+    run = run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=1.5))
     elapsed = time.monotonic() - t0
     # its supervisor killed it at the timeout and said so (the parent's fallback, sandbox.GRACE seconds later,
     # gets no report: no return code); the wall clock of a loaded machine only has to stay below that fallback
@@ -260,7 +260,7 @@ def test_a_supervisor_that_cannot_start_leaves_no_descriptor_open(monkeypatch) -
     monkeypatch.setattr(subprocess, "Popen", no_process)
     before = sorted(os.listdir("/proc/self/fd")) if os.path.isdir("/proc/self/fd") else None
     with pytest.raises(OSError, match="Resource temporarily unavailable"):
-        run_probes(RELEASE_01, LOSS, CASES, timeout=10)
+        run_isolated(ProbeSpec(RELEASE_01, LOSS, CASES, timeout=10))
     if before is not None:
         assert sorted(os.listdir("/proc/self/fd")) == before
 
@@ -272,28 +272,28 @@ def test_a_supervisor_that_cannot_start_leaves_no_descriptor_open(monkeypatch) -
 def test_each_child_starts_clean_from_one_zygote(tmp_path: Path) -> None:
     patched = _notebook(tmp_path / "a", "import torch, numpy, json\ntorch.zeros = None\nnumpy.mean = None\n"
                         "json.loads = None\n" + SIG + "    raise ValueError(str(torch.zeros))\n")
-    first = run_probes(patched, LOSS, CASES, timeout=30)
+    first = run_isolated(ProbeSpec(patched, LOSS, CASES, timeout=30))
     assert first.cases["visible"]["message"] == "None"
     z = zygote.get(sandbox._helper_env())
     probe = _notebook(tmp_path / "b", "import torch, numpy, json\n" + SIG +
                       "    raise ValueError(f'{torch.zeros is None} {numpy.mean is None} {json.loads is None} '\n"
                       "                     f'{torch.get_num_threads()}')\n")
-    second = run_probes(probe, LOSS, CASES, timeout=30)
+    second = run_isolated(ProbeSpec(probe, LOSS, CASES, timeout=30))
     assert second.cases["visible"]["message"] == "False False False 1"  # nothing leaked, one torch thread
     assert zygote.get(sandbox._helper_env()) is z and z.alive()  # the same zygote served both
 
 
 def test_the_child_sees_the_graders_environment_of_now(tmp_path: Path, monkeypatch) -> None:
-    run_probes(RELEASE_01, LOSS, CASES, timeout=30)  # the zygote (if any) starts before the variable is set
+    run_isolated(ProbeSpec(RELEASE_01, LOSS, CASES, timeout=30))  # the zygote (if any) starts before the variable
     monkeypatch.setenv("COURSE_IL_TEST_VARIABLE", "set later")
     nb = _notebook(tmp_path, "import os\n" + SIG + "    raise ValueError(os.environ.get('COURSE_IL_TEST_VARIABLE'))\n")
-    assert run_probes(nb, LOSS, CASES, timeout=30).cases["visible"]["message"] == "set later"
+    assert run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=30)).cases["visible"]["message"] == "set later"
 
 
 def test_a_fresh_interpreter_per_exercise_still_works(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv("COURSE_IL_GRADE_ZYGOTE", "0")
     nb = _notebook(tmp_path, "import os\n" + SIG + "    os._exit(3)\n")
-    run = run_probes(nb, LOSS, CASES, timeout=60)
+    run = run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=60))
     assert run.status == "crashed" and run.crash_description() == "exit code 3"
 
 
@@ -305,7 +305,7 @@ def test_isolation_without_root_says_what_to_do(tmp_path: Path, monkeypatch) -> 
 
     monkeypatch.setattr(os, "geteuid", lambda: 1000)
     with pytest.raises(GradingError, match=r"needs root.*Run it as root on Linux .*or inside a container"):
-        run_probes(RELEASE_01, LOSS, CASES, timeout=10, isolate=True)
+        run_isolated(ProbeSpec(RELEASE_01, LOSS, CASES, timeout=10, isolate=True))
 
 
 SPY = """\
@@ -348,7 +348,8 @@ def test_an_isolated_child_cannot_read_hidden_paths_or_write_the_repo(tmp_path: 
         nb = _notebook(submission, SPY.format(hidden_dir=str(secret), hidden_file=str(other / "reference.json"),
                                               own_dir=str(submission), repo_file=str(repo_file), token=token))
         os.chmod(nb, 0o644)
-        run = run_probes(nb, LOSS, CASES, timeout=30, isolate=True, hide=(secret, other / "reference.json"))
+        spec = ProbeSpec(nb, LOSS, CASES, timeout=30, isolate=True, hide=(secret, other / "reference.json"))
+        run = run_isolated(spec)
         line = next(l for l in run.stdout_tail.splitlines() if l.startswith("SEEN "))
         seen = json.loads(line[5:])
         uid, gid = sandbox.grading_user()
@@ -388,7 +389,8 @@ def test_an_isolated_child_finds_no_token_of_the_graders_environment_in_its_memo
     zygote.shutdown()  # the next zygote starts from a grader's environment that holds a token
     monkeypatch.setenv("COURSE_IL_GRADER_TOKEN", value)
     try:
-        run = run_probes(_notebook(tmp_path, MEMORY_SPY.format(value=value)), LOSS, CASES, timeout=30, isolate=True)
+        nb = _notebook(tmp_path, MEMORY_SPY.format(value=value))
+        run = run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=30, isolate=True))
     finally:
         zygote.shutdown()  # no later test's child starts from it
     assert run.status == "ok" and run.cases["visible"]["message"] == "not found", (run.status, run.cases)
@@ -401,7 +403,7 @@ def test_an_isolated_solution_still_passes(tmp_path: Path) -> None:
     if not (ROOT / "solutions").is_dir():
         pytest.skip("needs solutions/")
     nb = solved_release(tmp_path / "01_behavior_cloning.ipynb")
-    run = run_probes(nb, LOSS, CASES, timeout=60, isolate=True, hide=(ROOT / "solutions",))
+    run = run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=60, isolate=True, hide=(ROOT / "solutions",)))
     assert run.status == "ok" and [r["status"] for r in run.cases.values()] == ["ok", "ok"]
 
 

@@ -21,7 +21,7 @@ _LAZY = {name: f"autograder.grading.{module}" for module, names in {
     "runner": ("GRADER_ERROR", "REJECTED", "ReferenceFailed", "draw_salt", "ExerciseResult", "NotebookResult",
                "StaleExpectedError", "check_expected", "grade_notebook", "identify", "ungradable"),
     "reference": ("reference_outputs",),
-    "sandbox": ("ProbeRun", "ProbeSpec", "run_isolated", "run_probes"),
+    "sandbox": ("ProbeRun", "ProbeSpec", "run_isolated"),
     "report": ("format_result", "gradescope_results", "results_file_names", "write_gradescope"),
 }.items() for name in names}
 

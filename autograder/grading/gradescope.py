@@ -93,17 +93,15 @@ def assignment_of(name: str | Path) -> str:
     from autograder.grading.runner import GradingError, identify
 
     text = str(name)
-    stem = Path(text).name.removesuffix(".ipynb")
-    if stem in contract.NOTEBOOKS and not Path(text).is_file():
-        return stem
-    prefixed = [nb for nb in contract.NOTEBOOKS if nb.split("_")[0] == stem]
-    if len(prefixed) == 1 and not Path(text).is_file():
-        return prefixed[0]
     if Path(text).is_file():
         try:
             return identify(text)
         except GradingError as exc:
             raise BundleError(str(exc)) from None
+    stem = Path(text).name.removesuffix(".ipynb")
+    named = [nb for nb in contract.NOTEBOOKS if stem in (nb, nb.split("_")[0])]  # its name, or its number
+    if len(named) == 1:
+        return named[0]
     raise BundleError(f"no assignment {text!r}: give one of {', '.join(contract.NOTEBOOKS)} "
                       "(or its number, or a release notebook file)")
 

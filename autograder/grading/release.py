@@ -92,11 +92,7 @@ def make_course_dir(root: str | Path, notebooks: Iterable[str | Path]) -> Path:
 
 def generate_assignment(course_dir: Path, assignment: str) -> Path:
     """``nbgrader generate_assignment``; returns the release folder of the assignment."""
-    run_nbgrader(["generate_assignment", assignment, "--create", "--force"], course_dir)
-    out = course_dir / "release" / assignment
-    if not out.is_dir():
-        raise ReleaseError(f"nbgrader generate_assignment {assignment} wrote no release folder {out}")
-    return out
+    return generate_assignments(course_dir, [assignment])[assignment]
 
 
 def generate_assignments(course_dir: Path, assignments: list[str]) -> dict[str, Path]:
@@ -108,14 +104,14 @@ def generate_assignments(course_dir: Path, assignments: list[str]) -> dict[str, 
     assignment at a time, so theirs are left as they are.
     """
     sources = {p.name for p in (course_dir / "source").iterdir() if p.is_dir()}
-    if len(assignments) > 1 and sources == set(assignments):
-        run_nbgrader(["generate_assignment", "*", "--create", "--force"], course_dir)
-        out = {name: course_dir / "release" / name for name in assignments}
-        missing = [name for name, folder in out.items() if not folder.is_dir()]
-        if missing:
-            raise ReleaseError(f"nbgrader generate_assignment '*' wrote no release folder for {', '.join(missing)}")
-        return out
-    return {name: generate_assignment(course_dir, name) for name in assignments}
+    together = len(assignments) > 1 and sources == set(assignments)
+    for name in ["*"] if together else assignments:
+        run_nbgrader(["generate_assignment", name, "--create", "--force"], course_dir)
+    out = {name: course_dir / "release" / name for name in assignments}
+    missing = [name for name, folder in out.items() if not folder.is_dir()]
+    if missing:
+        raise ReleaseError(f"nbgrader generate_assignment wrote no release folder for {', '.join(missing)}")
+    return out
 
 
 def _stub_message(cell: dict[str, Any]) -> str | None:
@@ -157,8 +153,7 @@ def dumps_notebook(nb: dict[str, Any]) -> str:
     return text if text.endswith("\n") else text + "\n"
 
 
-def build_release(solutions: str | Path, out_dir: str | Path, work_dir: str | Path | None = None,
-                  course_dir: str | Path | None = None) -> list[Path]:
+def build_release(solutions: str | Path, out_dir: str | Path, course_dir: str | Path | None = None) -> list[Path]:
     """Release every notebook of ``solutions`` through nbgrader into ``out_dir``; returns the files written.
     With ``course_dir`` the nbgrader course directory is that folder and is kept (its gradebook too), and
     its ``release/<stem>/<stem>.ipynb`` is the same file as ``out_dir/<stem>.ipynb``."""
@@ -167,7 +162,7 @@ def build_release(solutions: str | Path, out_dir: str | Path, work_dir: str | Pa
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     with tempfile.TemporaryDirectory(prefix="course_il_nbgrader_") as tmp:
-        course = make_course_dir(course_dir or Path(work_dir or tmp) / "course", notebooks)
+        course = make_course_dir(course_dir or Path(tmp) / "course", notebooks)
         releases = generate_assignments(course, [nb.stem for nb in notebooks])
         for nb_path in notebooks:
             release = releases[nb_path.stem]

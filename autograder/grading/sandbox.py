@@ -4,7 +4,6 @@ API (the one entry of the process stack: supervisor, zygote and child sit behind
 
     run_isolated(ProbeSpec(notebook, exercise_id, cases, timeout=60.0, memory_mb=3072,
                            salt=0, isolate=False, hide=())) -> ProbeRun
-    run_probes(notebook, exercise_id, cases, ...)   # the same, the fields as arguments
 
 ``ProbeRun.status`` is ``"ok"`` (``cases`` holds one record per case that ran),
 ``"load_error"`` (``load_error``), ``"timeout"``, ``"crashed"`` (``returncode``,
@@ -28,7 +27,7 @@ How a child runs (``autograder.grading.supervisor``, ``autograder.grading.zygote
 * where the platform has no ``fork`` or no ``resource`` module (Windows), or
   with ``COURSE_IL_NO_FORK=1``, the *portable path*: each exercise runs in a
   spawned ``python -m autograder.grading.child``, with its wall-clock timeout
-  but without memory or file-size limits, and ``run_probes`` says so once per
+  but without memory or file-size limits, and ``run_isolated`` says so once per
   process on stderr (``portable_reason``); ``isolate=True`` needs the path above;
 * ``isolate=True`` (root on Linux only; else ``GradingError``): the student's
   code runs as the unprivileged ``COURSE_IL_GRADE_UID`` (default 65534,
@@ -557,13 +556,6 @@ def _run_spawned(spec: dict[str, Any], root: Path, out: Path, err: Path) -> dict
             "setup_error": None, "leftovers": 0}
 
 
-def run_probes(notebook: str | Path, exercise_id: str, cases: tuple[str, ...], timeout: float = DEFAULT_TIMEOUT,
-               memory_mb: int | None = DEFAULT_MEMORY_MB, *, salt: int = 0, isolate: bool = False,
-               hide: tuple[Path, ...] = ()) -> ProbeRun:
-    """``run_isolated`` with the fields of its ``ProbeSpec`` as arguments."""
-    return run_isolated(ProbeSpec(notebook, exercise_id, tuple(cases), timeout, memory_mb, salt, isolate, tuple(hide)))
-
-
 def run_isolated(spec: ProbeSpec) -> ProbeRun:
     """Load ``spec.notebook`` in a supervised child process and run the probes of ``spec.exercise_id`` for
     ``spec.cases``; what came back, validated.
@@ -594,10 +586,10 @@ def run_isolated(spec: ProbeSpec) -> ProbeRun:
         else:
             nb_path, result, blank, workdir = notebook, root / "result.json", root / "blank", notebook.parent
         job = {"notebook": str(nb_path), "exercise": exercise_id, "cases": list(cases), "salt": int(spec.salt),
-                "result": str(result), "timeout": float(timeout), "memory_mb": int(memory_mb) if memory_mb else None,
-                "isolate": bool(isolate), "hide": hidden, "uid": uid, "gid": gid, "workdir": str(workdir),
-                "blank": str(blank), "pidns": _use_pid_namespace(),
-                "env": None if isolate else child_env()}  # the grader's environment now, not the zygote's
+               "result": str(result), "timeout": float(timeout), "memory_mb": int(memory_mb) if memory_mb else None,
+               "isolate": bool(isolate), "hide": hidden, "uid": uid, "gid": gid, "workdir": str(workdir),
+               "blank": str(blank), "pidns": _use_pid_namespace(),
+               "env": None if isolate else child_env()}  # the grader's environment now, not the zygote's
         t0 = time.perf_counter()
         if portable_reason() is not None:
             say_portable()
