@@ -6,8 +6,10 @@ Episode ``i`` of ``evaluate(..., seed=s)`` starts from env seed
 same starts. The default ``seed=1000`` keeps evaluation apart from data
 collection (``collect_demos`` defaults to ``seed=0``); :func:`eval_seed` gives
 the evaluation seed of a policy trained with a given seed, as every experiment
-and notebook uses it. :func:`fork_sides` counts which way round ObstacleAvoid's
-forks the episodes went.
+and notebook uses it. :func:`fork_sides` and :func:`fork_split` count which way
+round ObstacleAvoid's forks the episodes went. Over training seeds, :func:`pooled`
+pools per-seed runs into one rate with its interval and the worst seed, and
+:func:`summed` / :func:`counts` add up their modes or end reasons.
 """
 
 from __future__ import annotations
@@ -181,19 +183,75 @@ def eval_seed(train_seed: int) -> int:
     return 100_000 + 1000 * int(train_seed)
 
 
+def fork_split(trajectories) -> list[dict[str, int]]:
+    """Per fork of ObstacleAvoid, in course order: how many episodes passed it on the left (``L``) and on the
+    right (``R``)."""
+    sides = [(t.final_info or {}).get("fork_sides", "") for t in trajectories]
+    n = max((len(s) for s in sides), default=0)
+    return [{"L": sum(s[i] == "L" for s in sides if len(s) > i), "R": sum(s[i] == "R" for s in sides if len(s) > i)}
+            for i in range(n)]
+
+
 def fork_sides(trajectories) -> dict[str, int]:
     """How many forks of ObstacleAvoid were passed on the left (``L``) and on the right (``R``), all episodes."""
-    out = {"L": 0, "R": 0}
-    for t in trajectories:
-        for side in (t.final_info or {}).get("fork_sides", ""):
-            out[side] += 1
-    return out
+    split = fork_split(trajectories)
+    return {"L": sum(d["L"] for d in split), "R": sum(d["R"] for d in split)}
 
 
 def side_share(sides: dict[str, int]) -> float | None:
     """The left share of the forks passed (None if none was passed)."""
     n = sides["L"] + sides["R"]
     return sides["L"] / n if n else None
+
+
+# -------------------------------------------------------------------- pooled over training seeds
+
+
+def rate(successes: int, n: int) -> dict:
+    """A success rate with its 95 % Wilson interval, as plain data."""
+    lo, hi = wilson_interval(successes, n)
+    return {"rate": successes / n if n else float("nan"), "ci95": [lo, hi], "successes": successes, "episodes": n}
+
+
+def worst_of(per_seed: Sequence[Mapping[str, Any]], key: str = "rate", high: bool = False) -> Mapping[str, Any]:
+    """The worst seed's entry of ``per_seed``: the lowest ``key`` (``high=True``: the highest, for a claim that a
+    number stays low); the first of equals."""
+    return (max if high else min)(per_seed, key=lambda s: s[key])
+
+
+def pooled(runs: Sequence[Mapping[str, Any]], *, high: bool = False, count: str = "successes",
+           total: str = "episodes") -> dict:
+    """Pool per-seed runs ``{"seed", "successes", "episodes", ...}`` into one rate with its 95 % Wilson
+    interval, the per-seed rates and the worst seed (``worst_seed``, ``worst_seed_rate``; :func:`worst_of`:
+    the lowest, or with ``high=True`` the highest, for a claim that a rate stays low). ``count`` / ``total``
+    pool other counts the same way (``"inconsistent"`` of ``"samples"``)."""
+    if not runs:
+        raise ValueError("pooled() needs at least one run")
+    r = rate(sum(int(x[count]) for x in runs), sum(int(x[total]) for x in runs))
+    per_seed = [{"seed": int(x["seed"]), "rate": x[count] / x[total]} for x in runs]
+    worst = worst_of(per_seed, "rate", high)
+    r.update(per_seed=per_seed, worst_seed=worst["seed"], worst_seed_rate=worst["rate"])
+    return r
+
+
+def summed(runs: Sequence[Mapping[str, Any]], key: str = "modes") -> dict[str, int]:
+    """Per-seed runs' counts ``run[key]`` (``{"patient": 31, ...}``: the modes episodes took, their end reasons,
+    the fork sides) summed over the seeds, in the order they first appear."""
+    total: dict[str, int] = {}
+    for run in runs:
+        for k, v in run[key].items():
+            total[str(k)] = total.get(str(k), 0) + int(v)
+    return total
+
+
+def fmt_counts(counts: Mapping[str, Any]) -> str:
+    """``{"patient": 93, "overtake_left": 34, "none": 0}`` as ``"patient 93, overtake_left 34"`` (zeros left out)."""
+    return ", ".join(f"{k} {v}" for k, v in counts.items() if v)
+
+
+def counts(runs: Sequence[Mapping[str, Any]], key: str = "modes") -> str:
+    """:func:`summed` counts as one line (:func:`fmt_counts`): ``"patient 93, overtake_left 34"``."""
+    return fmt_counts(summed(runs, key))
 
 
 # -------------------------------------------------------------------- tables
@@ -259,5 +317,5 @@ def format_table(
     return "\n".join(out)
 
 
-__all__ = ["EvalResult", "eval_seed", "evaluate", "fork_sides", "format_table", "side_share", "summarize",
-           "wilson_interval"]
+__all__ = ["EvalResult", "counts", "eval_seed", "evaluate", "fmt_counts", "fork_sides", "fork_split", "format_table",
+           "pooled", "rate", "side_share", "summarize", "summed", "wilson_interval", "worst_of"]

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from course_il.evaluate import format_table, wilson_interval
+from course_il.evaluate import format_table
 from course_il.recipe import PROFILES, Recipe, profile
 
 HEADS_COLUMNS = ["head", "env", "data", "success [95% CI]", "worst seed", "modes", "train s", "ms/action"]
@@ -100,42 +100,6 @@ class Context:
 # ------------------------------------------------------------------ numbers
 
 
-def rate(successes: int, n: int) -> dict:
-    """A success rate with its 95 % Wilson interval, as plain data."""
-    lo, hi = wilson_interval(successes, n)
-    return {"rate": successes / n if n else float("nan"), "ci95": [lo, hi], "successes": successes, "episodes": n}
-
-
-def pooled(runs: Sequence[dict]) -> dict:
-    """Pool per-seed runs ``{"seed", "successes", "episodes", ...}`` into one rate with its interval,
-    the per-seed rates and the worst seed (``worst_seed``, ``worst_seed_rate``)."""
-    if not runs:
-        raise ValueError("pooled() needs at least one run")
-    r = rate(sum(int(x["successes"]) for x in runs), sum(int(x["episodes"]) for x in runs))
-    per_seed = [{"seed": int(x["seed"]), "rate": x["successes"] / x["episodes"]} for x in runs]
-    worst = min(per_seed, key=lambda s: s["rate"])
-    r.update(per_seed=per_seed, worst_seed=worst["seed"], worst_seed_rate=worst["rate"])
-    return r
-
-
-def pooled_high(runs: Sequence[dict]) -> dict:
-    """Like :func:`pooled`, for a claim that a rate stays *low*: the worst seed is the highest one."""
-    r = pooled(runs)
-    worst = max(r["per_seed"], key=lambda s: s["rate"])
-    r.update(worst_seed=worst["seed"], worst_seed_rate=worst["rate"])
-    return r
-
-
-def counts(runs: Sequence[dict], key: str = "modes") -> str:
-    """Per-seed runs' counts ``run[key]`` (``{"patient": 31, ...}``: the modes episodes took, their end reasons)
-    summed over the seeds, as ``"patient 93, overtake_left 34"`` (zeros left out)."""
-    total: dict[str, int] = {}
-    for run in runs:
-        for k, v in run[key].items():
-            total[str(k)] = total.get(str(k), 0) + int(v)
-    return ", ".join(f"{k} {v}" for k, v in total.items() if v)
-
-
 def fmt_rate(r: dict) -> str:
     return f"{100 * r['rate']:.0f}% [{100 * r['ci95'][0]:.0f}, {100 * r['ci95'][1]:.0f}]"
 
@@ -148,11 +112,21 @@ def fmt_per_seed(r: dict) -> str:
     return " ".join(f"{100 * s['rate']:.0f}%" for s in r["per_seed"])
 
 
-def head_row(head: str, env: str, data: str, result: dict, *, modes: str = "", train_s: float | None = None,
-             ms_per_action: float | None = None) -> dict:
-    """One row of the heads table from a :func:`pooled` result."""
+def head_row(head: str, env: str, data: str, result: dict, *, runs: Sequence[dict] | None = None,
+             modes: str | None = None, train_s: float | None = None, ms_per_action: float | None = None) -> dict:
+    """One row of the heads table from a pooled result (:func:`course_il.evaluate.pooled`). Given the per-seed
+    ``runs`` it came from, the modes are theirs summed and the seconds of training and milliseconds per action
+    their means, unless given."""
+    if runs is not None:
+        import numpy as np
+
+        from course_il.evaluate import counts
+
+        modes = counts(runs) if modes is None else modes
+        train_s = float(np.mean([r["train_s"] for r in runs])) if train_s is None else train_s
+        ms_per_action = float(np.mean([r["ms_per_action"] for r in runs])) if ms_per_action is None else ms_per_action
     return {"head": head, "env": env.split("/")[-1].removesuffix("-v0"), "data": data,
-            "success [95% CI]": fmt_rate(result), "worst seed": fmt_worst(result), "modes": modes,
+            "success [95% CI]": fmt_rate(result), "worst seed": fmt_worst(result), "modes": modes or "",
             "train s": None if train_s is None else round(train_s, 1),
             "ms/action": None if ms_per_action is None else round(ms_per_action, 3)}
 
@@ -505,5 +479,5 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "counts", "shards", "holds_word", "plan_jobs", "run_job", "run_jobs", "fmt_rate", "fmt_worst", "head_row", "pooled",
-           "pooled_high", "rate", "registry", "reproduce"]
+__all__ = ["Claim", "Context", "HEADS_COLUMNS", "Outcome", "shards", "holds_word", "plan_jobs", "run_job", "run_jobs",
+           "fmt_rate", "fmt_worst", "head_row", "registry", "reproduce"]

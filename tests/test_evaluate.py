@@ -129,6 +129,51 @@ def test_evaluate_bad_arguments() -> None:
         evaluate("Nowhere", SeedParity(), n_episodes=1)
 
 
+# ---------------------------------------------------------------- pooled over training seeds
+
+
+def test_pooled_gives_the_pooled_rate_its_interval_and_the_worst_seed() -> None:
+    from course_il.evaluate import pooled
+
+    runs = [{"seed": 3, "successes": 9, "episodes": 10}, {"seed": 4, "successes": 6, "episodes": 10},
+            {"seed": 5, "successes": 6, "episodes": 10, "extra": "ignored"}]
+    p = pooled(runs)
+    assert p["rate"] == pytest.approx(0.7) and p["successes"] == 21 and p["episodes"] == 30
+    assert p["ci95"] == list(wilson_interval(21, 30))
+    assert p["per_seed"] == [{"seed": 3, "rate": 0.9}, {"seed": 4, "rate": 0.6}, {"seed": 5, "rate": 0.6}]
+    assert (p["worst_seed"], p["worst_seed_rate"]) == (4, 0.6)  # the lowest, the first of equals
+    high = pooled(runs, high=True)  # a claim that the rate stays low: its worst seed is the highest
+    assert (high["worst_seed"], high["worst_seed_rate"]) == (3, 0.9) and high["rate"] == p["rate"]
+    inc = pooled([{"seed": 0, "inconsistent": 1, "samples": 4}, {"seed": 1, "inconsistent": 3, "samples": 4}],
+                 count="inconsistent", total="samples")
+    assert inc["rate"] == 0.5 and inc["worst_seed"] == 0 and inc["ci95"] == list(wilson_interval(4, 8))
+    with pytest.raises(ValueError, match="at least one run"):
+        pooled([])
+
+
+def test_summed_counts_and_the_worst_of_per_seed_numbers() -> None:
+    from course_il.evaluate import counts, fmt_counts, summed, worst_of
+
+    runs = [{"modes": {"patient": 3, "left": 0}}, {"modes": {"left": 2, "patient": 1, "right": 0}}]
+    assert summed(runs) == {"patient": 4, "left": 2, "right": 0}  # in the order the keys first appear
+    assert counts(runs) == fmt_counts(summed(runs)) == "patient 4, left 2"  # zeros left out
+    assert fmt_counts({"goal": 0}) == ""
+    slopes = [{"seed": 0, "slope": 1.4}, {"seed": 1, "slope": 1.9}, {"seed": 2, "slope": 1.4}]
+    assert worst_of(slopes, "slope")["seed"] == 0 and worst_of(slopes, "slope", high=True)["seed"] == 1
+
+
+def test_fork_sides_and_split_count_the_forks_each_way() -> None:
+    from types import SimpleNamespace
+
+    from course_il.evaluate import fork_sides, fork_split, side_share
+
+    trajs = [SimpleNamespace(final_info={"fork_sides": s}) for s in ("LR", "L", "LRR", "")]
+    trajs.append(SimpleNamespace(final_info=None))
+    assert fork_split(trajs) == [{"L": 3, "R": 0}, {"L": 0, "R": 2}, {"L": 0, "R": 1}]
+    assert fork_sides(trajs) == {"L": 3, "R": 3} and side_share(fork_sides(trajs)) == 0.5
+    assert fork_split(trajs[3:]) == [] and side_share(fork_sides(trajs[3:])) is None
+
+
 # ---------------------------------------------------------------- tables
 
 
