@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from course_il.evaluate import eval_seed
 from course_il.policies.chunked import PushTRecipe
 
 ENV_ID = "course_il/PushT-v0"
@@ -127,18 +126,16 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
 
 
 def coverage_run(agent: Any, seed: int, n_eval: int, *, keep: bool = False) -> dict:
-    """Evaluate an agent on ``n_eval`` seeded episodes (batched): per-episode max and final coverage."""
-    from course_il.evaluate import evaluate
+    """Evaluate an agent on ``n_eval`` seeded episodes (batched): the record of
+    :func:`course_il.train_heads.evaluate_run` (successes, modes, ms per action, ...) with per-episode max and
+    final coverage and the plans per step; ``keep``: the ``EvalResult`` too (``"result"``)."""
+    from course_il.train_heads import evaluate_run
 
-    t0 = time.perf_counter()
-    res = evaluate(make_env(), agent, n_episodes=n_eval, seed=eval_seed(seed), keep_trajectories=True)
+    run, res = evaluate_run(make_env(), agent, seed, n_eval)
     steps = sum(len(t) for t in res.trajectories)
-    run = {"seed": seed, "max_coverage": [float(t.final_info["max_coverage"]) for t in res.trajectories],
-           "final_coverage": [float(t.final_info["coverage"]) for t in res.trajectories],
-           "successes": int(res.n_success), "episodes": int(res.n_episodes),
-           "modes": {str(k): int(v) for k, v in res.mode_counts.items()},
-           "ms_per_action": 1000 * (time.perf_counter() - t0) / max(1, steps),
-           "plans_per_step": getattr(agent, "n_plans", 0) / max(1, steps)}
+    run.update(max_coverage=[float(t.final_info["max_coverage"]) for t in res.trajectories],
+               final_coverage=[float(t.final_info["coverage"]) for t in res.trajectories],
+               plans_per_step=getattr(agent, "n_plans", 0) / max(1, steps))
     if keep:
         run["result"] = res
     return run

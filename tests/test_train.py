@@ -94,3 +94,33 @@ def test_train_loop_leaves_the_moving_average_of_the_weights_in_the_policy(demos
     for bad in (0, 1, 1.5, True):
         with pytest.raises(ValueError, match="ema must be a decay between 0 and 1"):
             train_loop(policy(), _mse, demos, 2, ema=bad)
+
+
+# ---------------------------------------------------------------- train_heads: the experiments' one loop
+
+
+def test_train_and_evaluate_keeps_each_seeds_record_policy_and_episodes(demos):
+    from course_il.evaluate import eval_seed
+    from course_il.rollout import episode_seed
+    from course_il.train_heads import train_and_evaluate
+
+    small = FAST.replace(n_demos=2, n_steps=20, hidden=16)
+
+    def train(seed):
+        return train_bc(OBSTACLE, "one", train_loop, _mse, small, seed=seed, demos=demos)
+
+    def untimed(run):
+        return {k: v for k, v in run.items() if k not in ("ms_per_action", "train_s")}
+
+    heads = train_and_evaluate(OBSTACLE, train, (1, 2), 3, lambda seed: {"a": {}, "b": {}} if seed == 1 else {"a": {}})
+    assert [r["seed"] for r in heads.runs("a")] == [1, 2] and [r["seed"] for r in heads.runs("b")] == [1]
+    run, res = heads.runs("a")[0], heads.result(1, "a")
+    assert set(run) == {"seed", "successes", "episodes", "modes", "end_reasons", "sides", "ms_per_action", "train_s",
+                        "final_loss"}
+    assert [t.seed for t in res.trajectories] == [episode_seed(eval_seed(1), i) for i in range(3)]
+    assert (run["successes"], run["episodes"], run["modes"]) == (res.n_success, 3, res.mode_counts)
+    assert sum(run["sides"].values()) == sum(len(t.final_info["fork_sides"]) for t in res.trajectories)
+    assert run["train_s"] == heads.trained[1].seconds > 0
+    assert run["final_loss"] == pytest.approx(np.mean(heads.trained[1].losses[-50:]))
+    assert untimed(heads.runs("b")[0]) == untimed(run)  # a deterministic policy: both agents play alike
+    assert untimed(train_and_evaluate(OBSTACLE, train, (1,), 3).runs()[0]) == untimed(run)  # same seed, same run

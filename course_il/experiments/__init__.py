@@ -2,9 +2,12 @@
 
 Each module exposes ``EXPERIMENTS = {name: (fn, claim_ids)}`` and ``GOALS =
 {claim_id: goal}``; ``fn(ctx: course_il.reproduce.Context) -> list[Claim]``
-trains on ``ctx.recipe.train_seeds``, evaluates in batches and adds its
-section (and heads-table rows) to the report. A module joins the run by its
-name in ``MODULES``, in the order of the notebooks.
+trains on its head's training seeds and evaluates in batches, all with one loop
+(:func:`course_il.train_heads.train_and_evaluate`; PushT's heads with
+:mod:`course_il.pusht_heads`), pools the seeds with
+:func:`course_il.evaluate.pooled` and adds its section (and heads-table rows) to
+the report. A module joins the run by its name in ``MODULES``, in the order of
+the notebooks.
 """
 
 from __future__ import annotations

@@ -71,15 +71,13 @@ the rate in :mod:`course_il.decisions`, the heads' training (and ``ORDER``) in
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
-import numpy as np
-
 from course_il.decisions import N_SAMPLES, STYLE_TOL, decision_states, inconsistent_rate
-from course_il.evaluate import eval_seed
-from course_il.reproduce import Claim, Context, counts, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled, rate
-from course_il.train_heads import bins_sweep, train_head
+from course_il.evaluate import counts, pooled
+from course_il.reproduce import Claim, Context, fmt_per_seed, fmt_rate, fmt_worst, head_row
+from course_il.train import TrainedPolicy
+from course_il.train_heads import bins_sweep, train_and_evaluate, train_head
 from course_il.viz.heads import plot_bins_sweep, plot_joint_histograms
 
 HIGHWAY = "course_il/Highway-v0"
@@ -99,44 +97,34 @@ GOALS = {
 
 
 def _run_env(ctx: Context, env_id: str, recipe, ex, with_decisions: bool) -> dict[str, Any]:
-    """Both heads, one training run per seed: per-seed records, and the first seed's policies for the figures."""
+    """Both heads, one training run per seed on the same demonstrations: per-seed records (with the
+    inconsistent-action rate at the decision states, if asked), and the first seed's policies for the figures."""
     from course_il.data import collect_demos
-    from course_il.evaluate import evaluate
     from course_il.experts import mixes
-    from course_il.policies.autoregressive import binned_agent
 
-    runs: dict[str, list[dict]] = {"factorized": [], "autoregressive": []}
-    keep: dict[str, Any] = {}
-    for seed in recipe.train_seeds:
-        demos = collect_demos(env_id, mixes(env_id)["many"], recipe.n_demos, seed=seed, progress=False)
-        ds = decision_states(demos) if with_decisions else None
-        for kind in runs:
-            policy, losses, seconds = train_head(kind, env_id, demos, recipe, seed, ex)
-            t0 = time.perf_counter()
-            res = evaluate(env_id, binned_agent(policy, seed=seed, temperature=recipe.temperature),
-                           n_episodes=recipe.n_eval, seed=eval_seed(seed), keep_trajectories=True)
-            steps = sum(len(t) for t in res.trajectories)
-            run = {"seed": seed, "successes": res.n_success, "episodes": res.n_episodes,
-                   "final_loss": float(np.mean(losses[-50:])), "modes": dict(res.mode_counts),
-                   "end_reasons": dict(res.end_reasons), "train_s": seconds,
-                   "ms_per_action": 1000 * (time.perf_counter() - t0) / max(1, steps)}
-            if ds is not None:
-                inc = inconsistent_rate(policy, ds, seed=seed, temperature=recipe.temperature)
-                run.update(inconsistent=inc["inconsistent"], samples=inc["samples"], style_share=inc["style_share"])
-            runs[kind].append(run)
-            if seed == recipe.train_seeds[0]:
-                keep[kind] = (policy, res)
-        if seed == recipe.train_seeds[0]:
-            keep["demos"], keep["decisions"] = demos, ds
+    demos = {seed: collect_demos(env_id, mixes(env_id)["many"], recipe.n_demos, seed=seed, progress=False)
+             for seed in recipe.train_seeds}
+    ds = {seed: decision_states(d) for seed, d in demos.items()} if with_decisions else {}
+
+    def trainer(kind: str):
+        def train(seed: int) -> TrainedPolicy:
+            policy, losses, seconds = train_head(kind, env_id, demos[seed], recipe, seed, ex)
+            return TrainedPolicy(policy, demos[seed], losses, seconds)
+        return train
+
+    runs: dict[str, list[dict]] = {}
+    first = recipe.train_seeds[0]
+    keep: dict[str, Any] = {"demos": demos[first], "decisions": ds.get(first)}
+    for kind in ("factorized", "autoregressive"):
+        heads = train_and_evaluate(env_id, trainer(kind), recipe.train_seeds, recipe.n_eval,
+                                   {"": {"temperature": recipe.temperature}})
+        runs[kind] = heads.runs()
+        for run in runs[kind] if ds else []:
+            inc = inconsistent_rate(heads.trained[run["seed"]].policy, ds[run["seed"]], seed=run["seed"],
+                                    temperature=recipe.temperature)
+            run.update(inconsistent=inc["inconsistent"], samples=inc["samples"], style_share=inc["style_share"])
+        keep[kind] = (heads.trained[first].policy, heads.result(first))
     return {"runs": runs, "keep": keep}
-
-
-def _pooled_inconsistent(runs: list[dict], worst_high: bool) -> dict[str, Any]:
-    r = rate(sum(x["inconsistent"] for x in runs), sum(x["samples"] for x in runs))
-    per_seed = [{"seed": x["seed"], "rate": x["inconsistent"] / x["samples"]} for x in runs]
-    worst = (max if worst_high else min)(per_seed, key=lambda s: s["rate"])
-    r.update(per_seed=per_seed, worst_seed=worst["seed"], worst_seed_rate=worst["rate"])
-    return r
 
 
 def binned_heads(ctx: Context) -> list[Claim]:
@@ -148,13 +136,12 @@ def binned_heads(ctx: Context) -> list[Claim]:
     ob = _run_env(ctx, OBSTACLE, recipe, ex, with_decisions=False)
     success = {(env, kind): pooled(res["runs"][kind]) for env, res in (("Highway", hw), ("ObstacleAvoid", ob))
                for kind in ("factorized", "autoregressive")}
-    inc = {"autoregressive": _pooled_inconsistent(hw["runs"]["autoregressive"], worst_high=True),
-           "factorized": _pooled_inconsistent(hw["runs"]["factorized"], worst_high=False)}
+    inc = {kind: pooled(hw["runs"][kind], count="inconsistent", total="samples", high=kind == "autoregressive")
+           for kind in ("autoregressive", "factorized")}
     for (env, kind), res in success.items():
         runs = (hw if env == "Highway" else ob)["runs"][kind]
         ctx.heads.append(head_row(HEAD_NAMES[kind], HIGHWAY if env == "Highway" else OBSTACLE, "many", res,
-                                  modes=counts(runs), train_s=float(np.mean([x["train_s"] for x in runs])),
-                                  ms_per_action=float(np.mean([x["ms_per_action"] for x in runs]))))
+                                  runs=runs))
     figures = _figures(ctx, hw, ob, recipe)
     rows = []
     for (env, kind), res in success.items():

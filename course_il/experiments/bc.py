@@ -8,14 +8,13 @@ functions of notebook 01 (``fit``, ``mse_bc_loss``), from ``--impl``.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from course_il.evaluate import eval_seed
-from course_il.reproduce import (Claim, Context, counts, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled,
-                                 pooled_high)
+from course_il.evaluate import eval_seed, fmt_counts, fork_split, pooled
+from course_il.reproduce import Claim, Context, fmt_per_seed, fmt_rate, fmt_worst, head_row
+from course_il.train_heads import HeadRuns, train_and_evaluate
 
 OBSTACLE = "course_il/ObstacleAvoid-v0"
 HIGHWAY = "course_il/Highway-v0"
@@ -44,43 +43,29 @@ class Setting:
 @dataclass
 class Runs:
     setting: Setting
-    runs: list[dict]
-    """per seed: seed, successes, episodes, final_loss, modes, end_reasons, train_s, ms_per_action"""
-    keep: dict
-    """per seed: (policy, demos, EvalResult with trajectories)"""
+    heads: HeadRuns
+    """per seed: the record (seed, successes, episodes, final_loss, modes, end_reasons, train_s, ms_per_action),
+    the trained policy with its demos, and the evaluation with its trajectories"""
+
+    @property
+    def runs(self) -> list[dict]:
+        return self.heads.runs()
 
 
-def train_and_evaluate(ctx: Context, setting: Setting) -> Runs:
-    """Train one MSE policy per training seed with the exercise's ``fit``/``mse_bc_loss``; evaluate each in a batch."""
-    from course_il.evaluate import evaluate
+def mse_runs(ctx: Context, env_id: str, mix: str, recipe, notebook: str = NOTEBOOK) -> HeadRuns:
+    """One MSE policy per training seed, trained with notebook 01's ``fit``/``mse_bc_loss`` on ``mix`` demos,
+    each evaluated in a batch."""
     from course_il.experts import mixes
-    from course_il.policies import TorchAgent
     from course_il.train import train_bc
 
-    ex = ctx.exercises(NOTEBOOK)
+    ex = ctx.exercises(notebook)
+    return train_and_evaluate(env_id, lambda seed: train_bc(env_id, mixes(env_id)[mix], ex.fit, ex.mse_bc_loss,
+                                                            recipe, seed=seed), recipe.train_seeds, recipe.n_eval)
+
+
+def setting_runs(ctx: Context, setting: Setting) -> Runs:
     recipe = ctx.recipe.replace(hidden=ctx.recipe.hidden * setting.hidden_factor)
-    runs, keep = [], {}
-    for seed in recipe.train_seeds:
-        trained = train_bc(setting.env_id, mixes(setting.env_id)[setting.mix], ex.fit, ex.mse_bc_loss, recipe, seed=seed)
-        t0 = time.perf_counter()
-        res = evaluate(setting.env_id, TorchAgent(trained.policy), n_episodes=recipe.n_eval, seed=eval_seed(seed),
-                       keep_trajectories=True)
-        eval_s = time.perf_counter() - t0
-        steps = sum(len(t) for t in res.trajectories)
-        runs.append({"seed": seed, "successes": res.n_success, "episodes": res.n_episodes,
-                     "final_loss": float(np.mean(trained.losses[-50:])), "modes": dict(res.mode_counts),
-                     "end_reasons": dict(res.end_reasons), "train_s": trained.seconds,
-                     "ms_per_action": 1000 * eval_s / max(1, steps)})
-        keep[seed] = (trained.policy, trained.demos, res)
-    return Runs(setting, runs, keep)
-
-
-def fork_split(trajectories) -> list[dict[str, int]]:
-    """Per fork of ObstacleAvoid: how many episodes passed it on the left and on the right."""
-    sides = [(t.final_info or {}).get("fork_sides", "") for t in trajectories]
-    n = max((len(s) for s in sides), default=0)
-    return [{"L": sum(s[i] == "L" for s in sides if len(s) > i), "R": sum(s[i] == "R" for s in sides if len(s) > i)}
-            for i in range(n)]
+    return Runs(setting, mse_runs(ctx, setting.env_id, setting.mix, recipe))
 
 
 def fmt_split(split: list[dict[str, int]]) -> str:
@@ -94,11 +79,11 @@ def _per_seed_table(r: Runs, obstacle: bool) -> str:
     for run in r.runs:
         row = {"seed": run["seed"], "success": f"{100 * run['successes'] / run['episodes']:.0f}%",
                "final loss": f"{run['final_loss']:.4f}",
-               "end reasons": ", ".join(f"{k} {v}" for k, v in run["end_reasons"].items() if v)}
+               "end reasons": fmt_counts(run["end_reasons"])}
         if obstacle:
-            row["sides per fork (L/R)"] = fmt_split(fork_split(r.keep[run["seed"]][2].trajectories))
+            row["sides per fork (L/R)"] = fmt_split(fork_split(r.heads.result(run["seed"]).trajectories))
         else:
-            row["modes"] = ", ".join(f"{k} {v}" for k, v in run["modes"].items() if v)
+            row["modes"] = fmt_counts(run["modes"])
         rows.append(row)
     return format_table(rows, list(rows[0]), markdown=True)
 
@@ -106,10 +91,10 @@ def _per_seed_table(r: Runs, obstacle: bool) -> str:
 def _worst_story(r: Runs, result: dict) -> str:
     """What the worst seed's policy did, in words (from its per-fork side split and end reasons)."""
     seed = result["worst_seed"]
-    res = r.keep[seed][2]
-    ends = ", ".join(f"{k} {v}" for k, v in res.end_reasons.items() if v)
+    res = r.heads.result(seed)
+    ends = fmt_counts(res.end_reasons)
     if r.setting.env_id != OBSTACLE:
-        modes = ", ".join(f"{k} {v}" for k, v in res.mode_counts.items() if v)
+        modes = fmt_counts(res.mode_counts)
         return f"seed {seed}: {100 * res.success_rate:.0f}% success; modes {modes}; ends {ends}."
     split = fork_split(res.trajectories)
     one_sided = [i + 1 for i, d in enumerate(split) if d["L"] + d["R"] > 0 and min(d["L"], d["R"]) == 0]
@@ -122,20 +107,18 @@ def _worst_story(r: Runs, result: dict) -> str:
 def bc_mode_averaging(ctx: Context) -> list[Claim]:
     settings = [Setting("one demonstrator", OBSTACLE, "one"), Setting("many demonstrators", OBSTACLE, "many"),
                 Setting("many, 4x width", OBSTACLE, "many", hidden_factor=4)]
-    results = {s.name: train_and_evaluate(ctx, s) for s in settings}
+    results = {s.name: setting_runs(ctx, s) for s in settings}
     one = pooled(results["one demonstrator"].runs)
-    many = pooled_high(results["many demonstrators"].runs)
-    wide = pooled_high(results["many, 4x width"].runs)
+    many = pooled(results["many demonstrators"].runs, high=True)
+    wide = pooled(results["many, 4x width"].runs, high=True)
     rates = {"one demonstrator": one, "many demonstrators": many, "many, 4x width": wide}
     for name, r in results.items():
         rates[name]["final_loss"] = [x["final_loss"] for x in r.runs]
         ctx.heads.append(head_row(f"MSE{' (4x width)' if r.setting.hidden_factor > 1 else ''}", OBSTACLE,
-                                  r.setting.mix, rates[name], modes=counts(r.runs),
-                                  train_s=float(np.mean([x["train_s"] for x in r.runs])),
-                                  ms_per_action=float(np.mean([x["ms_per_action"] for x in r.runs]))))
+                                  r.setting.mix, rates[name], runs=r.runs))
     for name in ("many demonstrators", "many, 4x width"):
         r = results[name]
-        rates[name]["worst_seed_fork_sides"] = fork_split(r.keep[rates[name]["worst_seed"]][2].trajectories)
+        rates[name]["worst_seed_fork_sides"] = fork_split(r.heads.result(rates[name]["worst_seed"]).trajectories)
     figures = _figures(ctx, results)
     p = ctx.recipe
     section = [
@@ -171,14 +154,12 @@ def bc_highway(ctx: Context) -> list[Claim]:
     for style in styles(HIGHWAY):
         res = evaluate(HIGHWAY, _StyleAgent(style), n_episodes=ctx.recipe.n_eval, seed=eval_seed(0))
         experts[style] = {"successes": res.n_success, "episodes": res.n_episodes}
-    results = {name: train_and_evaluate(ctx, Setting(name, HIGHWAY, mix))
+    results = {name: setting_runs(ctx, Setting(name, HIGHWAY, mix))
                for name, mix in (("one demonstrator", "one"), ("many demonstrators", "many"))}
     one = pooled(results["one demonstrator"].runs)
-    many = pooled_high(results["many demonstrators"].runs)
+    many = pooled(results["many demonstrators"].runs, high=True)
     for name, r, res in (("one", results["one demonstrator"], one), ("many", results["many demonstrators"], many)):
-        ctx.heads.append(head_row("MSE", HIGHWAY, name, res, modes=counts(r.runs),
-                                  train_s=float(np.mean([x["train_s"] for x in r.runs])),
-                                  ms_per_action=float(np.mean([x["ms_per_action"] for x in r.runs]))))
+        ctx.heads.append(head_row("MSE", HIGHWAY, name, res, runs=r.runs))
     experts_ok = all(e["successes"] == e["episodes"] for e in experts.values())
     rows = [{"setting": n, "success [95% CI]": fmt_rate(x), "worst seed": fmt_worst(x), "per seed": fmt_per_seed(x)}
             for n, x in (("one demonstrator", one), ("many demonstrators", many))]
@@ -232,8 +213,8 @@ def _figures(ctx: Context, results: dict[str, Runs]) -> list:
     paths = []
     fig, axes = figure_for(OBSTACLE, rows=2, width=12)  # panels sized to the map: no empty bands
     for ax, name in zip(axes, ("one demonstrator", "many demonstrators")):
-        policy, demos, _ = results[name].keep[first]
-        plot_action_field(OBSTACLE, policy, demos, ax=ax)
+        trained = results[name].heads.trained[first]
+        plot_action_field(OBSTACLE, trained.policy, trained.demos, ax=ax)
         ax.set_title(f"MSE policy, {name} (seed {first}): action field over the demos")
     path = ctx.figure("c1_action_field")
     fig.savefig(path, dpi=110)
@@ -242,7 +223,7 @@ def _figures(ctx: Context, results: dict[str, Runs]) -> list:
 
     fig, axes = figure_for(OBSTACLE, rows=3, width=12)
     for ax, name in zip(axes, ("one demonstrator", "many demonstrators", "many, 4x width")):
-        res = results[name].keep[first][2]
+        res = results[name].heads.result(first)
         plot_trajectories(OBSTACLE, res.trajectories[:30], ax=ax, color_by="end_reason")
         ax.set_title(f"{name} (seed {first}): {100 * res.success_rate:.0f}% success")
     path = ctx.figure("c1_rollouts")

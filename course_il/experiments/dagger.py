@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from course_il.evaluate import eval_seed
+from course_il.evaluate import eval_seed, pooled, worst_of
 from course_il.interactive import unsafe_state
-from course_il.reproduce import Claim, Context, fmt_rate, fmt_worst, pooled
+from course_il.reproduce import Claim, Context, fmt_rate, fmt_worst
 
 GRID = "course_il/GridWorld-v0"
 HIGHWAY = "course_il/Highway-v0"
@@ -99,15 +99,14 @@ def _c5(ctx: Context, R: Any, ex05: Any, ex06: Any) -> tuple[Claim, dict]:
               f"({per_seed[-1]['seconds']:.1f} s)", flush=True)
     bc_mean = np.mean([r["bc"] for r in per_seed], axis=0)
     dg_mean = np.mean([r["dagger"] for r in per_seed], axis=0)
+    bc_worst, dg_worst = worst_of(per_seed, "bc_slope"), worst_of(per_seed, "dagger_slope", high=True)
     m = {"horizons": horizons.tolist(), "epsilon": R.epsilon,
          "bc": {"mean_mistakes": bc_mean.tolist(), "slope": _slope(horizons, bc_mean),
                 "slope_ci95": _t_interval([r["bc_slope"] for r in per_seed]),
-                "worst_seed": min(per_seed, key=lambda r: r["bc_slope"])["seed"],
-                "worst_seed_slope": min(r["bc_slope"] for r in per_seed)},
+                "worst_seed": bc_worst["seed"], "worst_seed_slope": bc_worst["bc_slope"]},
          "dagger": {"mean_mistakes": dg_mean.tolist(), "slope": _slope(horizons, dg_mean),
                     "slope_ci95": _t_interval([r["dagger_slope"] for r in per_seed]),
-                    "worst_seed": max(per_seed, key=lambda r: r["dagger_slope"])["seed"],
-                    "worst_seed_slope": max(r["dagger_slope"] for r in per_seed)},
+                    "worst_seed": dg_worst["seed"], "worst_seed_slope": dg_worst["dagger_slope"]},
          "per_seed": per_seed}
     holds = m["bc"]["slope"] >= 1.5 and m["dagger"]["slope"] <= 1.2
     b, d = m["bc"], m["dagger"]

@@ -24,14 +24,15 @@ Claims:
 
 from __future__ import annotations
 
-import time
+from functools import partial
 from typing import Any
 
 import numpy as np
 import torch
 
-from course_il.evaluate import eval_seed
-from course_il.reproduce import Claim, Context, counts, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled
+from course_il.evaluate import counts, pooled, side_share, summed
+from course_il.reproduce import Claim, Context, fmt_per_seed, fmt_rate, fmt_worst, head_row
+from course_il.train_heads import train_and_evaluate, train_diffusion, train_gmm
 
 OBSTACLE = "course_il/ObstacleAvoid-v0"
 HIGHWAY = "course_il/Highway-v0"
@@ -57,47 +58,8 @@ _HIGHWAY_DDPM: dict = {}
 """(impl, seed, recipe) -> the Highway DDPM run of ``diffusion_heads``, reused by ``diffusion_vs_gmm``"""
 
 
-def _sides(result) -> str:
-    return "".join(str((t.final_info or {}).get("fork_sides", "")) for t in result.trajectories or [])
-
-
-def train_diffusion(ex: Any, env_id: str, seed: int, r) -> tuple[Any, Any, float]:
-    """(policy, demos, training seconds) of one seeded diffusion run on the many-demonstrator mix."""
-    from course_il.data import collect_demos
-    from course_il.experts import mixes
-    from course_il.policies.diffusion import diffusion_bc_loss, make_policy
-    from course_il.train import train_loop
-
-    demos = collect_demos(env_id, mixes(env_id)["many"], r.n_demos, seed=seed, progress=False)
-    policy = make_policy(ex, demos.obs.shape[1], demos.act.shape[1], r, seed=seed)
-    policy.normalize_to(demos.tensors()[1])
-    t0 = time.perf_counter()
-    train_loop(policy, diffusion_bc_loss, demos, r.n_steps, r.batch_size, r.lr, torch.Generator().manual_seed(seed),
-               ema=r.ema)
-    return policy, demos, time.perf_counter() - t0
-
-
-def _evaluate(env_id: str, policy: Any, seed: int, n_eval: int, **act_kwargs: Any) -> tuple[Any, float]:
-    from course_il.evaluate import evaluate
-    from course_il.policies import TorchAgent
-
-    t0 = time.perf_counter()
-    res = evaluate(env_id, TorchAgent(policy, seed=seed, **act_kwargs), n_episodes=n_eval, seed=eval_seed(seed),
-                   keep_trajectories=True)
-    steps = sum(len(t) for t in res.trajectories)
-    return res, 1000 * (time.perf_counter() - t0) / max(1, steps)
-
-
-def _run(seed: int, res: Any, train_s: float, ms: float) -> dict:
-    sides = _sides(res)
-    return {"seed": seed, "successes": res.n_success, "episodes": res.n_episodes, "modes": dict(res.mode_counts),
-            "end_reasons": dict(res.end_reasons), "left": sides.count("L"), "forks": len(sides),
-            "train_s": train_s, "ms_per_action": ms}
-
-
 def _left_share(runs: list[dict]) -> float | None:
-    forks = sum(r["forks"] for r in runs)
-    return sum(r["left"] for r in runs) / forks if forks else None
+    return side_share(summed(runs, "sides"))
 
 
 def _mean(runs: list[dict], key: str) -> float:
@@ -111,33 +73,29 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
     ex = ctx.exercises(NOTEBOOK)
     r = ctx.recipe_for("diffusion")
     samplers = {"DDPM": {"sampler": "ddpm"}, f"DDIM-{r.ddim_steps}": {"sampler": "ddim", "n_steps": r.ddim_steps}}
+    first = r.train_seeds[0]
+    # the first seed's ObstacleAvoid network also plays the same episodes with n DDIM steps
+    sweep_steps = [n for n in DDIM_SWEEP[ctx.profile] if n <= r.T]
+    with_sweep = samplers | {f"DDIM {n} steps": {"sampler": "ddim", "n_steps": n} for n in sweep_steps}
     results: dict[str, dict[str, list[dict]]] = {}
-    sweep: dict[int, list[dict]] = {n: [] for n in DDIM_SWEEP[ctx.profile] if n <= r.T}
+    sweep: dict[int, list[dict]] = {}
     keep: dict[str, Any] = {}
     for env_id in (OBSTACLE, HIGHWAY):
-        results[env_id] = {name: [] for name in samplers}
-        for seed in r.train_seeds:
-            policy, demos, train_s = train_diffusion(ex, env_id, seed, r)
-            for name, kw in samplers.items():
-                res, ms = _evaluate(env_id, policy, seed, r.n_eval, **kw)
-                results[env_id][name].append(_run(seed, res, train_s, ms))
-                if seed == r.train_seeds[0]:
-                    keep[(env_id, name)] = res
-            if env_id == OBSTACLE and seed == r.train_seeds[0]:
-                keep["policy"] = (policy, demos)
-            if env_id == HIGHWAY:
-                _HIGHWAY_DDPM[(str(ctx.impl), seed, r)] = results[env_id]["DDPM"][-1]
-            if env_id == OBSTACLE and seed == r.train_seeds[0]:
-                for n in sweep:  # the same network, the same episodes, n DDIM steps (first training seed)
-                    res, ms = _evaluate(env_id, policy, seed, r.n_eval, sampler="ddim", n_steps=n)
-                    sweep[n].append(_run(seed, res, train_s, ms))
-            print(f"  {env_id.split('/')[-1]} seed {seed}: " + ", ".join(
-                f"{name} {100 * results[env_id][name][-1]['successes'] / r.n_eval:.0f}%" for name in samplers)
-                + f" (trained {train_s:.0f} s)", flush=True)
+        agents = (lambda seed: with_sweep if seed == first else samplers) if env_id == OBSTACLE else samplers
+        heads = train_and_evaluate(env_id, partial(train_diffusion, ex, env_id, recipe=r), r.train_seeds, r.n_eval,
+                                   agents, label=env_id.split("/")[-1])
+        results[env_id] = {name: heads.runs(name) for name in samplers}
+        for name in samplers:
+            keep[(env_id, name)] = heads.result(first, name)
+        if env_id == OBSTACLE:
+            keep["policy"] = (heads.trained[first].policy, heads.trained[first].demos)
+            sweep = {n: heads.runs(f"DDIM {n} steps") for n in sweep_steps}
+        else:
+            for run in results[env_id]["DDPM"]:
+                _HIGHWAY_DDPM[(str(ctx.impl), run["seed"], r)] = run
         for name in samplers:
             runs = results[env_id][name]
-            ctx.heads.append(head_row(f"diffusion {name}", env_id, "many", pooled(runs), modes=counts(runs),
-                                      train_s=_mean(runs, "train_s"), ms_per_action=_mean(runs, "ms_per_action")))
+            ctx.heads.append(head_row(f"diffusion {name}", env_id, "many", pooled(runs), runs=runs))
 
     ddpm_runs, ddim_runs = results[OBSTACLE]["DDPM"], results[OBSTACLE][f"DDIM-{r.ddim_steps}"]
     ddpm, ddim = pooled(ddpm_runs), pooled(ddim_runs)
@@ -291,7 +249,6 @@ def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, 
 
 def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
     from course_il.evaluate import format_table
-    from course_il.train_heads import train_gmm
 
     ex = ctx.exercises(NOTEBOOK)
     gex = ctx.exercises(GMM_NOTEBOOK)
@@ -300,22 +257,15 @@ def diffusion_vs_gmm(ctx: Context) -> list[Claim]:
     results: dict[str, list[dict]] = {}
     for k in C3_COMPONENTS:
         gk = g.replace(n_components=k)
-        runs = []
-        for seed in gk.train_seeds:
-            # notebook 02's recipe and training, means started at demonstrated actions (no collapse)
-            trained = train_gmm(HIGHWAY, "many", gex, gk, seed)
-            res, ms = _evaluate(HIGHWAY, trained.policy, seed, r.n_eval, temperature=gk.temperature)
-            runs.append(_run(seed, res, trained.seconds, ms))
-        results[f"GMM K={k}"] = runs
-    runs = []
+        # notebook 02's recipe and training, means started at demonstrated actions (no collapse)
+        results[f"GMM K={k}"] = train_and_evaluate(HIGHWAY, partial(train_gmm, HIGHWAY, "many", gex, gk), gk.train_seeds,
+                                                   r.n_eval, {"": {"temperature": gk.temperature}}).runs()
+    diffusion = []
     for seed in r.train_seeds:
         cached = _HIGHWAY_DDPM.get((str(ctx.impl), seed, r))  # the same run as C2-diffusion's Highway row
-        if cached is None:
-            policy, _, train_s = train_diffusion(ex, HIGHWAY, seed, r)
-            res, ms = _evaluate(HIGHWAY, policy, seed, r.n_eval, sampler="ddpm")
-            cached = _run(seed, res, train_s, ms)
-        runs.append(cached)
-    results["diffusion DDPM"] = runs
+        diffusion.append(cached or train_and_evaluate(HIGHWAY, partial(train_diffusion, ex, HIGHWAY, recipe=r), [seed],
+                                                      r.n_eval, {"": {"sampler": "ddpm"}}).runs()[0])
+    results["diffusion DDPM"] = diffusion
     rates = {name: pooled(v) for name, v in results.items()}
     k2 = rates["GMM K=2"]
     best_name = max((n for n in rates if n.startswith("GMM")), key=lambda n: rates[n]["rate"])

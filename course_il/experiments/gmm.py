@@ -22,15 +22,13 @@ evaluation of a head in :mod:`course_il.train_heads`, the states in front of a f
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import torch
 
 from course_il.decisions import decision_obs, highway_decision, nearby_actions
-from course_il.evaluate import eval_seed, fork_sides, side_share
-from course_il.reproduce import Claim, Context, fmt_per_seed, fmt_rate, fmt_worst, head_row, pooled, pooled_high
-from course_il.train_heads import evaluate_head, train_gmm
+from course_il.evaluate import fmt_counts, pooled, side_share, summed
+from course_il.reproduce import Claim, Context, fmt_per_seed, fmt_rate, fmt_worst, head_row
+from course_il.train_heads import HeadRuns, train_and_evaluate, train_gmm
 from course_il.viz.heads import plot_mixture
 
 OBSTACLE = "course_il/ObstacleAvoid-v0"
@@ -47,22 +45,18 @@ GOALS = {
 }
 
 
-def _run(env_id: str, mix: str, ex, recipe, seed: int, **act_kwargs) -> tuple[dict, Any, Any]:
-    trained = train_gmm(env_id, mix, ex, recipe, seed)
-    res, ms = evaluate_head(env_id, trained.policy, recipe, seed, **act_kwargs)
-    with torch.no_grad():
-        obs, _ = trained.demos.tensors()
-        weights = trained.policy.weights(obs).mean(0).numpy()
-    run = {"seed": seed, "successes": res.n_success, "episodes": res.n_episodes, "train_s": trained.seconds,
-           "ms_per_action": ms, "final_loss": float(np.mean(trained.losses[-50:])), "modes": dict(res.mode_counts),
-           "end_reasons": dict(res.end_reasons), "mean_weights": sorted(np.round(weights, 3).tolist(), reverse=True)}
-    if env_id == OBSTACLE:
-        run["sides"] = fork_sides(res.trajectories)
-    return run, trained, res
-
-
-def _sides_total(runs: list[dict]) -> dict[str, int]:
-    return {s: sum(r["sides"][s] for r in runs) for s in ("L", "R")}
+def gmm_runs(env_id: str, ex, recipe, act: dict, label: str) -> HeadRuns:
+    """One GMM policy per training seed (:func:`course_il.train_heads.train_gmm` on many demonstrators), acting
+    with ``act`` (``TorchAgent`` keywords); each record adds the mixture's mean weights over the demonstrated
+    states, largest first."""
+    heads = train_and_evaluate(env_id, lambda seed: train_gmm(env_id, "many", ex, recipe, seed), recipe.train_seeds,
+                               recipe.n_eval, {"": act}, label=label)
+    for run in heads.runs():
+        trained = heads.trained[run["seed"]]
+        with torch.no_grad():
+            weights = trained.policy.weights(trained.demos.tensors()[0]).mean(0).numpy()
+        run["mean_weights"] = sorted(np.round(weights, 3).tolist(), reverse=True)
+    return heads
 
 
 def _fmt_sides(s: dict[str, int]) -> str:
@@ -82,38 +76,27 @@ def gmm_obstacle(ctx: Context) -> list[Claim]:
     t = gmm.temperature
     settings = {f"GMM K={gmm.n_components}": (gmm, {"mode": "sample", "temperature": t}),
                 "Gaussian K=1": (single, {"mode": "sample", "temperature": t})}
-    results: dict[str, dict] = {}
-    for name, (recipe, act) in settings.items():
-        runs, keep = [], {}
-        for seed in recipe.train_seeds:
-            run, trained, res = _run(OBSTACLE, "many", ex, recipe, seed, **act)
-            runs.append(run)
-            keep[seed] = (trained, res)
-            print(f"  {name} seed {seed}: {100 * run['successes'] / run['episodes']:.0f}% success, "
-                  f"{_fmt_sides(run['sides'])}, {run['train_s']:.0f} s training", flush=True)
-        results[name] = {"runs": runs, "keep": keep}
+    results = {name: gmm_runs(OBSTACLE, ex, recipe, act, name) for name, (recipe, act) in settings.items()}
     g_name = f"GMM K={gmm.n_components}"
-    g = pooled(results[g_name]["runs"])
-    k1 = pooled_high(results["Gaussian K=1"]["runs"])
-    g_sides = _sides_total(results[g_name]["runs"])
+    g = pooled(results[g_name].runs())
+    k1 = pooled(results["Gaussian K=1"].runs(), high=True)
+    g_sides = summed(results[g_name].runs(), "sides")
     share = side_share(g_sides)
-    per_seed_share = [side_share(r["sides"]) for r in results[g_name]["runs"]]
+    per_seed_share = [side_share(r["sides"]) for r in results[g_name].runs()]
     g["sides"], g["left_share"], g["left_share_per_seed"] = g_sides, share, per_seed_share
-    k1["sides"] = _sides_total(results["Gaussian K=1"]["runs"])
+    k1["sides"] = summed(results["Gaussian K=1"].runs(), "sides")
     both_ways = share is not None and SIDE_SHARE[0] <= share <= SIDE_SHARE[1]
     for name, res in ((g_name, g), ("Gaussian K=1", k1)):
-        runs = results[name]["runs"]
-        ctx.heads.append(head_row(f"{name} (sample, T={t:g})", OBSTACLE, "many", res,
-                                  modes=_fmt_sides(_sides_total(runs)),
-                                  train_s=float(np.mean([r["train_s"] for r in runs])),
-                                  ms_per_action=float(np.mean([r["ms_per_action"] for r in runs]))))
+        runs = results[name].runs()
+        ctx.heads.append(head_row(f"{name} (sample, T={t:g})", OBSTACLE, "many", res, runs=runs,
+                                  modes=_fmt_sides(summed(runs, "sides"))))
     rows = []
     for name, res in ((g_name, g), ("Gaussian K=1", k1)):
-        for r in results[name]["runs"]:
+        for r in results[name].runs():
             rows.append({"head": name, "seed": r["seed"], "success": f"{100 * r['successes'] / r['episodes']:.0f}%",
                          "fork sides": _fmt_sides(r["sides"]), "mean weights": " ".join(f"{w:.2f}" for w in r["mean_weights"]),
                          "final NLL": f"{r['final_loss']:.3f}", "train s": f"{r['train_s']:.0f}",
-                         "end reasons": ", ".join(f"{k} {v}" for k, v in r["end_reasons"].items() if v)})
+                         "end reasons": fmt_counts(r["end_reasons"])})
     figures = _obstacle_figures(ctx, results, g_name)
     ctx.sections.append("\n".join([
         "## C2-GMM: a Gaussian mixture takes one way round at a time", "",
@@ -131,7 +114,7 @@ def gmm_obstacle(ctx: Context) -> list[Claim]:
                   f"K=1 {fmt_rate(k1)} (worst {fmt_worst(k1)})", points_right=g["ci95"][0] > k1["ci95"][1])]
 
 
-def _obstacle_figures(ctx: Context, results: dict, g_name: str) -> list:
+def _obstacle_figures(ctx: Context, results: dict[str, HeadRuns], g_name: str) -> list:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -144,7 +127,7 @@ def _obstacle_figures(ctx: Context, results: dict, g_name: str) -> list:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
     obs = decision_obs()
     for ax, name in zip(axes, (g_name, "Gaussian K=1")):
-        trained, _ = results[name]["keep"][seed]
+        trained = results[name].trained[seed]
         plot_mixture(ax, trained.policy, obs, nearby_actions(trained.demos, obs))
         ax.set_title(f"{name} (seed {seed}): pi(a | s) at the exit of a channel")
     path = ctx.figure("c2_gmm_mixture")
@@ -155,7 +138,7 @@ def _obstacle_figures(ctx: Context, results: dict, g_name: str) -> list:
 
     fig, axes = figure_for(OBSTACLE, rows=2)
     for ax, name in zip(axes, (g_name, "Gaussian K=1")):
-        _, res = results[name]["keep"][seed]
+        res = results[name].result(seed)
         plot_trajectories(OBSTACLE, res.trajectories[:30], ax=ax, color_by="mode", legend="below")
         ax.set_title(f"{name} (seed {seed}): {100 * res.success_rate:.0f}% success (30 episodes shown, coloured by the "
                      "way they went)")
@@ -170,43 +153,23 @@ def _obstacle_figures(ctx: Context, results: dict, g_name: str) -> list:
 
 
 def gmm_highway(ctx: Context) -> list[Claim]:
-    from course_il.evaluate import evaluate, format_table
-    from course_il.experts import mixes
-    from course_il.policies import TorchAgent
-    from course_il.train import train_bc
+    from course_il.evaluate import format_table
+    from course_il.experiments.bc import mse_runs
 
     ex = ctx.exercises(NOTEBOOK)
     gmm = ctx.recipe_for("gmm")
-    runs, keep = [], {}
-    for seed in gmm.train_seeds:
-        run, trained, res = _run(HIGHWAY, "many", ex, gmm, seed, mode="sample", temperature=gmm.temperature)
-        runs.append(run)
-        keep[seed] = (trained, res)
-        print(f"  GMM Highway seed {seed}: {100 * run['successes'] / run['episodes']:.0f}% success, modes {run['modes']}",
-              flush=True)
+    heads = gmm_runs(HIGHWAY, ex, gmm, {"mode": "sample", "temperature": gmm.temperature}, "GMM Highway")
+    runs = heads.runs()
     g = pooled(runs)
-    modes = {}
-    for r in runs:
-        for k, v in r["modes"].items():
-            modes[k] = modes.get(k, 0) + v
+    modes = summed(runs)
     styles_seen = [m for m, v in modes.items() if m != "none" and v > 0]  # patient, overtake_left, overtake_right
     # MSE with notebook 01's exercises, the recipe of C1-Highway
-    ex01 = ctx.exercises("01_behavior_cloning")
-    mse_runs = []
-    for seed in ctx.recipe.train_seeds:
-        trained = train_bc(HIGHWAY, mixes(HIGHWAY)["many"], ex01.fit, ex01.mse_bc_loss, ctx.recipe, seed=seed)
-        res = evaluate(HIGHWAY, TorchAgent(trained.policy), n_episodes=ctx.recipe.n_eval, seed=eval_seed(seed))
-        mse_runs.append({"seed": seed, "successes": res.n_success, "episodes": res.n_episodes,
-                         "modes": dict(res.mode_counts), "train_s": trained.seconds})
-    mse = pooled_high(mse_runs)
+    mse = pooled(mse_runs(ctx, HIGHWAY, "many", ctx.recipe, "01_behavior_cloning").runs(), high=True)
     ctx.heads.append(head_row(f"GMM K={gmm.n_components} (sample, T={gmm.temperature:g})", HIGHWAY, "many", g,
-                              modes=", ".join(f"{k} {v}" for k, v in modes.items() if v),
-                              train_s=float(np.mean([r["train_s"] for r in runs])),
-                              ms_per_action=float(np.mean([r["ms_per_action"] for r in runs]))))
-    figures = _highway_figures(ctx, keep)
+                              runs=runs))
+    figures = _highway_figures(ctx, heads)
     rows = [{"seed": r["seed"], "success": f"{100 * r['successes'] / r['episodes']:.0f}%",
-             "modes": ", ".join(f"{k} {v}" for k, v in r["modes"].items() if v),
-             "end reasons": ", ".join(f"{k} {v}" for k, v in r["end_reasons"].items() if v),
+             "modes": fmt_counts(r["modes"]), "end reasons": fmt_counts(r["end_reasons"]),
              "mean weights": " ".join(f"{w:.2f}" for w in r["mean_weights"]), "train s": f"{r['train_s']:.0f}"} for r in runs]
     ctx.sections.append("\n".join([
         "## C2-GMM-Highway: three styles, one mixture", "",
@@ -222,14 +185,14 @@ def gmm_highway(ctx: Context) -> list[Claim]:
                   f"MSE {fmt_rate(mse)} (worst {fmt_worst(mse)})", points_right=g["ci95"][0] > mse["ci95"][1])]
 
 
-def _highway_figures(ctx: Context, keep: dict) -> list:
+def _highway_figures(ctx: Context, heads: HeadRuns) -> list:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     seed = ctx.seeds[0]
-    trained, _ = keep[seed]
+    trained = heads.trained[seed]
     obs, style_act, demo_act = highway_decision(trained.demos)
     fig, ax = plt.subplots(figsize=(6, 4.6), layout="constrained")
     plot_mixture(ax, trained.policy, obs, demo_act, lim=((-1.1, 1.1), (-1.15, 1.1)),

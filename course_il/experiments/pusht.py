@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from course_il.evaluate import eval_seed
+from course_il.evaluate import eval_seed, pooled, rate, worst_of
 # the heads' training and evaluation, shared with notebook 07
 from course_il.pusht_heads import ENV_ID, ExpertAgent, chunk_of, collect, coverage_run, mean_ci, train_head
-from course_il.reproduce import Claim, Context, counts, head_row, pooled
+from course_il.reproduce import Claim, Context, head_row
 from course_il.viz.media import rollout_gif
 
 NOTEBOOK = "07_pusht"
@@ -54,12 +54,10 @@ GOALS = {
 
 def pooled_coverage(runs: list[dict]) -> dict:
     """Pool per-seed coverage runs: mean max coverage with its interval, final coverage, success, the worst seed."""
-    from course_il.reproduce import rate
-
     values = [v for r in runs for v in r["max_coverage"]]
     mean, lo, hi = mean_ci(values)
     per_seed = [{"seed": int(r["seed"]), "mean": float(np.mean(r["max_coverage"]))} for r in runs]
-    worst = min(per_seed, key=lambda s: s["mean"])
+    worst = worst_of(per_seed, "mean")
     success = rate(sum(r["successes"] for r in runs), sum(r["episodes"] for r in runs))
     return {"mean": mean, "ci95": [lo, hi], "episodes": len(values), "per_seed": per_seed,
             "worst_seed": worst["seed"], "worst_seed_mean": worst["mean"],
@@ -127,12 +125,10 @@ def pusht_heads(ctx: Context) -> list[Claim]:
             results[head].append(run)
         gifs += [Path(f) for f in per_seed[seed]["figures"]]
     rates = {h: pooled_coverage(runs) for h, runs in results.items()}
-    for h, p in rates.items():
+    for h in rates:
         name = h + (f" {chunk_of(h, r)}" if h.endswith("chunks") else "") + (
             f" (seed {r.train_seeds[0]})" if h in r.first_seed_only and len(r.train_seeds) > 1 else "")
-        ctx.heads.append(head_row(name, ENV_ID, r.demos,
-                                  pooled(results[h]), modes=counts(results[h]),
-                                  train_s=p["train_s"], ms_per_action=p["ms_per_action"]))
+        ctx.heads.append(head_row(name, ENV_ID, r.demos, pooled(results[h]), runs=results[h]))
     diff = rates["diffusion"]
     holds = diff["mean"] >= COVERAGE_GOAL
     figures = [_bar_figure(ctx, rates, r), *gifs]
