@@ -48,6 +48,10 @@ class Check:
     (then ``course-il assign`` computes it for every case in ``cases``);
     ``stand_ins`` names the earlier exercises the probe replaces by a correct
     stand-in when the student's own fails its check (``install_stand_ins``).
+    ``points`` are the exercise's (those of its nbgrader test cell ``test_<name>``);
+    ``timeout`` its wall-clock seconds in ``course-il grade`` when no ``--timeout`` is
+    given (None: ``limits.DEFAULT_TIMEOUT``) and ``measured`` the seconds its grading
+    took (None: ``contract.MEASURED_UNIT``), which ``autograder.contract`` lists.
     """
 
     name: str
@@ -57,6 +61,9 @@ class Check:
     cases: tuple[str, ...] = CASES
     uses_expected: bool = True
     stand_ins: tuple[str, ...] = ()
+    points: float = 0
+    timeout: float | None = None
+    measured: float | None = None
 
 
 # ------------------------------------------------------------------ messages
@@ -148,6 +155,77 @@ def loss_record(out: Any, model: Any, grads: Callable[[Any], Any] | None = None)
         except (TypeError, ValueError):
             rec["value"] = None
     return rec
+
+
+# ------------------------------------------------------------------ calling the student's code
+
+PROBE_ERRORS = (RuntimeError, IndexError, ValueError, TypeError)
+"""the exceptions of a student's function that a probe records as data (shapes, indices, dtypes): the judge
+explains them; anything else (``ExerciseNotDone``, a bug of the kit) propagates"""
+
+
+def f32(a: Any) -> Any:
+    """``a`` (a NumPy array or nested lists) as a contiguous float32 torch tensor: a probe's input."""
+    import torch
+
+    return torch.from_numpy(np.ascontiguousarray(np.asarray(a, dtype=np.float32)))
+
+
+def call_student(fn: Callable[..., Any], *args: Any, errors: tuple[type[BaseException], ...] = PROBE_ERRORS,
+                 **kwargs: Any) -> tuple[Any, str | None]:
+    """``(fn(*args, **kwargs), None)``, or ``(None, "ValueError: <first line>")`` when the student's code raised
+    one of ``errors`` (the judge explains it); other exceptions propagate."""
+    try:
+        return fn(*args, **kwargs), None
+    except errors as exc:
+        return None, f"{type(exc).__name__}: {str(exc).splitlines()[0][:300] if str(exc) else ''}"
+
+
+def unchanged(*tensors: Any) -> Callable[[], bool]:
+    """Copy the probe's input ``tensors`` now; the function returned says, later, whether the student's code
+    left every one of them as it was (no in-place change)."""
+    import torch
+
+    copies = [t.detach().clone() for t in tensors]
+    return lambda: all(torch.equal(t.detach(), c) for t, c in zip(tensors, copies))
+
+
+def as_floats(out: Any) -> list[float | None] | None:
+    """What a student's ``fit`` returned, as floats (None where an element is not a number), or None when it
+    is not a sequence at all."""
+    import torch
+
+    try:
+        items = list(out)
+    except TypeError:
+        return None
+    floats: list[float | None] = []
+    for x in items:
+        try:
+            floats.append(float(x.detach() if isinstance(x, torch.Tensor) else x))
+        except (TypeError, ValueError, RuntimeError):
+            floats.append(None)
+    return floats
+
+
+def probe_loss(loss_fn: Callable[..., Any], model: Any, inputs: tuple[Any, ...], generator: Any, global_seed: int,
+               errors: tuple[type[BaseException], ...] = PROBE_ERRORS) -> dict[str, Any]:
+    """Run a student's loss ``loss_fn(model, *inputs, generator)`` on the check's recording ``model`` (its
+    ``calls``: one record per forward), torch's global RNG seeded with ``global_seed`` (a loss that draws from
+    it, not from ``generator``, changes with it): ``loss_record`` with the number of model calls, the first
+    call and whether the inputs were left alone, or for one of ``errors`` an ``error`` record with the
+    student's line that raised it."""
+    kept = unchanged(*inputs)
+    with isolated_rng(global_seed):
+        try:
+            out = loss_fn(model, *inputs, generator)
+        except errors as exc:  # shapes, dtypes: the judge explains them
+            return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {first_line(exc)}",
+                    "where": student_line(exc), "call": model.calls[0] if model.calls else None,
+                    "inputs_unchanged": kept()}
+    n_calls = len(model.calls)
+    return {**loss_record(out, model), "n_calls": n_calls, "call": model.calls[0] if model.calls else None,
+            "inputs_unchanged": kept()}
 
 
 # ------------------------------------------------------------------ plain data
@@ -343,6 +421,56 @@ def judge_success(data: dict[str, Any], success_min: float, policy: str, hint: s
              expected=f"success >= {success_min:.0%}", got=f"{rate:.0%} ({reasons})", hint=hint)
 
 
+def recipe_budget(recipe: Any, **extra: Any) -> dict[str, Any]:
+    """An integration check's budget as the plain dict its probe data carry (``config``): a ``Recipe``'s
+    demonstration episodes (``n_demos``), gradient steps, batch size, learning rate, the policy's width and
+    depth (``hidden``, ``depth``), seeded evaluation episodes (``n_eval``) and its first training seed
+    (``seed``: data, initialisation and minibatches), with the check's own fields (``extra``: the
+    demonstrator mix, the evaluation seed, the head's settings)."""
+    return {"n_demos": recipe.n_demos, "n_steps": recipe.n_steps, "batch_size": recipe.batch_size, "lr": recipe.lr,
+            "hidden": recipe.hidden, "depth": recipe.depth, "n_eval": recipe.n_eval, "seed": recipe.train_seeds[0],
+            **extra}
+
+
+def integration_probe(env_id: str, cfg: dict[str, Any], make_policy: Callable[[Any], Any], loss_fn: Callable[..., Any],
+                      fit: Callable[..., Any], make_agent: Callable[[Any], Any], salted: bool = True, window: int = 50,
+                      before_eval: Callable[[Any, Any], dict[str, Any]] | None = None,
+                      after_eval: Callable[[Any], dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The probe of an integration check: train a policy with the student's functions on seeded expert
+    demonstrations and evaluate it on seeded episodes, all under ``isolated_rng(cfg["seed"])``.
+
+    ``cfg`` is the budget (``recipe_budget``, with ``mix`` and ``eval_seed``); ``make_policy(demos)`` builds the
+    head with the student's plug-ins, ``fit(policy, loss_fn, demos, ...)`` trains it (``timed_fit``: the
+    student's ``fit`` or the kit's ``train_loop``) and ``make_agent(policy)`` acts with it. The evaluation
+    seed is ``probe_seed(eval_seed)`` when ``salted`` (the instructor's salt moves it), else ``eval_seed``
+    itself. ``before_eval(policy, demos)`` and ``after_eval(result)`` add the check's own measurements (an
+    ``after_eval`` keeps the trajectories). The data: ``config``, ``n_transitions``, ``final_loss`` (the mean
+    of the last ``window`` losses, None without any), those measurements, ``evaluation_record`` and the
+    seconds of training and in all."""
+    from course_il.evaluate import evaluate
+
+    with isolated_rng(cfg["seed"]):
+        t0 = time.perf_counter()
+        demos = integration_demos(env_id, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
+        policy = make_policy(demos)
+        out, t_train = timed_fit(fit, policy, loss_fn, demos, cfg)
+        losses = as_floats(out)
+        measured = before_eval(policy, demos) if before_eval is not None else {}
+        result = evaluate(env_id, make_agent(policy), n_episodes=cfg["n_eval"],
+                          seed=probe_seed(cfg["eval_seed"]) if salted else cfg["eval_seed"],
+                          **({"keep_trajectories": True} if after_eval is not None else {}))
+        return {
+            "config": dict(cfg),
+            "n_transitions": len(demos),
+            "final_loss": float(np.mean([x for x in losses[-window:] if x is not None])) if losses else None,
+            **measured,
+            **evaluation_record(result),
+            **(after_eval(result) if after_eval is not None else {}),
+            "seconds_training": t_train,
+            "seconds_total": time.perf_counter() - t0,
+        }
+
+
 def run_integration(check: Check, fns: tuple[Callable[..., Any], ...], notebook: str, success_min: float,
                     detail: Callable[[dict[str, Any]], str]) -> dict[str, Any]:
     """An integration check in the notebook: run it (``run_in_process``, quietly), then print one line,
@@ -352,6 +480,41 @@ def run_integration(check: Check, fns: tuple[Callable[..., Any], ...], notebook:
           f"{detail(data)}, {data['seconds_total']:.1f} s")
     print_stand_ins(check, data)
     return data
+
+
+def front_end(checks: dict[str, Check], name: str, notebook: str, doc: str, success_min: float | None = None,
+              detail: Callable[[dict[str, Any]], str] | None = None,
+              report: Callable[[dict[str, Any]], str] | None = None) -> Callable[..., None]:
+    """The notebook's ``check_<name>(<its functions>, hidden=False)``: ``run_in_process`` of ``checks[name]``
+    (looked up when it runs, so the stand-ins ``install_stand_ins`` put in the dict are used); ``doc`` is its
+    docstring. With ``detail`` or ``report`` it is an integration check's, ``check_<name>(<its functions>)``:
+    ``run_integration`` with its threshold ``success_min`` and the line's ``detail``, or (``report``) the line
+    ``check_<name>: passed: <report(data)>`` and the stand-ins' note."""
+    import inspect
+
+    positional = inspect.Parameter.POSITIONAL_OR_KEYWORD
+    params = [inspect.Parameter(f, positional) for f in checks[name].functions]
+    if detail is None and report is None:
+        params.append(inspect.Parameter("hidden", positional, default=False))
+    signature = inspect.Signature(params, return_annotation=None)
+
+    def check(*args: Any, **kwargs: Any) -> None:
+        bound = signature.bind(*args, **kwargs)  # a TypeError names a missing or extra argument
+        bound.apply_defaults()
+        fns = tuple(bound.arguments[f] for f in checks[name].functions)
+        if report is not None:
+            data = run_in_process(checks[name], fns, notebook, quiet=True)
+            print(f"check_{name}: passed: {report(data)}")
+            print_stand_ins(checks[name], data)
+        elif detail is not None:
+            run_integration(checks[name], fns, notebook, success_min, detail)
+        else:
+            run_in_process(checks[name], fns, notebook, bound.arguments["hidden"])
+
+    check.__name__ = check.__qualname__ = f"check_{name}"
+    check.__doc__ = doc
+    check.__signature__ = signature  # type: ignore[attr-defined]
+    return check
 
 
 # ------------------------------------------------------------------ expected data
