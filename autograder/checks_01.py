@@ -17,7 +17,6 @@ the student's ``mse_bc_loss``.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -25,9 +24,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, evaluation_record, fail, install_stand_ins, integration_demos,
-                             isolated_rng, judge_success, loss_record, plain, probe_seed, require_expected,
-                             run_in_process, run_integration, seeded_parameters, timed_fit, type_name, warm_checks)
+from autograder.core import (Check, allclose, as_floats, close, fail, front_end, install_stand_ins, integration_probe,
+                             isolated_rng, judge_success, loss_record, plain, probe_seed, recipe_budget,
+                             require_expected, seeded_parameters, type_name, unchanged, warm_checks)
 from course_il.recipe import FAST
 
 NOTEBOOK = "01_behavior_cloning"
@@ -86,14 +85,14 @@ def _probe_loss_once(mse_bc_loss: Callable[..., Any], batch: int, obs_dim: int, 
     if perfect:  # a policy that reproduces the demonstrated actions exactly
         with torch.no_grad():
             act = net(obs).clone()
-    obs_before, act_before = obs.clone(), act.clone()
+    kept = unchanged(obs, act)
     out = mse_bc_loss(net, obs, act)
     rec: dict[str, Any] = {"B": batch, "O": obs_dim, "D": act_dim}
     if isinstance(out, torch.Tensor):  # read before loss_record's backward
         rec.update(dtype=str(out.dtype).replace("torch.", ""), has_grad_fn=out.grad_fn is not None,
                    values=plain(out.detach().reshape(-1).double()[:64]))
     rec.update(loss_record(out, net, grads=_grads))  # the gradients' values, which the judge compares
-    rec["inputs_unchanged"] = bool(torch.equal(obs, obs_before) and torch.equal(act, act_before))
+    rec["inputs_unchanged"] = kept()
     return rec
 
 
@@ -202,11 +201,6 @@ def judge_mse_bc_loss(data: dict[str, Any], expected: dict[str, Any] | None, hid
                  hint="is part of the computation detached or replaced by a constant? compute it directly from policy(obs)")
 
 
-def check_mse_bc_loss(mse_bc_loss: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``mse_bc_loss(policy, obs (B, O), act (B, D)) -> scalar tensor``."""
-    run_in_process(CHECKS["mse_bc_loss"], (mse_bc_loss,), NOTEBOOK, hidden)
-
-
 # ====================================================================== fit
 
 # case -> problem size and fit's arguments. A run of ~60 small steps takes milliseconds.
@@ -278,20 +272,6 @@ def _fit_problem(case: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.from_numpy(obs), torch.from_numpy(act)
 
 
-def _as_floats(out: Any) -> list[float | None] | None:
-    try:
-        items = list(out)
-    except TypeError:
-        return None
-    floats: list[float | None] = []
-    for x in items:
-        try:
-            floats.append(float(x.detach() if isinstance(x, torch.Tensor) else x))
-        except (TypeError, ValueError, RuntimeError):
-            floats.append(None)
-    return floats
-
-
 def _is_subsequence(values: list[float | None] | None, recorded: list[float]) -> bool:
     """Each returned loss equals a value loss_fn returned, in order (loss_fn may be called more than once a step)."""
     if values is None:
@@ -318,7 +298,7 @@ def _run_fit(fit: Callable[..., Any], case: dict[str, Any], gen_seed: int, n_ste
         # tensors still on the autograd graph (each keeps its step's graph alive), not merely tensors
         "elements_attached": (any(isinstance(x, torch.Tensor) and x.grad_fn is not None for x in out)
                               if isinstance(out, (list, tuple)) else None),
-        "losses": _as_floats(out),
+        "losses": as_floats(out),
         "loss_fn_values": loss_fn.values,
         "n_loss_calls": len(loss_fn.values),
         "n_sample_calls": len(dataset.batch_sizes),
@@ -500,29 +480,14 @@ def judge_fit(data: dict[str, Any], expected: dict[str, Any] | None, hidden: boo
                   "loss_fn, zero_grad, backward, step; record the loss of that step's minibatch")
 
 
-def check_fit(fit: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``fit(policy, loss_fn, dataset, n_steps, batch_size, lr, generator) -> list[float]``."""
-    run_in_process(CHECKS["fit"], (fit,), NOTEBOOK, hidden)
-
-
 # ====================================================================== integration
 
 ENV_ID = "course_il/ObstacleAvoid-v0"
 # The check's budget: the kit's fast recipe (course_il.recipe.FAST: its batch size and learning rate),
 # with more steps and fewer evaluation episodes; data and evaluation seeds of its own.
 INTEGRATION_RECIPE = FAST.replace(name="check_01", n_steps=2000, n_eval=20, train_seeds=(0,))
-INTEGRATION = {
-    "mix": "one",                                # one demonstrator (always left)
-    "n_demos": INTEGRATION_RECIPE.n_demos,       # demonstration episodes
-    "n_steps": INTEGRATION_RECIPE.n_steps,       # gradient steps of the student's fit
-    "batch_size": INTEGRATION_RECIPE.batch_size,
-    "lr": INTEGRATION_RECIPE.lr,
-    "hidden": INTEGRATION_RECIPE.hidden,         # the MLP policy's width and depth
-    "depth": INTEGRATION_RECIPE.depth,
-    "n_eval": INTEGRATION_RECIPE.n_eval,         # seeded evaluation episodes
-    "seed": INTEGRATION_RECIPE.train_seeds[0],
-    "eval_seed": 900_000,                        # far from the seeds the notebook uses
-}
+INTEGRATION = recipe_budget(INTEGRATION_RECIPE, mix="one",  # one demonstrator (always left)
+                            eval_seed=900_000)              # far from the seeds the notebook uses
 SUCCESS_MIN = 0.8          # success rate the trained policy must reach
 ACTION_ERROR_MAX = 0.05    # mean |pi(s) - a| over the demonstrations after training
 
@@ -534,35 +499,21 @@ def warm() -> None:
 
 def probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Trains an ``MLPPolicy`` with the student's ``fit`` and ``mse_bc_loss`` on one-demonstrator
-    ObstacleAvoid demos (seeded, fixed budget) and evaluates it on seeded episodes."""
-    # the caller's RNG is left alone, and whatever the student's code draws comes from a seeded one
-    with isolated_rng(INTEGRATION["seed"]):
-        return _probe_bc_integration(mse_bc_loss, fit, INTEGRATION)
-
-
-def _probe_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any], cfg: dict[str, Any]) -> dict[str, Any]:
-    from course_il.evaluate import evaluate
+    ObstacleAvoid demos (seeded, fixed budget) and evaluates it on seeded episodes (``core.integration_probe``)."""
     from course_il.policies import TorchAgent, policy_for_env
 
-    t0 = time.perf_counter()
-    demos = integration_demos(ENV_ID, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
-    policy = policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"], seed=cfg["seed"])  # seeds its own init: the global RNG is still fresh
-    out, t_train = timed_fit(fit, policy, mse_bc_loss, demos, cfg)
-    losses = _as_floats(out)
-    obs, act = demos.tensors()
-    with torch.no_grad():
-        policy.eval()
-        action_error = float(torch.mean(torch.abs(policy(obs) - act)))  # an L1 metric of our own, not the loss
-    result = evaluate(ENV_ID, TorchAgent(policy), n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]))
-    return {
-        "config": dict(cfg),
-        "n_transitions": len(demos),
-        "final_loss": float(np.mean([x for x in losses[-50:] if x is not None])) if losses else None,
-        "action_error": action_error,
-        **evaluation_record(result),
-        "seconds_training": t_train,
-        "seconds_total": time.perf_counter() - t0,
-    }
+    cfg = INTEGRATION
+
+    def action_error(policy: nn.Module, demos: Any) -> dict[str, Any]:  # an L1 metric of our own, not the loss
+        obs, act = demos.tensors()
+        with torch.no_grad():
+            policy.eval()
+            return {"action_error": float(torch.mean(torch.abs(policy(obs) - act)))}
+
+    # the policy seeds its own init: the global RNG is still fresh
+    return integration_probe(ENV_ID, cfg, lambda demos: policy_for_env(ENV_ID, hidden=cfg["hidden"], depth=cfg["depth"],
+                                                                       seed=cfg["seed"]),
+                             mse_bc_loss, fit, TorchAgent, before_eval=action_error)
 
 
 def judge_bc_integration(data: dict[str, Any], expected: dict[str, Any] | None = None, hidden: bool = False) -> None:
@@ -578,12 +529,6 @@ def judge_bc_integration(data: dict[str, Any], expected: dict[str, Any] | None =
                   hint="the reference solution passes with this budget; compare your fit with the hints of Exercise 2")
 
 
-def check_bc_integration(mse_bc_loss: Callable[..., Any], fit: Callable[..., Any]) -> None:
-    """Train behavior cloning with the student's two functions and require the success threshold."""
-    run_integration(CHECKS["bc_integration"], (mse_bc_loss, fit), NOTEBOOK, SUCCESS_MIN,
-                    lambda data: f"mean |pi(s) - a| {data['action_error']:.3f}")
-
-
 # ====================================================================== stand-ins
 # Where a check reaches the functions below and the student's fails its own check, it runs with the
 # reference solution's instead (autograder.core.install_stand_ins, from solutions/: the instructor's
@@ -595,9 +540,20 @@ USES: dict[str, tuple[str, ...]] = {"bc_integration": ("mse_bc_loss", "fit")}
 # ====================================================================== registry
 
 CHECKS: dict[str, Check] = {
-    "mse_bc_loss": Check("mse_bc_loss", ("mse_bc_loss",), probe_mse_bc_loss, judge_mse_bc_loss),
-    "fit": Check("fit", ("fit",), probe_fit, judge_fit),
+    "mse_bc_loss": Check("mse_bc_loss", ("mse_bc_loss",), probe_mse_bc_loss, judge_mse_bc_loss, points=3),
+    "fit": Check("fit", ("fit",), probe_fit, judge_fit, points=4),
     "bc_integration": Check("bc_integration", ("mse_bc_loss", "fit"), probe_bc_integration, judge_bc_integration,
-                            cases=("visible",), uses_expected=False),
+                            cases=("visible",), uses_expected=False, points=3, measured=7.0),
 }
 install_stand_ins(CHECKS, NOTEBOOK, USES)
+
+
+# ====================================================================== the notebook's front ends
+
+check_mse_bc_loss = front_end(CHECKS, "mse_bc_loss", NOTEBOOK,
+    "Check a student's ``mse_bc_loss(policy, obs (B, O), act (B, D)) -> scalar tensor``.")
+check_fit = front_end(CHECKS, "fit", NOTEBOOK,
+    "Check a student's ``fit(policy, loss_fn, dataset, n_steps, batch_size, lr, generator) -> list[float]``.")
+check_bc_integration = front_end(CHECKS, "bc_integration", NOTEBOOK,
+    "Train behavior cloning with the student's two functions and require the success threshold.",
+    SUCCESS_MIN, lambda data: f"mean |pi(s) - a| {data['action_error']:.3f}")

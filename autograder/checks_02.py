@@ -30,7 +30,6 @@ samples the tests were run on, and passes.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from statistics import NormalDist
 from typing import Any
@@ -38,9 +37,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import (Check, evaluation_record, fail, install_stand_ins, integration_demos, isolated_rng,
-                             judge_success, plain, probe_seed, run_in_process, run_integration, timed_fit, type_name,
-                             warm_checks)
+from autograder.core import (Check, fail, front_end, install_stand_ins, integration_probe, isolated_rng, judge_success,
+                             plain, probe_seed, recipe_budget, type_name, unchanged, warm_checks)
+from course_il.recipe import Recipe
 
 NOTEBOOK = "02_gaussian_mixtures"
 LOG_2PI = math.log(2 * math.pi)
@@ -154,7 +153,7 @@ def lp_extreme_inputs(seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tens
 def _probe_lp_once(gmm_log_prob: Callable[..., Any], inputs: tuple[torch.Tensor, ...],
                    grads: bool = False) -> dict[str, Any]:
     logits, means, log_stds, act = (x.clone().requires_grad_(grads and i < 3) for i, x in enumerate(inputs))
-    before = [x.detach().clone() for x in (logits, means, log_stds, act)]
+    kept = unchanged(logits, means, log_stds, act)
     B = act.shape[0]
     try:
         out = gmm_log_prob(logits, means, log_stds, act)
@@ -175,7 +174,7 @@ def _probe_lp_once(gmm_log_prob: Callable[..., Any], inputs: tuple[torch.Tensor,
                     rec["backward_error"] = _error(exc)
             for name, x in (("logits", logits), ("means", means), ("log_stds", log_stds)):
                 rec["grads"][name] = None if x.grad is None else plain(x.grad.double())
-    rec["inputs_unchanged"] = all(torch.equal(x.detach(), b) for x, b in zip((logits, means, log_stds, act), before))
+    rec["inputs_unchanged"] = kept()
     return rec
 
 
@@ -367,11 +366,6 @@ def judge_gmm_log_prob(data: dict[str, Any], expected: dict[str, Any] | None = N
                      got="non-finite values" if not np.all(np.isfinite(got)) else f"first row {np.round(got.reshape(len(got), -1)[0][:4], 5).tolist()}",
                      hint="is part of the computation detached, clamped or replaced by a constant? "
                           "torch.clamp and .max() have zero gradient where they cut")
-
-
-def check_gmm_log_prob(gmm_log_prob: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``gmm_log_prob(logits (B,K), means (B,K,D), log_stds (B,K,D), act (B,D)) -> (B,)``."""
-    run_in_process(CHECKS["gmm_log_prob"], (gmm_log_prob,), NOTEBOOK, hidden)
 
 
 # ====================================================================== gmm_sample
@@ -630,28 +624,15 @@ def judge_gmm_sample(data: dict[str, Any], expected: dict[str, Any] | None = Non
                   "(no .squeeze() that drops them)")
 
 
-def check_gmm_sample(gmm_sample: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``gmm_sample(logits (B,K), means (B,K,D), log_stds (B,K,D), generator) -> (B, D)``."""
-    run_in_process(CHECKS["gmm_sample"], (gmm_sample,), NOTEBOOK, hidden)
-
-
 # ====================================================================== integration
 
 ENV_ID = "course_il/ObstacleAvoid-v0"
-INTEGRATION: dict[str, Any] = {
-    "mix": "many",          # left and right demonstrators, half each
-    "n_demos": 40,
-    "n_components": 5,
-    "hidden": 128,
-    "depth": 2,
-    "n_steps": 2000,
-    "batch_size": 256,
-    "lr": 2e-3,
-    "temperature": 0.25,    # sampling temperature of the agent (see notebook 02)
-    "n_eval": 20,
-    "seed": 0,
-    "eval_seed": 900_000,
-}
+INTEGRATION = recipe_budget(Recipe(name="check_02", n_demos=40, n_steps=2000, batch_size=256, lr=2e-3, hidden=128, depth=2,
+                                   n_eval=20, train_seeds=(0,)),
+                            mix="many",          # left and right demonstrators, half each
+                            n_components=5,
+                            temperature=0.25,    # sampling temperature of the agent (see notebook 02)
+                            eval_seed=900_000)
 SUCCESS_MIN = 0.7
 """Calibration with the reference solution: this budget with training seeds 0, 1, 2 reaches 95 %, 90 % and
 80 % success on the 20 evaluation episodes (the check trains with seed 0), in 17-31 s of training and
@@ -669,54 +650,34 @@ def warm() -> None:
 def probe_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable[..., Any],
                           hidden: bool = False) -> dict[str, Any]:
     """Trains a ``GMMPolicy`` with the student's two functions (the kit's ``train_loop``) on many-demonstrator
-    ObstacleAvoid demos, then evaluates it on seeded episodes, acting by the student's sampler."""
-    with isolated_rng(INTEGRATION["seed"]):
-        return _probe_gmm_integration(gmm_log_prob, gmm_sample, INTEGRATION)
-
-
-def _probe_gmm_integration(gmm_log_prob, gmm_sample, cfg: dict[str, Any]) -> dict[str, Any]:
-    from course_il.evaluate import evaluate
+    ObstacleAvoid demos, then evaluates it on seeded episodes, acting by the student's sampler
+    (``core.integration_probe``; the evaluation seed is not salted)."""
     from course_il.policies import TorchAgent
     from course_il.policies.gmm import gmm_policy_for_env
     from course_il.train import train_loop
 
-    t0 = time.perf_counter()
-    demos = integration_demos(ENV_ID, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
-    policy = gmm_policy_for_env(ENV_ID, cfg["n_components"], cfg["hidden"], cfg["depth"], log_prob_fn=gmm_log_prob,
-                                sample_fn=gmm_sample, seed=cfg["seed"])
+    cfg = INTEGRATION
     # PyTorch's default initialisation and a low sampling temperature: at this small budget that measured
     # better than means started on demonstrated actions at T=1 (50 %, 5 %, 50 % on training seeds 0-2)
 
     def nll(policy, obs, act):
         return -policy.log_prob(obs, act).mean()
 
-    losses, t_train = timed_fit(train_loop, policy, nll, demos, cfg)
-    agent = TorchAgent(policy, seed=cfg["seed"], mode="sample", temperature=cfg["temperature"])
-    result = evaluate(ENV_ID, agent, n_episodes=cfg["n_eval"], seed=cfg["eval_seed"])
-    return {
-        "config": dict(cfg),
-        "n_transitions": len(demos),
-        "final_loss": float(np.mean(losses[-50:])),
-        **evaluation_record(result),
-        "seconds_training": t_train,
-        "seconds_total": time.perf_counter() - t0,
-    }
+    return integration_probe(
+        ENV_ID, cfg, lambda demos: gmm_policy_for_env(ENV_ID, cfg["n_components"], cfg["hidden"], cfg["depth"],
+                                                      log_prob_fn=gmm_log_prob, sample_fn=gmm_sample, seed=cfg["seed"]),
+        nll, train_loop, lambda policy: TorchAgent(policy, seed=cfg["seed"], mode="sample", temperature=cfg["temperature"]),
+        salted=False)
 
 
 def judge_gmm_integration(data: dict[str, Any], expected: dict[str, Any] | None = None, hidden: bool = False) -> None:
     """The GMM policy trained with the student's functions gets round the course often enough."""
-    if not math.isfinite(data["final_loss"]):
+    if data["final_loss"] is None or not math.isfinite(data["final_loss"]):
         fail("training the GMM policy with your gmm_log_prob gave a non-finite loss",
              expected="a finite negative log-likelihood", got=data["final_loss"],
              hint="both unit checks above should pass first")
     judge_success(data, SUCCESS_MIN, "the GMM policy",
                   hint="the reference solution passes with this budget; make both unit checks pass first")
-
-
-def check_gmm_integration(gmm_log_prob: Callable[..., Any], gmm_sample: Callable[..., Any]) -> None:
-    """Train a GMM policy with the student's two functions and require the success threshold."""
-    run_integration(CHECKS["gmm_integration"], (gmm_log_prob, gmm_sample), NOTEBOOK, SUCCESS_MIN,
-                    lambda data: f"modes {data['modes']}")
 
 
 # ====================================================================== stand-ins
@@ -731,9 +692,21 @@ USES: dict[str, tuple[str, ...]] = {"gmm_integration": ("gmm_log_prob", "gmm_sam
 
 CHECKS: dict[str, Check] = {
     "gmm_log_prob": Check("gmm_log_prob", ("gmm_log_prob",), probe_gmm_log_prob, judge_gmm_log_prob,
-                          uses_expected=False),
-    "gmm_sample": Check("gmm_sample", ("gmm_sample",), probe_gmm_sample, judge_gmm_sample, uses_expected=False),
+                          uses_expected=False, points=4),
+    "gmm_sample": Check("gmm_sample", ("gmm_sample",), probe_gmm_sample, judge_gmm_sample, uses_expected=False,
+                        points=3),
     "gmm_integration": Check("gmm_integration", ("gmm_log_prob", "gmm_sample"), probe_gmm_integration,
-                             judge_gmm_integration, cases=("visible",), uses_expected=False),
+                             judge_gmm_integration, cases=("visible",), uses_expected=False, points=3, measured=13.0),
 }
 install_stand_ins(CHECKS, NOTEBOOK, USES)
+
+
+# ====================================================================== the notebook's front ends
+
+check_gmm_log_prob = front_end(CHECKS, "gmm_log_prob", NOTEBOOK,
+    "Check a student's ``gmm_log_prob(logits (B,K), means (B,K,D), log_stds (B,K,D), act (B,D)) -> (B,)``.")
+check_gmm_sample = front_end(CHECKS, "gmm_sample", NOTEBOOK,
+    "Check a student's ``gmm_sample(logits (B,K), means (B,K,D), log_stds (B,K,D), generator) -> (B, D)``.")
+check_gmm_integration = front_end(CHECKS, "gmm_integration", NOTEBOOK,
+    "Train a GMM policy with the student's two functions and require the success threshold.",
+    SUCCESS_MIN, lambda data: f"modes {data['modes']}")

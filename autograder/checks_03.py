@@ -32,16 +32,16 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import torch
 
-from autograder.core import (Check, allclose, evaluation_record, fail, install_stand_ins, integration_demos,
-                             isolated_rng, judge_success, plain, probe_seed, require_expected, run_in_process,
-                             run_integration, timed_fit, type_name, warm_checks)
+from autograder.core import (Check, allclose, fail, front_end, install_stand_ins, integration_probe, isolated_rng,
+                             judge_success, plain, probe_seed, recipe_budget, require_expected, type_name, unchanged,
+                             warm_checks)
+from course_il.recipe import Recipe
 
 NOTEBOOK = "03_autoregressive"
 ALPHA_TOTAL = 1e-3
@@ -131,7 +131,7 @@ def _probe_disc_once(discretize: Callable[..., Any], undiscretize: Callable[...,
     n = case["n_bins"]
     act, low, high = torch.from_numpy(act_np), torch.from_numpy(low_np), torch.from_numpy(high_np)
     bins = torch.from_numpy(bins_np).long()
-    before = [t.clone() for t in (act, low, high, bins)]
+    kept = unchanged(act, low, high, bins)
     rec: dict[str, Any] = {"n_bins": n, "shape_act": list(act.shape), "shape_bins": list(bins.shape)}
     out = discretize(act, low, high, n)
     rec["discretize"] = _tensor_record(out)
@@ -146,7 +146,7 @@ def _probe_disc_once(discretize: Callable[..., Any], undiscretize: Callable[...,
         rec["round_trip_bins"] = _tensor_record(discretize(undiscretize(every, low, high, n), low, high, n))
     except Exception as exc:  # a shape or dtype problem; the judge reports the first cause it finds
         rec["round_trip_error"] = f"{type(exc).__name__}: {exc}"
-    rec["inputs_unchanged"] = bool(all(torch.equal(a, b) for a, b in zip((act, low, high, bins), before)))
+    rec["inputs_unchanged"] = kept()
     return rec
 
 
@@ -344,11 +344,6 @@ def judge_discretize(data: dict[str, Any], expected: dict[str, Any] | None, hidd
         _judge_disc_case(name, data[name], expected[name], cases[name])
 
 
-def check_discretize(discretize: Callable[..., Any], undiscretize: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``discretize(act, low, high, n_bins) -> long (B, D)`` and ``undiscretize(bins, low, high, n_bins)``."""
-    run_in_process(CHECKS["discretize"], (discretize, undiscretize), NOTEBOOK, hidden)
-
-
 # ====================================================================== the known joint model
 
 
@@ -505,7 +500,7 @@ def _probe_lp_once(ar_log_prob: Callable[..., Any], spec: dict[str, Any]) -> dic
     model = JointModel(spec, requires_grad=True)
     states, bins_np = _lp_inputs(spec)
     obs, bins = model.obs(states), torch.from_numpy(bins_np).long()
-    before = (obs.clone(), bins.clone())
+    kept = unchanged(obs, bins)
     out = ar_log_prob(model.logits, obs, bins)
     rec = _tensor_record(out)
     rec["calls"] = _prev_record(model.calls, limit=3 * spec["D"] + 2)
@@ -516,7 +511,7 @@ def _probe_lp_once(ar_log_prob: Callable[..., Any], spec: dict[str, Any]) -> dic
             rec["grad"] = None if model.theta.grad is None else plain(model.theta.grad)
         except RuntimeError as exc:
             rec["backward_error"] = str(exc).split("\n")[0]
-    rec["inputs_unchanged"] = bool(torch.equal(obs, before[0]) and torch.equal(bins, before[1]))
+    rec["inputs_unchanged"] = kept()
     return rec
 
 
@@ -642,11 +637,6 @@ def judge_ar_log_prob(data: dict[str, Any], expected: dict[str, Any] | None = No
     """Verdict on ``probe_ar_log_prob`` data, against the known joint model rebuilt from its seed."""
     for name, spec in _LP_CASES["hidden" if hidden else "visible"].items():
         _judge_lp_case(name, data[name], spec)
-
-
-def check_ar_log_prob(ar_log_prob: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``ar_log_prob(logits_fn, obs (B, O), bins (B, D)) -> (B,)`` (teacher forcing)."""
-    run_in_process(CHECKS["ar_log_prob"], (ar_log_prob,), NOTEBOOK, hidden)
 
 
 # ====================================================================== ar_sample
@@ -877,29 +867,16 @@ def judge_ar_sample(data: dict[str, Any], expected: dict[str, Any] | None = None
              hint="torch.multinomial(probs, 1, generator=None) is fine")
 
 
-def check_ar_sample(ar_sample: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``ar_sample(logits_fn, obs, n_dims, generator=None, temperature=1.0) -> long (B, n_dims)``."""
-    run_in_process(CHECKS["ar_sample"], (ar_sample,), NOTEBOOK, hidden)
-
-
 # ====================================================================== integration
 
-INTEGRATION: dict[str, Any] = {
-    "env_id": "course_il/ObstacleAvoid-v0",
-    "mix": "many",         # left and right demonstrators, half each: two modes at every fork
-    "n_bins": 11,
-    "n_demos": 40,
-    "n_steps": 800,        # steps of the kit's train_loop
-    "batch_size": 256,
-    "lr": 3e-3,
-    "hidden": 128,
-    "depth": 2,
-    "order": [1, 0],       # predict the sideways velocity (which way round) first, then the forward one
-    "temperature": 0.5,    # acting temperature of the evaluation
-    "n_eval": 20,
-    "seed": 0,
-    "eval_seed": 900_000,  # far from the seeds the notebook uses
-}
+INTEGRATION = recipe_budget(Recipe(name="check_03", n_demos=40, n_steps=800, batch_size=256, lr=3e-3, hidden=128, depth=2,
+                                   n_eval=20, train_seeds=(0,)),  # n_steps: steps of the kit's train_loop
+                            env_id="course_il/ObstacleAvoid-v0",
+                            mix="many",         # left and right demonstrators, half each: two modes at every fork
+                            n_bins=11,
+                            order=[1, 0],       # predict the sideways velocity (which way round) first, then the forward one
+                            temperature=0.5,    # acting temperature of the evaluation
+                            eval_seed=900_000)  # far from the seeds the notebook uses
 SUCCESS_MIN = 0.8
 
 
@@ -912,34 +889,19 @@ def probe_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[
                          ar_log_prob: Callable[..., Any], ar_sample: Callable[..., Any],
                          hidden: bool = False) -> dict[str, Any]:
     """Trains the kit's ``AutoregressivePolicy`` with the student's four functions on many-demonstrator
-    demos (seeded, fixed budget) and evaluates it, sampling, on seeded episodes."""
-    with isolated_rng(INTEGRATION["seed"]):
-        return _probe_ar_integration(discretize, undiscretize, ar_log_prob, ar_sample, INTEGRATION)
-
-
-def _probe_ar_integration(discretize, undiscretize, ar_log_prob, ar_sample, cfg: dict[str, Any]) -> dict[str, Any]:
-    from course_il.evaluate import evaluate
+    demos (seeded, fixed budget) and evaluates it, sampling, on seeded episodes (``core.integration_probe``)."""
     from course_il.policies.autoregressive import AutoregressivePolicy, binned_agent, nll_loss
     from course_il.train import train_loop
 
-    t0 = time.perf_counter()
-    env_id = cfg["env_id"]
-    demos = integration_demos(env_id, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
-    policy = AutoregressivePolicy.for_env(env_id, n_bins=cfg["n_bins"], hidden=cfg["hidden"], depth=cfg["depth"],
-                                          seed=cfg["seed"], order=cfg["order"], discretize_fn=discretize,
-                                          undiscretize_fn=undiscretize,
-                                          log_prob_fn=ar_log_prob, sample_fn=ar_sample)
-    losses, t_train = timed_fit(train_loop, policy, nll_loss, demos, cfg)
-    result = evaluate(env_id, binned_agent(policy, seed=probe_seed(cfg["seed"]), temperature=cfg["temperature"]),
-                      n_episodes=cfg["n_eval"], seed=probe_seed(cfg["eval_seed"]))
-    return {
-        "config": dict(cfg),
-        "n_transitions": len(demos),
-        "final_loss": float(np.mean(losses[-50:])) if losses else None,
-        **evaluation_record(result),
-        "seconds_training": t_train,
-        "seconds_total": time.perf_counter() - t0,
-    }
+    cfg = INTEGRATION
+    return integration_probe(
+        cfg["env_id"], cfg,
+        lambda demos: AutoregressivePolicy.for_env(cfg["env_id"], n_bins=cfg["n_bins"], hidden=cfg["hidden"],
+                                                   depth=cfg["depth"], seed=cfg["seed"], order=cfg["order"],
+                                                   discretize_fn=discretize, undiscretize_fn=undiscretize,
+                                                   log_prob_fn=ar_log_prob, sample_fn=ar_sample),
+        nll_loss, train_loop,
+        lambda policy: binned_agent(policy, seed=probe_seed(cfg["seed"]), temperature=cfg["temperature"]))
 
 
 def judge_ar_integration(data: dict[str, Any], expected: dict[str, Any] | None = None, hidden: bool = False) -> None:
@@ -954,13 +916,6 @@ def judge_ar_integration(data: dict[str, Any], expected: dict[str, Any] | None =
                   hint="the reference solution passes with this budget; check the unit exercises' hints")
 
 
-def check_ar_integration(discretize: Callable[..., Any], undiscretize: Callable[..., Any],
-                         ar_log_prob: Callable[..., Any], ar_sample: Callable[..., Any]) -> None:
-    """Train the kit's autoregressive head with the student's four functions; require the success threshold."""
-    run_integration(CHECKS["ar_integration"], (discretize, undiscretize, ar_log_prob, ar_sample), NOTEBOOK,
-                    SUCCESS_MIN, lambda data: f"modes {data['modes']}")
-
-
 # ====================================================================== stand-ins
 # Where the integration check's student function fails its own check, it runs with the reference solution's
 # instead (autograder.core.install_stand_ins, from solutions/: the instructor's grading), so one mistake costs
@@ -973,10 +928,25 @@ USES: dict[str, tuple[str, ...]] = {"ar_integration": ("discretize", "ar_log_pro
 # ====================================================================== registry
 
 CHECKS: dict[str, Check] = {
-    "discretize": Check("discretize", ("discretize", "undiscretize"), probe_discretize, judge_discretize),
-    "ar_log_prob": Check("ar_log_prob", ("ar_log_prob",), probe_ar_log_prob, judge_ar_log_prob, uses_expected=False),
-    "ar_sample": Check("ar_sample", ("ar_sample",), probe_ar_sample, judge_ar_sample, uses_expected=False),
+    "discretize": Check("discretize", ("discretize", "undiscretize"), probe_discretize, judge_discretize, points=3),
+    "ar_log_prob": Check("ar_log_prob", ("ar_log_prob",), probe_ar_log_prob, judge_ar_log_prob, uses_expected=False,
+                         points=4),
+    "ar_sample": Check("ar_sample", ("ar_sample",), probe_ar_sample, judge_ar_sample, uses_expected=False, points=4),
     "ar_integration": Check("ar_integration", ("discretize", "undiscretize", "ar_log_prob", "ar_sample"),
-                            probe_ar_integration, judge_ar_integration, cases=("visible",), uses_expected=False),
+                            probe_ar_integration, judge_ar_integration, cases=("visible",), uses_expected=False,
+                            points=3, measured=12.0),
 }
 install_stand_ins(CHECKS, NOTEBOOK, USES)
+
+
+# ====================================================================== the notebook's front ends
+
+check_discretize = front_end(CHECKS, "discretize", NOTEBOOK,
+    "Check ``discretize(act, low, high, n_bins) -> long (B, D)`` and ``undiscretize(bins, low, high, n_bins)``.")
+check_ar_log_prob = front_end(CHECKS, "ar_log_prob", NOTEBOOK,
+    "Check ``ar_log_prob(logits_fn, obs (B, O), bins (B, D)) -> (B,)`` (teacher forcing).")
+check_ar_sample = front_end(CHECKS, "ar_sample", NOTEBOOK,
+    "Check ``ar_sample(logits_fn, obs, n_dims, generator=None, temperature=1.0) -> long (B, n_dims)``.")
+check_ar_integration = front_end(CHECKS, "ar_integration", NOTEBOOK,
+    "Train the kit's autoregressive head with the student's four functions; require the success threshold.",
+    SUCCESS_MIN, lambda data: f"modes {data['modes']}")

@@ -32,8 +32,8 @@ independently of ``cosine_beta_schedule``.
 
 from __future__ import annotations
 
+import functools
 import math
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -41,19 +41,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, evaluation_record, fail, first_line, install_stand_ins,
-                             integration_demos, isolated_rng, judge_success, loss_record, plain, probe_seed,
-                             require_expected, run_in_process, run_integration, seeded_parameters, student_line,
-                             timed_fit, type_name, warm_checks)
+from autograder.core import (Check, allclose, call_student, close, f32, fail, front_end, install_stand_ins,
+                             integration_probe, isolated_rng, judge_success, plain, probe_loss, probe_seed,
+                             recipe_budget, require_expected, seeded_parameters, type_name, unchanged, warm_checks)
+from course_il.recipe import Recipe
 
 NOTEBOOK = "04_diffusion"
 
 # ====================================================================== shared
 
-
-
-def _f32(a: Any) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(np.asarray(a, dtype=np.float32)))
 
 
 def _tensor_record(out: Any, limit: int = 4096) -> dict[str, Any]:
@@ -90,12 +86,8 @@ def _require_tensor(rec: dict[str, Any], what: str, shape: tuple[int, ...], hint
              hint="a division by sqrt(1 - alpha_bar) or by sqrt(alpha_bar) where it is 0, or a log of 0?")
 
 
-def _call(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> tuple[Any, str | None]:
-    """Call student code; shape errors become data (the judge explains them), other errors propagate."""
-    try:
-        return fn(*args, **kwargs), None
-    except (RuntimeError, IndexError, ValueError) as exc:
-        return None, f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}"
+_call = functools.partial(call_student, errors=(RuntimeError, IndexError, ValueError))
+"""call the student's function: shape errors become data (the judge explains them), other errors propagate"""
 
 
 # ====================================================================== cosine_beta_schedule
@@ -202,11 +194,6 @@ def judge_cosine_beta_schedule(data: dict[str, Any], expected: dict[str, Any] | 
              got=f"{got[k]:.6g}", hint=formula)
 
 
-def check_cosine_beta_schedule(cosine_beta_schedule: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``cosine_beta_schedule(T, s=0.008) -> betas (T,)``."""
-    run_in_process(CHECKS["cosine_beta_schedule"], (cosine_beta_schedule,), NOTEBOOK, hidden)
-
-
 # ====================================================================== q_sample
 
 # case -> (B, D, T, seed). The square case (B == D) is where a missing trailing dimension
@@ -239,9 +226,9 @@ def probe_q_sample(q_sample: Callable[..., Any], hidden: bool = False) -> dict[s
     with isolated_rng(0):
         for name, (B, D, T, seed) in _Q_CASES["hidden" if hidden else "visible"].items():
             inp = _q_inputs(B, D, T, seed)
-            x0, noise, ac = _f32(inp["x0"]), _f32(inp["noise"]), _f32(inp["ac"])
+            x0, noise, ac = f32(inp["x0"]), f32(inp["noise"]), f32(inp["ac"])
             t = torch.from_numpy(inp["t"])
-            before = [x0.clone(), noise.clone(), t.clone(), ac.clone()]
+            kept = unchanged(x0, noise, t, ac)
             rec: dict[str, Any] = {"B": B, "D": D, "T": T, "inputs": plain(inp)}
             out, err = _call(q_sample, x0, t, noise, ac)
             rec["out"] = _tensor_record(out) if err is None else {"type": "error", "error": err}
@@ -249,7 +236,7 @@ def probe_q_sample(q_sample: Callable[..., Any], hidden: bool = False) -> dict[s
             rec["zero_noise"] = _tensor_record(out0) if err0 is None else {"type": "error", "error": err0}
             outn, errn = _call(q_sample, torch.zeros_like(x0), t, noise, ac)
             rec["zero_x0"] = _tensor_record(outn) if errn is None else {"type": "error", "error": errn}
-            rec["inputs_unchanged"] = all(torch.equal(a, b) for a, b in zip(before, (x0, noise, t, ac)))
+            rec["inputs_unchanged"] = kept()
             data[name] = rec
     return data
 
@@ -321,11 +308,6 @@ def _coefficient(rec: dict[str, Any] | None, base: np.ndarray, B: int, D: int) -
     return np.asarray(rec["values"]).reshape(B, D) / base
 
 
-def check_q_sample(q_sample: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``q_sample(x0 (B, D), t (B,), noise (B, D), alphas_cumprod (T,)) -> x_t (B, D)``."""
-    run_in_process(CHECKS["q_sample"], (q_sample,), NOTEBOOK, hidden)
-
-
 # ====================================================================== diffusion_loss
 
 
@@ -363,28 +345,17 @@ _LOSS_CASES: dict[str, dict[str, Any]] = {
 
 def _loss_inputs(case: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     rng = np.random.default_rng(probe_seed(case["seed"] + 100))
-    obs = _f32(rng.normal(size=(case["B"], case["O"])))
-    act = _f32(rng.uniform(-1.0, 1.0, size=(case["B"], case["D"])))
-    ac = _f32(np.linspace(0.98, 0.02, case["T"]))  # strictly inside (0, 1): eps is recoverable from x_t
+    obs = f32(rng.normal(size=(case["B"], case["O"])))
+    act = f32(rng.uniform(-1.0, 1.0, size=(case["B"], case["D"])))
+    ac = f32(np.linspace(0.98, 0.02, case["T"]))  # strictly inside (0, 1): eps is recoverable from x_t
     return obs, act, ac
 
 
 def _run_loss(diffusion_loss: Callable[..., Any], case: dict[str, Any], gen_seed: int, global_seed: int) -> dict[str, Any]:
     obs, act, ac = _loss_inputs(case)
     model = _ProbeEps(case["O"], case["D"], case["T"], case["seed"])
-    before = [obs.clone(), act.clone(), ac.clone()]
-    with isolated_rng(global_seed):
-        try:
-            out = diffusion_loss(model, obs, act, ac, torch.Generator().manual_seed(probe_seed(gen_seed)))
-        except (RuntimeError, IndexError, ValueError, TypeError) as exc:  # shapes, dtypes: the judge explains them
-            return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {first_line(exc)}",
-                    "where": student_line(exc), "call": model.calls[0] if model.calls else None,
-                    "inputs_unchanged": all(torch.equal(a, b) for a, b in zip(before, (obs, act, ac)))}
-    n_calls = len(model.calls)
-    rec = {**loss_record(out, model), "n_calls": n_calls}
-    rec["call"] = model.calls[0] if model.calls else None
-    rec["inputs_unchanged"] = all(torch.equal(a, b) for a, b in zip(before, (obs, act, ac)))
-    return rec
+    return probe_loss(diffusion_loss, model, (obs, act, ac), torch.Generator().manual_seed(probe_seed(gen_seed)),
+                      global_seed)
 
 
 def probe_diffusion_loss(diffusion_loss: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
@@ -523,11 +494,6 @@ def _explain_loss_error(main: dict[str, Any], B: int, D: int, T: int, how: str) 
          got=err, hint=hint)
 
 
-def check_diffusion_loss(diffusion_loss: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``diffusion_loss(eps_model, obs, act, alphas_cumprod, generator=None) -> ()``."""
-    run_in_process(CHECKS["diffusion_loss"], (diffusion_loss,), NOTEBOOK, hidden)
-
-
 # ====================================================================== ddpm_step
 
 
@@ -536,9 +502,9 @@ class _LinearEps:
 
     def __init__(self, obs_dim: int, act_dim: int, T: int, seed: int):
         rng = np.random.default_rng(probe_seed(seed))
-        self.W = _f32(rng.normal(0, 0.8, size=(act_dim, act_dim)))
-        self.V = _f32(rng.normal(0, 0.8, size=(obs_dim, act_dim)))
-        self.c = _f32(rng.normal(0, 1.0, size=(act_dim,)))
+        self.W = f32(rng.normal(0, 0.8, size=(act_dim, act_dim)))
+        self.V = f32(rng.normal(0, 0.8, size=(obs_dim, act_dim)))
+        self.c = f32(rng.normal(0, 1.0, size=(act_dim,)))
         self.T = T
         self.calls: list[list[float]] = []
         self.t_kinds: list[dict[str, Any]] = []  # what t was: its type, dtype and shape
@@ -577,13 +543,13 @@ def probe_ddpm_step(ddpm_step: Callable[..., Any], hidden: bool = False) -> dict
     (mean + std * noise), and once with alphas passed where alphas_cumprod belongs (for diagnosis)."""
     case = _STEP_CASES["hidden" if hidden else "visible"]
     inp = _step_inputs(case)
-    obs, x, z, betas, ac = (_f32(inp[k]) for k in ("obs", "x", "z", "betas", "ac"))
+    obs, x, z, betas, ac = (f32(inp[k]) for k in ("obs", "x", "z", "betas", "ac"))
     data: dict[str, Any] = {"case": {k: v for k, v in case.items() if k != "ts"}, "betas": plain(inp["betas"]),
                             "ac": plain(inp["ac"]), "z": plain(inp["z"]), "steps": {}}
     with isolated_rng(0):
         for t in case["ts"]:
             model = _LinearEps(case["O"], case["D"], case["T"], case["seed"])
-            before = [obs.clone(), x.clone(), z.clone(), betas.clone(), ac.clone()]
+            kept = unchanged(obs, x, z, betas, ac)
             mean, err0 = _call(ddpm_step, model, obs, x, t, betas, ac, torch.zeros_like(z))
             noisy, err1 = _call(ddpm_step, model, obs, x, t, betas, ac, z)
             alt, _ = _call(ddpm_step, _LinearEps(case["O"], case["D"], case["T"], case["seed"]), obs, x, t, betas,
@@ -596,7 +562,7 @@ def probe_ddpm_step(ddpm_step: Callable[..., Any], hidden: bool = False) -> dict
                 "model_t": model.calls[0] if model.calls else None,
                 "model_t_kind": model.t_kinds[0] if model.t_kinds else None,
                 "n_model_calls": len(model.calls),
-                "inputs_unchanged": all(torch.equal(a, b) for a, b in zip(before, (obs, x, z, betas, ac))),
+                "inputs_unchanged": kept(),
             }
     return data
 
@@ -684,11 +650,6 @@ def judge_ddpm_step(data: dict[str, Any], expected: dict[str, Any] | None, hidde
                  got=list(noisy.reshape(-1)[:4]), hint=var_formula)
 
 
-def check_ddpm_step(ddpm_step: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``ddpm_step(eps_model, obs, x_t, t, betas, alphas_cumprod, noise) -> x_{t-1}``."""
-    run_in_process(CHECKS["ddpm_step"], (ddpm_step,), NOTEBOOK, hidden)
-
-
 # ====================================================================== samplers: the exact predictor
 
 
@@ -754,7 +715,7 @@ FAR = 0.4            # a sample farther than this from every mean lands between 
 
 def _sampler_obs(mix: dict[str, Any]) -> torch.Tensor:
     rng = np.random.default_rng(probe_seed(mix["seed"]))
-    return _f32(rng.uniform(-0.3, 0.3, size=(mix["B"], mix["O"])))
+    return f32(rng.uniform(-0.3, 0.3, size=(mix["B"], mix["O"])))
 
 
 def _sample_stats(out: Any, obs: torch.Tensor, mix: dict[str, Any]) -> dict[str, Any]:
@@ -781,8 +742,8 @@ def _run_sampler(fn: Callable[..., Any], mix: dict[str, Any], gen_seed: int, glo
     model = MixtureEps(mix["weights"], mix["means"], mix["std"], ac)
     obs = _sampler_obs(mix)
     D = len(mix["means"][0])
-    b, a = _f32(betas), _f32(ac)
-    before = [obs.clone(), b.clone(), a.clone()]
+    b, a = f32(betas), f32(ac)
+    kept = unchanged(obs, b, a)
     gen = torch.Generator().manual_seed(gen_seed)
     with isolated_rng(global_seed):
         if kind == "ddpm":
@@ -798,7 +759,7 @@ def _run_sampler(fn: Callable[..., Any], mix: dict[str, Any], gen_seed: int, glo
     rec["same_t"] = all(c["same_t"] for c in model.calls)
     rec["integer_t"] = all(c["integer"] for c in model.calls)
     rec["first_x"] = plain(model.first_x[:8].reshape(-1)) if model.first_x is not None else None
-    rec["inputs_unchanged"] = all(torch.equal(x, y) for x, y in zip(before, (obs, b, a)))
+    rec["inputs_unchanged"] = kept()
     return rec
 
 
@@ -1015,33 +976,15 @@ def _judge_ddim_wide(rec: dict[str, Any], ref: dict[str, Any], hint: str) -> Non
              got=rec["values"][:4], hint=hint)
 
 
-def check_ddpm_sample(ddpm_sample: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``ddpm_sample(eps_model, obs, act_dim, betas, generator=None) -> (B, D)`` with an exact predictor."""
-    run_in_process(CHECKS["ddpm_sample"], (ddpm_sample,), NOTEBOOK, hidden)
-
-
-def check_ddim_sample(ddim_sample: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None) -> (B, D)``."""
-    run_in_process(CHECKS["ddim_sample"], (ddim_sample,), NOTEBOOK, hidden)
-
-
 # ====================================================================== integration
 
 ENV_ID = "course_il/ObstacleAvoid-v0"
-INTEGRATION: dict[str, Any] = {
-    "mix": "many",         # left and right demonstrators, half each
-    "n_demos": 60,
-    "n_steps": 3000,       # Adam steps of the kit's train_loop
-    "batch_size": 256,
-    "lr": 3e-3,
-    "T": 20,               # diffusion steps of the student's cosine schedule
-    "hidden": 256,
-    "depth": 3,
-    "sampler": "ddpm",
-    "n_eval": 20,
-    "seed": 0,
-    "eval_seed": 900_000,
-}
+INTEGRATION = recipe_budget(Recipe(name="check_04", n_demos=60, n_steps=3000, batch_size=256, lr=3e-3, hidden=256, depth=3,
+                                   n_eval=20, train_seeds=(0,)),  # n_steps: Adam steps of the kit's train_loop
+                            mix="many",         # left and right demonstrators, half each
+                            T=20,               # diffusion steps of the student's cosine schedule
+                            sampler="ddpm",
+                            eval_seed=900_000)
 SUCCESS_MIN = 0.4          # the reference: 80 % (seed 0); MSE behavior cloning gets 0 % on this data
 SIDE_SHARE = (0.2, 0.8)    # share of forks passed on the left: both ways round
 
@@ -1054,39 +997,30 @@ def warm() -> None:
 def probe_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
                                 ddpm_sample: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
     """Trains the kit's ``DiffusionPolicy`` with the student's schedule, loss and DDPM sampler on
-    many-demonstrator ObstacleAvoid (fixed seeded budget) and evaluates it on seeded episodes."""
-    with isolated_rng(INTEGRATION["seed"]):
-        return _probe_integration(cosine_beta_schedule, diffusion_loss, ddpm_sample, INTEGRATION)
-
-
-def _probe_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
-                       ddpm_sample: Callable[..., Any], cfg: dict[str, Any]) -> dict[str, Any]:
-    from course_il.evaluate import evaluate
+    many-demonstrator ObstacleAvoid (fixed seeded budget) and evaluates it on seeded episodes
+    (``core.integration_probe``; the evaluation seed is not salted), with the share of forks passed on the left."""
     from course_il.policies import TorchAgent
     from course_il.policies.diffusion import DiffusionPolicy, EpsNet, diffusion_bc_loss
     from course_il.train import train_loop
 
-    t0 = time.perf_counter()
-    demos = integration_demos(ENV_ID, cfg["mix"], cfg["n_demos"], cfg["seed"])  # collected once per process
-    obs_dim, act_dim = demos.obs.shape[1], demos.act.shape[1]
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(cfg["seed"])
-        net = EpsNet(obs_dim, act_dim, hidden=cfg["hidden"], depth=cfg["depth"])
-    betas = cosine_beta_schedule(cfg["T"])
-    policy = DiffusionPolicy(net, betas, loss_fn=diffusion_loss, ddpm_sample=ddpm_sample, seed=cfg["seed"],
-                             sampler=cfg["sampler"]).normalize_to(demos.tensors()[1])
-    losses, t_train = timed_fit(train_loop, policy, diffusion_bc_loss, demos, cfg)
-    result = evaluate(ENV_ID, TorchAgent(policy, seed=cfg["seed"]), n_episodes=cfg["n_eval"], seed=cfg["eval_seed"],
-                      keep_trajectories=True)
-    sides = "".join(str((tr.final_info or {}).get("fork_sides", "")) for tr in result.trajectories or [])
-    return {
-        "config": dict(cfg),
-        "final_loss": float(np.mean(losses[-100:])) if losses else None,
-        **evaluation_record(result),
-        "left_share": sides.count("L") / len(sides) if sides else None,
-        "seconds_training": t_train,
-        "seconds_total": time.perf_counter() - t0,
-    }
+    cfg = INTEGRATION
+
+    def make_policy(demos: Any) -> DiffusionPolicy:
+        obs_dim, act_dim = demos.obs.shape[1], demos.act.shape[1]
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(cfg["seed"])
+            net = EpsNet(obs_dim, act_dim, hidden=cfg["hidden"], depth=cfg["depth"])
+        betas = cosine_beta_schedule(cfg["T"])
+        return DiffusionPolicy(net, betas, loss_fn=diffusion_loss, ddpm_sample=ddpm_sample, seed=cfg["seed"],
+                               sampler=cfg["sampler"]).normalize_to(demos.tensors()[1])
+
+    def left_share(result: Any) -> dict[str, Any]:
+        sides = "".join(str((tr.final_info or {}).get("fork_sides", "")) for tr in result.trajectories or [])
+        return {"left_share": sides.count("L") / len(sides) if sides else None}
+
+    return integration_probe(ENV_ID, cfg, make_policy, diffusion_bc_loss, train_loop,
+                             lambda policy: TorchAgent(policy, seed=cfg["seed"]), salted=False, window=100,
+                             after_eval=left_share)
 
 
 def judge_diffusion_integration(data: dict[str, Any], expected: dict[str, Any] | None = None,
@@ -1105,13 +1039,6 @@ def judge_diffusion_integration(data: dict[str, Any], expected: dict[str, Any] |
              hint="sampling should pick one of the two modes at random; check ddpm_sample's noise")
 
 
-def check_diffusion_integration(cosine_beta_schedule: Callable[..., Any], diffusion_loss: Callable[..., Any],
-                                ddpm_sample: Callable[..., Any]) -> None:
-    """Train the kit's diffusion policy with the student's functions and require the success threshold."""
-    run_integration(CHECKS["diffusion_integration"], (cosine_beta_schedule, diffusion_loss, ddpm_sample), NOTEBOOK,
-                    SUCCESS_MIN, lambda data: f"left at {data['left_share']:.0%} of the forks")
-
-
 # ====================================================================== stand-ins
 # Where a check reaches the functions below and the student's fails its own check, it runs with the
 # reference solution's instead (autograder.core.install_stand_ins, from solutions/: the instructor's
@@ -1128,14 +1055,36 @@ USES: dict[str, tuple[str, ...]] = {
 
 CHECKS: dict[str, Check] = {
     "cosine_beta_schedule": Check("cosine_beta_schedule", ("cosine_beta_schedule",), probe_cosine_beta_schedule,
-                                  judge_cosine_beta_schedule),
-    "q_sample": Check("q_sample", ("q_sample",), probe_q_sample, judge_q_sample),
-    "diffusion_loss": Check("diffusion_loss", ("diffusion_loss",), probe_diffusion_loss, judge_diffusion_loss),
-    "ddpm_step": Check("ddpm_step", ("ddpm_step",), probe_ddpm_step, judge_ddpm_step),
-    "ddpm_sample": Check("ddpm_sample", ("ddpm_sample",), probe_ddpm_sample, judge_ddpm_sample),
-    "ddim_sample": Check("ddim_sample", ("ddim_sample",), probe_ddim_sample, judge_ddim_sample),
+                                  judge_cosine_beta_schedule, points=2),
+    "q_sample": Check("q_sample", ("q_sample",), probe_q_sample, judge_q_sample, points=2),
+    "diffusion_loss": Check("diffusion_loss", ("diffusion_loss",), probe_diffusion_loss, judge_diffusion_loss,
+                            points=3),
+    "ddpm_step": Check("ddpm_step", ("ddpm_step",), probe_ddpm_step, judge_ddpm_step, points=3),
+    "ddpm_sample": Check("ddpm_sample", ("ddpm_sample",), probe_ddpm_sample, judge_ddpm_sample, points=3),
+    "ddim_sample": Check("ddim_sample", ("ddim_sample",), probe_ddim_sample, judge_ddim_sample, points=3),
+    # trains a diffusion policy: 27 s at load 3 from the zygote, 47 s in a fresh interpreter at load 5 (it once
+    # timed out at 60 s, a correct solution); its timeout is as long as an nbgrader test cell may run
     "diffusion_integration": Check("diffusion_integration", ("cosine_beta_schedule", "diffusion_loss", "ddpm_sample"),
                                    probe_diffusion_integration, judge_diffusion_integration,
-                                   cases=("visible",), uses_expected=False),
+                                   cases=("visible",), uses_expected=False, points=4, timeout=120.0, measured=47.0),
 }
 install_stand_ins(CHECKS, NOTEBOOK, USES)
+
+
+# ====================================================================== the notebook's front ends
+
+check_cosine_beta_schedule = front_end(CHECKS, "cosine_beta_schedule", NOTEBOOK,
+    "Check a student's ``cosine_beta_schedule(T, s=0.008) -> betas (T,)``.")
+check_q_sample = front_end(CHECKS, "q_sample", NOTEBOOK,
+    "Check a student's ``q_sample(x0 (B, D), t (B,), noise (B, D), alphas_cumprod (T,)) -> x_t (B, D)``.")
+check_diffusion_loss = front_end(CHECKS, "diffusion_loss", NOTEBOOK,
+    "Check a student's ``diffusion_loss(eps_model, obs, act, alphas_cumprod, generator=None) -> ()``.")
+check_ddpm_step = front_end(CHECKS, "ddpm_step", NOTEBOOK,
+    "Check a student's ``ddpm_step(eps_model, obs, x_t, t, betas, alphas_cumprod, noise) -> x_{t-1}``.")
+check_ddpm_sample = front_end(CHECKS, "ddpm_sample", NOTEBOOK,
+    "Check ``ddpm_sample(eps_model, obs, act_dim, betas, generator=None) -> (B, D)`` with an exact predictor.")
+check_ddim_sample = front_end(CHECKS, "ddim_sample", NOTEBOOK,
+    "Check ``ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None) -> (B, D)``.")
+check_diffusion_integration = front_end(CHECKS, "diffusion_integration", NOTEBOOK,
+    "Train the kit's diffusion policy with the student's functions and require the success threshold.",
+    SUCCESS_MIN, lambda data: f"left at {data['left_share']:.0%} of the forks")

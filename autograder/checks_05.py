@@ -23,8 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from autograder.core import (Check, allclose, close, fail, plain, probe_seed, require_expected, run_in_process,
-                             type_name)
+from autograder.core import (Check, allclose, close, fail, front_end, plain, probe_seed, require_expected, type_name)
 
 NOTEBOOK = "05_covariate_shift"
 
@@ -219,11 +218,6 @@ def judge_state_visitation(data: dict[str, Any], expected: dict[str, Any] | None
         _judge_visit_case(name, data[name], expected[name], shape)
     g, eg = data["gridworld"], expected["gridworld"]
     _judge_visit_case("GridWorld rollouts", g, eg, tuple(eg["shape"]))
-
-
-def check_state_visitation(state_visitation: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``state_visitation(trajectories, shape) -> (H, W)`` distribution."""
-    run_in_process(CHECKS["state_visitation"], (state_visitation,), NOTEBOOK, hidden)
 
 
 # ====================================================================== expected_mistakes
@@ -468,15 +462,19 @@ def judge_expected_mistakes(data: dict[str, Any], expected: dict[str, Any] | Non
                  expected=ref["value"], got=rec["value"], hint=_SPEC)
 
 
-def check_expected_mistakes(expected_mistakes: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``expected_mistakes(env, policy, expert, horizon, n_episodes, seed) -> float``."""
-    run_in_process(CHECKS["expected_mistakes"], (expected_mistakes,), NOTEBOOK, hidden)
-
-
 # ====================================================================== registry
 
 CHECKS: dict[str, Check] = {
-    "state_visitation": Check("state_visitation", ("state_visitation",), probe_state_visitation, judge_state_visitation),
+    "state_visitation": Check("state_visitation", ("state_visitation",), probe_state_visitation, judge_state_visitation,
+                              points=3),
     "expected_mistakes": Check("expected_mistakes", ("expected_mistakes",), probe_expected_mistakes,
-                               judge_expected_mistakes),
+                               judge_expected_mistakes, points=4),
 }
+
+
+# ====================================================================== the notebook's front ends
+
+check_state_visitation = front_end(CHECKS, "state_visitation", NOTEBOOK,
+    "Check a student's ``state_visitation(trajectories, shape) -> (H, W)`` distribution.")
+check_expected_mistakes = front_end(CHECKS, "expected_mistakes", NOTEBOOK,
+    "Check a student's ``expected_mistakes(env, policy, expert, horizon, n_episodes, seed) -> float``.")

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from autograder.core import Check, close, fail, plain, probe_seed, run_in_process, type_name
+from autograder.core import (Check, close, fail, front_end, plain, probe_seed, type_name)
 
 NOTEBOOK = "06_dagger"
 
@@ -552,11 +552,6 @@ def judge_dagger(data: dict[str, Any], expected: dict[str, Any] | None = None, h
         "n_unsafe": "the episodes of this round that failed (Drive.failed)"})
 
 
-def check_dagger(dagger: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round, beta_schedule, seed)``."""
-    run_in_process(CHECKS["dagger"], (dagger,), NOTEBOOK, hidden)
-
-
 # ====================================================================== hg_dagger
 
 _HG_CASES = {
@@ -699,12 +694,6 @@ def _hg_history(run: dict[str, Any], rounds: list[list[dict[str, Any]]]) -> list
     return want
 
 
-def check_hg_dagger(hg_dagger: Callable[..., Any], hidden: bool = False) -> None:
-    """Check a student's ``hg_dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round,
-    should_intervene, seed)``."""
-    run_in_process(CHECKS["hg_dagger"], (hg_dagger,), NOTEBOOK, hidden)
-
-
 # ====================================================================== integration
 
 INTEGRATION = {
@@ -770,20 +759,27 @@ def judge_dagger_integration(data: dict[str, Any], expected: dict[str, Any] | No
                   f"({cfg['n_rounds']} rounds of {cfg['episodes_per_round']} episodes)")
 
 
-def check_dagger_integration(dagger: Callable[..., Any]) -> None:
-    """Train with the student's ``dagger`` on the lava corridor and require the success threshold."""
-    data = run_in_process(CHECKS["dagger_integration"], (dagger,), NOTEBOOK, quiet=True)
-    d, bc = data["dagger"], data["bc"]
-    print(f"check_dagger_integration: passed: success {d['successes'] / d['episodes']:.0%} with DAgger "
-          f"({d['n_labels']} expert labels) vs {bc['successes'] / bc['episodes']:.0%} with behavior cloning alone "
-          f"(threshold {SUCCESS_MIN:.0%}), {data['seconds']:.1f} s")
-
-
 # ====================================================================== registry
 
 CHECKS: dict[str, Check] = {
-    "dagger": Check("dagger", ("dagger",), probe_dagger, judge_dagger, uses_expected=False),
-    "hg_dagger": Check("hg_dagger", ("hg_dagger",), probe_hg_dagger, judge_hg_dagger, uses_expected=False),
+    "dagger": Check("dagger", ("dagger",), probe_dagger, judge_dagger, uses_expected=False, points=5),
+    "hg_dagger": Check("hg_dagger", ("hg_dagger",), probe_hg_dagger, judge_hg_dagger, uses_expected=False, points=4),
     "dagger_integration": Check("dagger_integration", ("dagger",), probe_dagger_integration, judge_dagger_integration,
-                                cases=("visible",), uses_expected=False),
+                                cases=("visible",), uses_expected=False, points=3),
 }
+
+
+# ====================================================================== the notebook's front ends
+
+check_dagger = front_end(CHECKS, "dagger", NOTEBOOK,
+    "Check a student's ``dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round, beta_schedule, "
+    "seed)``.")
+check_hg_dagger = front_end(CHECKS, "hg_dagger", NOTEBOOK,
+    "Check a student's ``hg_dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round, "
+    "should_intervene, seed)``.")
+check_dagger_integration = front_end(CHECKS, "dagger_integration", NOTEBOOK,
+    "Train with the student's ``dagger`` on the lava corridor and require the success threshold.",
+    report=lambda data: (f"success {data['dagger']['successes'] / data['dagger']['episodes']:.0%} with DAgger "
+                         f"({data['dagger']['n_labels']} expert labels) vs "
+                         f"{data['bc']['successes'] / data['bc']['episodes']:.0%} with behavior cloning alone "
+                         f"(threshold {SUCCESS_MIN:.0%}), {data['seconds']:.1f} s"))

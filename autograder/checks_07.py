@@ -30,18 +30,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from autograder.core import (Check, fail, install_stand_ins, isolated_rng, plain, print_stand_ins, probe_seed,
-                             require_expected, run_in_process, type_name, warm_checks)
+from autograder.core import (Check, call_student, fail, front_end, install_stand_ins, isolated_rng, plain, probe_seed,
+                             require_expected, type_name, unchanged, warm_checks)
 
 NOTEBOOK = "07_pusht"
-
-
-def _call(fn: Callable[..., Any], *args: Any) -> tuple[Any, str | None]:
-    """Call student code; shape and index errors become data (the judge explains them)."""
-    try:
-        return fn(*args), None
-    except (RuntimeError, IndexError, ValueError, TypeError) as exc:
-        return None, f"{type(exc).__name__}: {str(exc).splitlines()[0][:300] if str(exc) else ''}"
 
 
 def _record(out: Any) -> dict[str, Any]:
@@ -102,8 +94,8 @@ def probe_chunk_demos(chunk_demos: Callable[..., Any], hidden: bool = False) -> 
             obs = torch.tensor(inp["obs"], dtype=torch.float32)
             act = torch.tensor(inp["act"], dtype=torch.float32)
             starts = torch.tensor(inp["starts"], dtype=torch.long)
-            before = [obs.clone(), act.clone(), starts.clone()]
-            out, err = _call(chunk_demos, obs, act, starts, To, Tp)
+            kept = unchanged(obs, act, starts)
+            out, err = call_student(chunk_demos, obs, act, starts, To, Tp)
             rec: dict[str, Any] = {"lengths": list(lengths), "O": O, "D": D, "To": To, "Tp": Tp}
             if err is not None:
                 rec["error"] = err
@@ -111,7 +103,7 @@ def probe_chunk_demos(chunk_demos: Callable[..., Any], hidden: bool = False) -> 
                 rec["returned"] = type_name(out) + (f" of length {len(out)}" if isinstance(out, (tuple, list)) else "")
             else:
                 rec["obs_chunks"], rec["act_chunks"] = _record(out[0]), _record(out[1])
-            rec["inputs_unchanged"] = all(torch.equal(a, b) for a, b in zip(before, (obs, act, starts)))
+            rec["inputs_unchanged"] = kept()
             data[name] = rec
     return data
 
@@ -246,11 +238,6 @@ def judge_chunk_demos(data: dict[str, Any], expected: dict[str, Any] | None, hid
                            ok.all(-1), ref_rows[:, :, 0], lengths, what, sign > 0, call, layout)
 
 
-def check_chunk_demos(chunk_demos: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``chunk_demos(obs (N, O), act (N, D), episode_starts (E,), To, Tp) -> ((N, To*O), (N, Tp*D))``."""
-    run_in_process(CHECKS["chunk_demos"], (chunk_demos,), NOTEBOOK, hidden)
-
-
 # ====================================================================== receding_horizon_step
 
 # case -> (B episodes, their start steps, n steps, To, Tp, Ta, O, D)
@@ -305,7 +292,7 @@ def _drive(step_fn: Callable[..., Any], B: int, starts: tuple[int, ...], n_steps
         plan = torch.stack([p for _, p, _ in rows])
         k = torch.tensor([c for _, _, c in rows], dtype=torch.long)
         before = len(planner.calls)
-        out, err = _call(step_fn, obs, history, plan, k, planner, Ta)
+        out, err = call_student(step_fn, obs, history, plan, k, planner, Ta)
         calls_per_step.append(len(planner.calls) - before)
         if err is not None:
             return {"error": err, "at_step": s, "actions": actions, "calls_per_step": calls_per_step,
@@ -533,11 +520,6 @@ def judge_receding_horizon_step(data: dict[str, Any], expected: dict[str, Any] |
                      hint="oldest first, flattened step by step: history.reshape(n, -1)")
 
 
-def check_receding_horizon_step(receding_horizon_step: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``receding_horizon_step(obs, history, plan, k, chunk_fn, action_horizon) -> (action, history, plan, k)``."""
-    run_in_process(CHECKS["receding_horizon_step"], (receding_horizon_step,), NOTEBOOK, hidden)
-
-
 # ====================================================================== integration: replaying the expert
 
 INTEGRATION: dict[str, Any] = {
@@ -611,15 +593,6 @@ def judge_chunk_integration(data: dict[str, Any], expected: dict[str, Any] | Non
               "a stale history, makes every replay drift")
 
 
-def check_chunk_integration(chunk_demos: Callable[..., Any], receding_horizon_step: Callable[..., Any]) -> None:
-    """Replay the expert's demonstrations through the student's two functions and require the same coverage."""
-    data = run_in_process(CHECKS["chunk_integration"], (chunk_demos, receding_horizon_step), NOTEBOOK, quiet=True)
-    print(f"check_chunk_integration: passed: {len(data['demo_max_coverage'])} demonstrations replayed, mean max "
-          f"coverage {np.mean(data['replay_max_coverage']):.2f} (demonstrated {np.mean(data['demo_max_coverage']):.2f}), "
-          f"{data['plans']} chunks planned, {data['seconds']:.1f} s")
-    print_stand_ins(CHECKS["chunk_integration"], data)
-
-
 def warm() -> None:
     """The expected data and the stand-ins (``core.warm_checks``): the integration check collects nothing."""
     warm_checks(NOTEBOOK)
@@ -636,10 +609,24 @@ USES: dict[str, tuple[str, ...]] = {"chunk_integration": ("chunk_demos", "recedi
 # ====================================================================== registry
 
 CHECKS: dict[str, Check] = {
-    "chunk_demos": Check("chunk_demos", ("chunk_demos",), probe_chunk_demos, judge_chunk_demos),
+    "chunk_demos": Check("chunk_demos", ("chunk_demos",), probe_chunk_demos, judge_chunk_demos, points=3),
     "receding_horizon_step": Check("receding_horizon_step", ("receding_horizon_step",), probe_receding_horizon_step,
-                                   judge_receding_horizon_step),
+                                   judge_receding_horizon_step, points=3),
     "chunk_integration": Check("chunk_integration", ("chunk_demos", "receding_horizon_step"), probe_chunk_integration,
-                               judge_chunk_integration, cases=("visible",), uses_expected=False),
+                               judge_chunk_integration, cases=("visible",), uses_expected=False, points=2),
 }
 install_stand_ins(CHECKS, NOTEBOOK, USES)
+
+
+# ====================================================================== the notebook's front ends
+
+check_chunk_demos = front_end(CHECKS, "chunk_demos", NOTEBOOK,
+    "Check ``chunk_demos(obs (N, O), act (N, D), episode_starts (E,), To, Tp) -> ((N, To*O), (N, Tp*D))``.")
+check_receding_horizon_step = front_end(CHECKS, "receding_horizon_step", NOTEBOOK,
+    "Check ``receding_horizon_step(obs, history, plan, k, chunk_fn, action_horizon) -> (action, history, plan, k)``.")
+check_chunk_integration = front_end(CHECKS, "chunk_integration", NOTEBOOK,
+    "Replay the expert's demonstrations through the student's two functions and require the same coverage.",
+    report=lambda data: (f"{len(data['demo_max_coverage'])} demonstrations replayed, mean max coverage "
+                         f"{np.mean(data['replay_max_coverage']):.2f} (demonstrated "
+                         f"{np.mean(data['demo_max_coverage']):.2f}), {data['plans']} chunks planned, "
+                         f"{data['seconds']:.1f} s"))

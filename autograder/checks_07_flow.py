@@ -58,14 +58,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from autograder.core import (Check, allclose, close, fail, first_line, isolated_rng, loss_record, plain, probe_seed,
-                             require_expected, run_in_process, seeded_parameters, student_line, type_name)
+from autograder.core import (Check, PROBE_ERRORS, allclose, close, f32, fail, first_line, front_end, isolated_rng,
+                             plain, probe_loss, probe_seed, require_expected, seeded_parameters, student_line,
+                             type_name, unchanged)
 
 NOTEBOOK = "07_pusht"
-
-
-def _f32(a: Any) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(np.asarray(a, dtype=np.float32)))
 
 
 def _tau_record(tau: Any, B: int) -> dict[str, Any]:
@@ -135,8 +132,8 @@ GEN_SEEDS = {"visible": (1, 2), "hidden": (3, 4)}
 
 def _loss_inputs(case: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
     rng = np.random.default_rng(probe_seed(case["seed"] + 100))
-    obs = _f32(rng.normal(size=(case["B"], case["O"])))
-    act = _f32(rng.uniform(-1.0, 1.0, size=(case["B"], *case["shape"])))
+    obs = f32(rng.normal(size=(case["B"], case["O"])))
+    act = f32(rng.uniform(-1.0, 1.0, size=(case["B"], *case["shape"])))
     return obs, act
 
 
@@ -158,19 +155,8 @@ def _run_loss(flow_matching_loss: Callable[..., Any], case: dict[str, Any], gen_
     obs, act = _loss_inputs(case)
     with isolated_rng(0):
         model = _ProbeVelocity(case["O"], int(np.prod(case["shape"])), case["seed"])
-    before = [obs.clone(), act.clone()]
-    with isolated_rng(global_seed):
-        try:
-            out = flow_matching_loss(model, obs, act, torch.Generator().manual_seed(probe_seed(gen_seed)))
-        except (RuntimeError, IndexError, ValueError, TypeError, ZeroDivisionError) as exc:  # shapes, dtypes: the judge explains them
-            return {"type": "error", "n_calls": len(model.calls), "error": f"{type(exc).__name__}: {first_line(exc)}",
-                    "where": student_line(exc), "call": model.calls[0] if model.calls else None,
-                    "inputs_unchanged": all(torch.equal(a, b) for a, b in zip(before, (obs, act)))}
-    n_calls = len(model.calls)
-    rec = {**loss_record(out, model), "n_calls": n_calls}
-    rec["call"] = model.calls[0] if model.calls else None
-    rec["inputs_unchanged"] = all(torch.equal(a, b) for a, b in zip(before, (obs, act)))
-    return rec
+    return probe_loss(flow_matching_loss, model, (obs, act), torch.Generator().manual_seed(probe_seed(gen_seed)),
+                      global_seed, errors=(*PROBE_ERRORS, ZeroDivisionError))
 
 
 def _reference_outputs(case: dict[str, Any], a0: torch.Tensor, tau: torch.Tensor) -> list[float]:
@@ -450,11 +436,6 @@ def _judge_main_properties(rec: dict[str, Any], run: dict[str, Any], act: np.nda
              hint="pass generator=generator to torch.randn and torch.rand")
 
 
-def check_flow_matching_loss(flow_matching_loss: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``flow_matching_loss(v_model, obs, act, generator=None) -> ()``."""
-    run_in_process(CHECKS["flow_matching_loss"], (flow_matching_loss,), NOTEBOOK, hidden)
-
-
 # ====================================================================== flow_sample: the exact velocity field
 
 
@@ -517,7 +498,7 @@ FAR_MAX = 0.03
 
 def _sampler_obs(mix: dict[str, Any], B: int, salt: int = 0) -> torch.Tensor:
     rng = np.random.default_rng(probe_seed(mix["seed"] + salt))
-    return _f32(rng.uniform(-0.3, 0.3, size=(B, mix["O"])))
+    return f32(rng.uniform(-0.3, 0.3, size=(B, mix["O"])))
 
 
 def _run_sampler(flow_sample: Callable[..., Any], mix: dict[str, Any], B: int, n_steps: int, gen_seed: int,
@@ -525,7 +506,7 @@ def _run_sampler(flow_sample: Callable[..., Any], mix: dict[str, Any], B: int, n
     D = len(mix["means"][0])
     model = MixtureVelocity(mix["weights"], mix["means"], mix["std"])
     obs = _sampler_obs(mix, B, salt)
-    before = obs.clone()
+    kept = unchanged(obs)
     gen = torch.Generator().manual_seed(probe_seed(gen_seed))
     rec: dict[str, Any] = {"B": B, "n_steps": n_steps}
     with isolated_rng(global_seed):
@@ -548,7 +529,7 @@ def _run_sampler(flow_sample: Callable[..., Any], mix: dict[str, Any], B: int, n
     rec["first_x"] = plain(model.first_x.reshape(-1)) if model.first_x is not None else None
     rec["shift"] = plain(obs[:, :D].double().reshape(-1))
     rec["calls"] = model.calls
-    rec["inputs_unchanged"] = bool(torch.equal(before, obs))
+    rec["inputs_unchanged"] = kept()
     if isinstance(out, torch.Tensor) and tuple(out.shape) == (B, D) and rec["finite"]:
         rec["values"] = plain(out.detach().double().reshape(-1))
     return rec
@@ -601,13 +582,16 @@ _RECIPE = ("a = torch.randn((B, act_dim), generator=generator); dt = 1 / n_steps
            "tau = torch.full((B,), k / n_steps); a = a + dt * v_model(obs, a, tau); return a")
 
 
-def euler_reference(start: np.ndarray, shift: np.ndarray, mix: dict[str, Any], n_steps: int) -> np.ndarray:
-    """The judge's own Euler integration of the exact field from ``start`` (B, D), tau = 0 -> 1, in float64."""
+def euler_reference(start: np.ndarray, shift: np.ndarray, mix: dict[str, Any], n_steps: int,
+                    dt: bool = True) -> np.ndarray:
+    """The judge's own Euler integration of the exact field from ``start`` (B, D), tau = 0 -> 1, in float64
+    (``dt=False``: steps of size 1 instead of 1 / n_steps, the missing dt, for the diagnosis)."""
     means = np.asarray(mix["means"], dtype=np.float64)[None] + shift[:, None, :]
     w = np.asarray(mix["weights"], dtype=np.float64)
     x = start.copy()
     for k in range(n_steps):
-        x = x + mixture_velocity(x, k / n_steps, means, w, mix["std"]) / n_steps
+        v = mixture_velocity(x, k / n_steps, means, w, mix["std"])
+        x = x + v / n_steps if dt else x + v
     return x
 
 
@@ -730,7 +714,7 @@ def judge_flow_sample(data: dict[str, Any], expected: dict[str, Any] | None, hid
         hint = _RECIPE
         if np.allclose(got, start, atol=1e-6):
             hint = "the samples are the starting noise: update a with each step, a = a + dt * v"
-        elif np.allclose(got, _undamped(start, shift, mix, n), rtol=1e-4, atol=1e-5):
+        elif np.allclose(got, euler_reference(start, shift, mix, n, dt=False), rtol=1e-4, atol=1e-5):
             hint = "each step must be scaled by dt = 1 / n_steps: a = a + dt * v_model(obs, a, tau)"
         elif got.max() <= 1 + 1e-6 and got.min() >= -1 - 1e-6 and not (want.max() <= 1 and want.min() >= -1):
             hint = "the samples are clipped to [-1, 1]: return a as the steps leave it"
@@ -751,16 +735,6 @@ def judge_flow_sample(data: dict[str, Any], expected: dict[str, Any] | None, hid
         fail(f"{what}: generators with different seeds gave exactly the same samples: the generator is not used",
              expected="other samples for another seed", got="identical samples", hint="pass it on: " + _DRAW)
     _judge_many(data["many"], mix, D)
-
-
-def _undamped(start: np.ndarray, shift: np.ndarray, mix: dict[str, Any], n: int) -> np.ndarray:
-    """Euler steps of size 1 instead of 1 / n (the missing dt), for the diagnosis."""
-    means = np.asarray(mix["means"], dtype=np.float64)[None] + shift[:, None, :]
-    w = np.asarray(mix["weights"], dtype=np.float64)
-    x = start.copy()
-    for k in range(n):
-        x = x + mixture_velocity(x, k / n, means, w, mix["std"])
-    return x
 
 
 def _judge_many(rec: dict[str, Any], mix: dict[str, Any], D: int) -> None:
@@ -795,15 +769,18 @@ def _judge_many(rec: dict[str, Any], mix: dict[str, Any], D: int) -> None:
                  got=f"std {s if s is None else round(s, 4)}", hint=hint)
 
 
-def check_flow_sample(flow_sample: Callable[..., Any], hidden: bool = False) -> None:
-    """Check ``flow_sample(v_model, obs, act_dim, n_steps, generator=None) -> (B, act_dim)`` with the exact field."""
-    run_in_process(CHECKS["flow_sample"], (flow_sample,), NOTEBOOK, hidden)
-
-
 # ====================================================================== registry
 
 CHECKS: dict[str, Check] = {
     "flow_matching_loss": Check("flow_matching_loss", ("flow_matching_loss",), probe_flow_matching_loss,
-                                judge_flow_matching_loss),
-    "flow_sample": Check("flow_sample", ("flow_sample",), probe_flow_sample, judge_flow_sample),
+                                judge_flow_matching_loss, points=3),
+    "flow_sample": Check("flow_sample", ("flow_sample",), probe_flow_sample, judge_flow_sample, points=3),
 }
+
+
+# ====================================================================== the notebook's front ends
+
+check_flow_matching_loss = front_end(CHECKS, "flow_matching_loss", NOTEBOOK,
+    "Check ``flow_matching_loss(v_model, obs, act, generator=None) -> ()``.")
+check_flow_sample = front_end(CHECKS, "flow_sample", NOTEBOOK,
+    "Check ``flow_sample(v_model, obs, act_dim, n_steps, generator=None) -> (B, act_dim)`` with the exact field.")
