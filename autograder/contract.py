@@ -71,82 +71,46 @@ class Exercise:
         return self.get_check().cases
 
 
-NOTEBOOKS: dict[str, tuple[Exercise, ...]] = {
-    "01_behavior_cloning": (
-        Exercise("01.mse_bc_loss", "01_behavior_cloning", ("mse_bc_loss",), 3, "test_mse_bc_loss",
-                 "autograder.checks_01", "mse_bc_loss"),
-        Exercise("01.fit", "01_behavior_cloning", ("fit",), 4, "test_fit",
-                 "autograder.checks_01", "fit"),
-        Exercise("01.bc_integration", "01_behavior_cloning", ("mse_bc_loss", "fit"), 3, "test_bc_integration",
-                 "autograder.checks_01", "bc_integration", measured=7.0),
-    ),
-    "02_gaussian_mixtures": (
-        Exercise("02.gmm_log_prob", "02_gaussian_mixtures", ("gmm_log_prob",), 4, "test_gmm_log_prob",
-                 "autograder.checks_02", "gmm_log_prob"),
-        Exercise("02.gmm_sample", "02_gaussian_mixtures", ("gmm_sample",), 3, "test_gmm_sample",
-                 "autograder.checks_02", "gmm_sample"),
-        Exercise("02.gmm_integration", "02_gaussian_mixtures", ("gmm_log_prob", "gmm_sample"), 3,
-                 "test_gmm_integration", "autograder.checks_02", "gmm_integration", measured=13.0),
-    ),
-    "03_autoregressive": (
-        Exercise("03.discretize", "03_autoregressive", ("discretize", "undiscretize"), 3, "test_discretize",
-                 "autograder.checks_03", "discretize"),
-        Exercise("03.ar_log_prob", "03_autoregressive", ("ar_log_prob",), 4, "test_ar_log_prob",
-                 "autograder.checks_03", "ar_log_prob"),
-        Exercise("03.ar_sample", "03_autoregressive", ("ar_sample",), 4, "test_ar_sample",
-                 "autograder.checks_03", "ar_sample"),
-        Exercise("03.ar_integration", "03_autoregressive", ("discretize", "undiscretize", "ar_log_prob", "ar_sample"),
-                 3, "test_ar_integration", "autograder.checks_03", "ar_integration", measured=12.0),
-    ),
-    "04_diffusion": tuple(
-        Exercise(f"04.{check}", "04_diffusion", functions, points, f"test_{check}", "autograder.checks_04", check,
-                 **limits)
-        for check, functions, points, limits in (
-            ("cosine_beta_schedule", ("cosine_beta_schedule",), 2, {}),
-            ("q_sample", ("q_sample",), 2, {}),
-            ("diffusion_loss", ("diffusion_loss",), 3, {}),
-            ("ddpm_step", ("ddpm_step",), 3, {}),
-            ("ddpm_sample", ("ddpm_sample",), 3, {}),
-            ("ddim_sample", ("ddim_sample",), 3, {}),
-            # trains a diffusion policy: 27 s at load 3 from the zygote, 47 s in a fresh interpreter at load 5 (it
-            # once timed out at 60 s, a correct solution); as long as an nbgrader test cell may run
-            ("diffusion_integration", ("cosine_beta_schedule", "diffusion_loss", "ddpm_sample"), 4,
-             {"timeout": 120.0, "measured": 47.0}),
-        )
-    ),
-    "05_covariate_shift": (
-        Exercise("05.state_visitation", "05_covariate_shift", ("state_visitation",), 3, "test_state_visitation",
-                 "autograder.checks_05", "state_visitation"),
-        Exercise("05.expected_mistakes", "05_covariate_shift", ("expected_mistakes",), 4, "test_expected_mistakes",
-                 "autograder.checks_05", "expected_mistakes"),
-    ),
-    "06_dagger": (
-        Exercise("06.dagger", "06_dagger", ("dagger",), 5, "test_dagger", "autograder.checks_06", "dagger"),
-        Exercise("06.hg_dagger", "06_dagger", ("hg_dagger",), 4, "test_hg_dagger", "autograder.checks_06", "hg_dagger"),
-        Exercise("06.dagger_integration", "06_dagger", ("dagger",), 3, "test_dagger_integration",
-                 "autograder.checks_06", "dagger_integration"),
-    ),
-    "07_pusht": tuple(
-        Exercise(f"07.{check}", "07_pusht", functions, points, f"test_{check}", module, check)
-        for check, functions, points, module in (
-            ("chunk_demos", ("chunk_demos",), 3, "autograder.checks_07"),
-            ("receding_horizon_step", ("receding_horizon_step",), 3, "autograder.checks_07"),
-            ("chunk_integration", ("chunk_demos", "receding_horizon_step"), 2, "autograder.checks_07"),
-            # flow matching: its checks sit beside the chunks' (autograder/checks_07_flow.py)
-            ("flow_matching_loss", ("flow_matching_loss",), 3, "autograder.checks_07_flow"),
-            ("flow_sample", ("flow_sample",), 3, "autograder.checks_07_flow"),
-        )
-    ),
-}
+CHECK_MODULES = ("autograder.checks_01", "autograder.checks_02", "autograder.checks_03", "autograder.checks_04",
+                 "autograder.checks_05", "autograder.checks_06", "autograder.checks_07", "autograder.checks_07_flow")
+"""the checks modules, in the order of the table; a notebook's exercises are its modules' ``CHECKS``, in order
+(07's flow-matching checks sit beside the chunks', in ``checks_07_flow``)"""
+
+
+def _derive() -> dict[str, tuple[Exercise, ...]]:
+    """The exercises of every notebook, one per check of its modules' ``CHECKS``: its functions, points,
+    timeout and measured seconds are the check's own (``core.Check``); ids and cell names follow the check."""
+    notebooks: dict[str, list[Exercise]] = {}
+    for name in CHECK_MODULES:
+        module = importlib.import_module(name)
+        for key, check in module.CHECKS.items():
+            notebooks.setdefault(module.NOTEBOOK, []).append(Exercise(
+                f"{module.NOTEBOOK[:2]}.{key}", module.NOTEBOOK, check.functions, check.points, f"test_{key}", name,
+                key, timeout=check.timeout or DEFAULT_TIMEOUT, measured=check.measured or MEASURED_UNIT))
+    return {notebook: tuple(group) for notebook, group in notebooks.items()}
+
+
+def __getattr__(name: str) -> object:
+    """``NOTEBOOKS`` (notebook stem -> its exercises), derived from the checks modules when first asked for:
+    importing the contract imports no checks module (nor torch)."""
+    if name == "NOTEBOOKS":
+        globals()["NOTEBOOKS"] = _derive()
+        return globals()["NOTEBOOKS"]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _notebooks() -> dict[str, tuple[Exercise, ...]]:
+    return globals()["NOTEBOOKS"] if "NOTEBOOKS" in globals() else __getattr__("NOTEBOOKS")  # type: ignore[return-value]
 
 
 def exercises(notebook: str | None = None) -> list[Exercise]:
     """All exercises, or those of one notebook (by stem, e.g. ``01_behavior_cloning``)."""
+    notebooks = _notebooks()
     if notebook is None:
-        return [ex for group in NOTEBOOKS.values() for ex in group]
-    if notebook not in NOTEBOOKS:
-        raise KeyError(f"no graded notebook {notebook!r}; graded notebooks: {', '.join(NOTEBOOKS)}")
-    return list(NOTEBOOKS[notebook])
+        return [ex for group in notebooks.values() for ex in group]
+    if notebook not in notebooks:
+        raise KeyError(f"no graded notebook {notebook!r}; graded notebooks: {', '.join(notebooks)}")
+    return list(notebooks[notebook])
 
 
 def get(exercise_id: str) -> Exercise:
