@@ -42,8 +42,9 @@ import torch
 from torch import nn
 
 from autograder.core import (Check, allclose, call_student, close, f32, fail, front_end, install_stand_ins,
-                             integration_probe, isolated_rng, judge_success, plain, probe_loss, probe_seed,
-                             recipe_budget, require_expected, seeded_parameters, type_name, unchanged, warm_checks)
+                             integration_probe, isolated_rng, judge_recovery, judge_success, plain, probe_loss,
+                             probe_seed, recipe_budget, require_expected, seeded_parameters, type_name, unchanged,
+                             warm_checks)
 from course_il.recipe import Recipe
 
 NOTEBOOK = "04_diffusion"
@@ -813,24 +814,13 @@ def _judge_recovery(rec: dict[str, Any], mix: dict[str, Any], what: str, ref: di
     truth_w, truth_mu = mix["weights"], mix["means"]
     ref_w = truth_w if against_truth or ref is None else ref["weights"]
     ref_mu = truth_mu if against_truth or ref is None else ref["means"]
-    w = rec["weights"]
-    shown = lambda v: "[" + ", ".join(f"{x:.2f}" for x in v) + "]"  # noqa: E731
     far = rec["far"]
     ref_far = ref["far"] if ref else 0.0
     if far > ref_far + 0.03 and far > 0.05:
         fail(f"{what}: {far:.0%} of the samples land between the modes of the mixture (reference: {ref_far:.0%})",
              expected=f"samples near the modes {truth_mu}", got=f"{far:.0%} farther than {FAR} from every mode",
              hint=hint)
-    for j in range(K):
-        if abs(w[j] - ref_w[j]) > WEIGHT_TOL:
-            fail(f"{what}: the samples do not recover the mixture's weights",
-                 expected=f"weights {shown(ref_w)} (+- {WEIGHT_TOL})", got=f"weights {shown(w)}", hint=hint)
-    for j in range(K):
-        m = rec["means"][j]
-        if m is None or max(abs(a - b) for a, b in zip(m, ref_mu[j])) > MEAN_TOL:
-            fail(f"{what}: the samples do not recover the mixture's means (component {j})",
-                 expected=f"mean {ref_mu[j]} (+- {MEAN_TOL})",
-                 got="no samples there" if m is None else f"mean [{', '.join(f'{a:.3f}' for a in m)}]", hint=hint)
+    judge_recovery(rec, ref_w, ref_mu, what, hint, WEIGHT_TOL, MEAN_TOL)
     if ref is not None:
         for j in range(K):
             s, r = rec["stds"][j], ref["stds"][j]

@@ -59,8 +59,8 @@ import torch
 from torch import nn
 
 from autograder.core import (Check, PROBE_ERRORS, allclose, close, f32, fail, first_line, front_end, isolated_rng,
-                             plain, probe_loss, probe_seed, require_expected, seeded_parameters, student_line,
-                             type_name, unchanged)
+                             judge_recovery, plain, probe_loss, probe_seed, require_expected, seeded_parameters,
+                             student_line, type_name, unchanged)
 
 NOTEBOOK = "07_pusht"
 
@@ -744,23 +744,12 @@ def _judge_many(rec: dict[str, Any], mix: dict[str, Any], D: int) -> None:
     if rec["n_calls"] != n:
         fail(f"{what}: {rec['n_calls']} calls of v_model", expected=f"{n} calls", got=f"{rec['n_calls']}",
              hint="off by one? for k in range(n_steps): one call per step")
-    shown = lambda v: "[" + ", ".join(f"{x:.2f}" for x in v) + "]"  # noqa: E731
     hint = "with many small steps Euler follows the flow from N(0, I) onto the data; " + _RECIPE
     if rec["far"] > FAR_MAX:
         fail(f"{what}: {rec['far']:.0%} of the samples land between the modes of the mixture",
              expected=f"samples near the modes {mix['means']} (at most {FAR_MAX:.0%} farther than {FAR})",
              got=f"{rec['far']:.0%}", hint=hint)
-    for j, w in enumerate(mix["weights"]):
-        if abs(rec["weights"][j] - w) > WEIGHT_TOL:
-            fail(f"{what}: the samples do not recover the mixture's weights",
-                 expected=f"weights {shown(mix['weights'])} (+- {WEIGHT_TOL})", got=f"weights {shown(rec['weights'])}",
-                 hint=hint)
-    for j, mu in enumerate(mix["means"]):
-        m = rec["means"][j]
-        if m is None or max(abs(a - b) for a, b in zip(m, mu)) > MEAN_TOL:
-            fail(f"{what}: the samples do not recover the mixture's means (component {j})",
-                 expected=f"mean {mu} (+- {MEAN_TOL})",
-                 got="no samples there" if m is None else f"mean [{', '.join(f'{a:.3f}' for a in m)}]", hint=hint)
+    judge_recovery(rec, mix["weights"], mix["means"], what, hint, WEIGHT_TOL, MEAN_TOL)
     for j in range(len(mix["weights"])):
         s = rec["stds"][j]
         if s is None or not (STD_RATIO[0] * mix["std"] <= s <= STD_RATIO[1] * mix["std"]):

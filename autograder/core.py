@@ -421,6 +421,24 @@ def judge_success(data: dict[str, Any], success_min: float, policy: str, hint: s
              expected=f"success >= {success_min:.0%}", got=f"{rate:.0%} ({reasons})", hint=hint)
 
 
+def judge_recovery(rec: dict[str, Any], weights: list[float], means: list[list[float]], what: str, hint: str,
+                   weight_tol: float, mean_tol: float) -> None:
+    """Fail unless a sampler's samples, each given to its nearest mixture mean (``rec["weights"]``, ``rec["means"]``:
+    the components' shares and centres, None for a component no sample reached), recover the mixture: every
+    weight within ``weight_tol`` of ``weights``, every mean within ``mean_tol`` of ``means`` per coordinate."""
+    shown = ", ".join(f"{x:.2f}" for x in weights), ", ".join(f"{x:.2f}" for x in rec["weights"])
+    for j in range(len(weights)):
+        if abs(rec["weights"][j] - weights[j]) > weight_tol:
+            fail(f"{what}: the samples do not recover the mixture's weights",
+                 expected=f"weights [{shown[0]}] (+- {weight_tol})", got=f"weights [{shown[1]}]", hint=hint)
+    for j, mu in enumerate(means):
+        m = rec["means"][j]
+        if m is None or max(abs(a - b) for a, b in zip(m, mu)) > mean_tol:
+            fail(f"{what}: the samples do not recover the mixture's means (component {j})",
+                 expected=f"mean {mu} (+- {mean_tol})",
+                 got="no samples there" if m is None else f"mean [{', '.join(f'{a:.3f}' for a in m)}]", hint=hint)
+
+
 def recipe_budget(recipe: Any, **extra: Any) -> dict[str, Any]:
     """An integration check's budget as the plain dict its probe data carry (``config``): a ``Recipe``'s
     demonstration episodes (``n_demos``), gradient steps, batch size, learning rate, the policy's width and
