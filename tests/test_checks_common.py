@@ -134,3 +134,24 @@ def test_sandboxed_grader_gives_the_same_verdicts(key: str, tmp_path: Path) -> N
         for good in units:
             if good != bad_id:
                 assert by_id[good].status == "passed" and by_id[good].score == by_id[good].max_score
+
+
+@pytest.mark.parametrize("key", list(NON_FUNCTION))
+def test_every_check_has_its_front_end_and_its_exercise(key: str) -> None:
+    # check_<name>(<its functions>[, hidden=False]) for every check (core.front_end), and the contract's exercises
+    # are the module's CHECKS, in order, with their points (autograder/contract.py derives them)
+    import inspect
+
+    from autograder import contract
+
+    module = checks(key)
+    for name, check in module.CHECKS.items():
+        params = list(inspect.signature(getattr(module, f"check_{name}")).parameters)
+        assert params[:len(check.functions)] == list(check.functions), name
+        assert params[len(check.functions):] in ([], ["hidden"]), name
+        with pytest.raises(TypeError, match="missing a required argument"):
+            getattr(module, f"check_{name}")()
+    mine = [ex for ex in contract.exercises(module.NOTEBOOK) if ex.checks == module.__name__]
+    assert [(ex.check, ex.functions, ex.points) for ex in mine] == [
+        (name, c.functions, c.points) for name, c in module.CHECKS.items()]
+    assert all(c.points > 0 for c in module.CHECKS.values())
