@@ -5,9 +5,10 @@ The runs notebook 07 makes once and ``course-il reproduce`` repeats over the tra
 
 - :func:`make_env`: PushT with keypoint observations; :class:`ExpertAgent`: the scripted expert as a
   batched agent; :func:`collect`: a recipe's demonstrations, in lockstep.
-- :func:`train_head`: one head (``HEADS``: MSE, GMM, diffusion, diffusion on chunks) trained with
-  ``train_loop`` on notebook 07's chunk pairs and wrapped in its receding-horizon executor (one-step heads
-  are chunks with To = Tp = Ta = 1).
+- :func:`train_head`: one head (``HEADS``: MSE, GMM, diffusion, diffusion and flow matching on chunks)
+  trained with ``train_loop`` on notebook 07's chunk pairs and wrapped in its receding-horizon executor
+  (one-step heads are chunks with To = Tp = Ta = 1; the chunked heads denoise with a 1-D temporal U-Net);
+  :func:`steps_of`: how many Adam steps a head trains for.
 - :func:`coverage_run`: an agent's seeded, batched evaluation, per episode its maximum and final coverage;
   :func:`mean_ci`: a mean coverage with its 95 % interval.
 """
@@ -82,13 +83,23 @@ def chunk_of(head: str, r) -> tuple[int, int, int]:
     return r.chunk if head.endswith("chunks") else (1, 1, 1)
 
 
+def steps_of(head: str, r) -> int:
+    """Adam steps a head trains for: the recipe's ``chunk_steps`` for a U-Net on chunks, else ``n_steps``."""
+    return r.chunk_steps if head.endswith("chunks") and r.chunk_net == "unet" else r.n_steps
+
+
 def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = None, gmm: Any = None,
-               mse_loss: Any = None, progress: bool = False) -> tuple[Any, Any, list[float], float]:
+               mse_loss: Any = None, flow: Any = None, progress: bool = False) -> tuple[Any, Any, list[float], float]:
     """(policy, agent, losses, training seconds) of one head on ``demos``.
 
     ``chunks``: notebook 07's functions (``chunk_demos``, ``receding_horizon_step``); ``diffusion``:
     notebook 04's (for the diffusion heads); ``gmm``: notebook 02's (for ``GMM``); ``mse_loss``:
-    ``mse_bc_loss(policy, obs, act)`` (notebook 01's) for ``MSE``.
+    ``mse_bc_loss(policy, obs, act)`` (notebook 01's) for ``MSE``; ``flow``: notebook 07's
+    ``flow_matching_loss`` and ``flow_sample`` (for ``flow matching, chunks``).
+
+    The heads on chunks denoise with the recipe's ``chunk_net``: with "unet" a :class:`ChunkUNet`
+    trained for ``chunk_steps`` at ``chunk_lr`` (warm-up, cosine decay, the moving average ``chunk_ema``
+    of its weights), else the one-step heads' MLP and budget.
     """
     from course_il.policies.chunked import ChunkedAgent, chunk_dataset
     from course_il.train import train_loop
@@ -109,20 +120,54 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
 
         policy = make_policy(gmm, x.shape[1], y.shape[1], r, seed, actions=y)
         losses = train_loop(policy, nll_loss, data, r.n_steps, r.batch_size, r.gmm_lr, generator, progress=progress)
-    elif head.startswith("diffusion"):
-        from course_il.policies.diffusion import diffusion_bc_loss, make_policy
-
+    elif head.startswith(("diffusion", "flow")):
+        unet = head.endswith("chunks") and r.chunk_net == "unet"
+        budget = dict(lr=r.chunk_lr, warmup=r.chunk_warmup, ema=r.chunk_ema) if unet else \
+            dict(lr=r.lr, warmup=0, ema=r.ema)
         sized = r.replace(hidden=r.diffusion_hidden) if r.diffusion_hidden else r
-        policy = make_policy(diffusion, x.shape[1], y.shape[1], sized, seed).normalize_to(y)
-        losses = train_loop(policy, diffusion_bc_loss, data, r.n_steps, r.batch_size, r.lr, generator,
-                            ema=r.ema, progress=progress)
-        act_kwargs = {"sampler": "ddim", "n_steps": r.ddim_steps}
+        if head.startswith("diffusion"):
+            from course_il.policies.diffusion import DiffusionPolicy, diffusion_bc_loss, make_policy
+
+            if unet:
+                policy = DiffusionPolicy(_unet(r, x.shape[1], y.shape[1], tp, seed), diffusion.cosine_beta_schedule(r.T),
+                                         loss_fn=diffusion.diffusion_loss, ddpm_sample=diffusion.ddpm_sample,
+                                         ddim_sample=diffusion.ddim_sample, seed=seed, ddim_steps=r.ddim_steps,
+                                         clip_denoised=r.clip_denoised)
+            else:
+                policy = make_policy(diffusion, x.shape[1], y.shape[1], sized, seed)
+            loss_fn = diffusion_bc_loss
+            act_kwargs = {"sampler": "ddim", "n_steps": r.ddim_steps}
+        else:
+            from course_il.policies.flow import FlowPolicy, TimeScaled, flow_bc_loss, make_policy
+
+            if flow is None:
+                raise ValueError(f"{head!r} needs flow=: notebook 07's flow_matching_loss and flow_sample")
+            if unet:
+                policy = FlowPolicy(TimeScaled(_unet(r, x.shape[1], y.shape[1], tp, seed)),
+                                    loss_fn=flow.flow_matching_loss, sample_fn=flow.flow_sample, n_steps=r.ddim_steps,
+                                    seed=seed)
+            else:
+                policy = make_policy(flow, x.shape[1], y.shape[1], sized, seed)
+            loss_fn = flow_bc_loss
+        policy.normalize_to(y)
+        losses = train_loop(policy, loss_fn, data, steps_of(head, r), r.batch_size, budget["lr"], generator,
+                            warmup=budget["warmup"], ema=budget["ema"], progress=progress)
     else:
         raise ValueError(f"unknown head {head!r}; heads: {', '.join(HEADS)}")
     seconds = time.perf_counter() - t0
     agent = ChunkedAgent(policy, to, tp, ta, step_fn=chunks.receding_horizon_step, act_dim=y.shape[1] // tp,
                          seed=seed + 1, **act_kwargs)
     return policy, agent, [float(v) for v in losses], seconds
+
+
+def _unet(r, obs_dim: int, act_dim: int, horizon: int, seed: int):
+    """A :class:`ChunkUNet` of the recipe's ``unet_channels``, its weights drawn from ``seed`` (torch's global
+    RNG untouched)."""
+    from course_il.policies.unet import ChunkUNet
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return ChunkUNet(obs_dim, act_dim, horizon, channels=r.unet_channels)
 
 
 def coverage_run(agent: Any, seed: int, n_eval: int, *, keep: bool = False) -> dict:
@@ -150,4 +195,4 @@ def mean_ci(values: Any) -> tuple[float, float, float]:
 
 
 __all__ = ["ENV_ID", "HEADS", "ExpertAgent", "chunk_of", "collect", "coverage_run", "make_env", "mean_ci",
-           "train_head"]
+           "steps_of", "train_head"]

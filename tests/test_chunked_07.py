@@ -126,12 +126,56 @@ def test_the_diffusion_heads_eps_mlp_is_diffusion_hidden_wide(ex, head, width) -
 
     diffusion = load(ROOT / "solutions" / "04_diffusion.ipynb",
                      ["cosine_beta_schedule", "diffusion_loss", "ddpm_sample", "ddim_sample"])
-    r = PUSHT_FAST.replace(n_steps=1, batch_size=4, hidden=20, depth=2, diffusion_hidden=width, T=5, ddim_steps=2)
+    r = PUSHT_FAST.replace(n_steps=1, batch_size=4, hidden=20, depth=2, diffusion_hidden=width, T=5, ddim_steps=2,
+                           chunk_net="mlp")
     rng = np.random.default_rng(0)
     episodes = [(rng.standard_normal((6, 18)).astype(np.float32), rng.uniform(-1, 1, (6, 2)).astype(np.float32))]
     policy, *_ = train_head(head, episodes, r, seed=0, chunks=ex, diffusion=diffusion)
     widths = {m.out_features for m in policy.eps_net.net if isinstance(m, nn.Linear)}
     assert widths == {width or r.hidden, policy.eps_net.act_dim}
+
+
+@pytest.mark.requires_solutions("04_diffusion")
+def test_the_chunked_heads_denoise_with_the_recipes_unet() -> None:
+    from course_il.policies.flow import TimeScaled
+    from course_il.policies.unet import ChunkUNet
+    from course_il.pusht_heads import train_head
+
+    chunks = load(ROOT / "solutions" / "07_pusht.ipynb")
+    diffusion = load(ROOT / "solutions" / "04_diffusion.ipynb",
+                     ["cosine_beta_schedule", "diffusion_loss", "ddpm_sample", "ddim_sample"])
+    r = PUSHT_FAST.replace(batch_size=4, T=5, ddim_steps=2, unet_channels=(8, 16), chunk_steps=3, chunk_warmup=1)
+    rng = np.random.default_rng(0)
+    episodes = [(rng.standard_normal((6, 18)).astype(np.float32), rng.uniform(-1, 1, (6, 2)).astype(np.float32))]
+    policy, agent, losses, _ = train_head("diffusion, chunks", episodes, r, seed=0, chunks=chunks, diffusion=diffusion)
+    assert isinstance(policy.eps_net, ChunkUNet) and len(losses) == r.chunk_steps
+    assert [level[0].conv1[0].out_channels for level in policy.eps_net.down] == [8, 16]
+    assert agent.act_batch(episodes[0][0][:3]).shape == (3, 2)
+    flow, _, flow_losses, _ = train_head("flow matching, chunks", episodes, r, seed=0, chunks=chunks, flow=chunks)
+    assert isinstance(flow.v_net, TimeScaled) and isinstance(flow.v_net.net, ChunkUNet) and len(flow_losses) == 3
+    with pytest.raises(ValueError, match="needs flow="):
+        train_head("flow matching, chunks", episodes, r, seed=0, chunks=chunks)
+    # the same seed trains the same U-Net
+    again, *_ = train_head("diffusion, chunks", episodes, r, seed=0, chunks=chunks, diffusion=diffusion)
+    assert all(torch.equal(a, b) for a, b in zip(policy.state_dict().values(), again.state_dict().values()))
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"chunk_net": "cnn"}, "chunk_net"),
+    ({"unet_channels": ()}, "unet_channels"),
+    ({"unet_channels": (32, 0)}, "unet_channels"),
+    ({"unet_channels": (8, 16, 32, 64, 128)}, "at most 4 levels for pred_horizon = 8"),
+    ({"chunk_steps": 0}, "chunk_steps"),
+    ({"chunk_warmup": 4000}, "chunk_warmup"),
+    ({"chunk_ema": 1.0}, "chunk_ema"),
+    ({"chunk_lr": 0}, "chunk_lr"),
+    ({"first_seed_only": ("diffusion, chunks",)}, "the claim's head"),
+])
+def test_the_recipe_rejects_a_bad_chunk_network(change, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        PUSHT_FULL.replace(**change)
+    assert "U-Net 32/64 (4000 steps" in PUSHT_FULL.describe()
+    assert "MLP over the flattened chunk" in PUSHT_FULL.replace(chunk_net="mlp").describe()
 
 
 class ExpertChunks(nn.Module):

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.requires_solutions
 
 def test_the_experiment_is_registered() -> None:
     experiments, claims, goals = registry()
-    assert claims["pusht_heads"] == ("C8-PushT",) and "0.70" in goals["C8-PushT"]
+    assert claims["pusht_heads"] == ("C8-PushT",) and "0.90" in goals["C8-PushT"]
 
 
 def test_pooled_coverage_has_an_interval_and_the_worst_seed() -> None:

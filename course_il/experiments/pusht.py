@@ -12,7 +12,9 @@ its training pairs made by notebook 07's ``chunk_demos``:
 * ``MSE``: an MLP regressing the action (notebook 01's ``mse_bc_loss``);
 * ``GMM``: notebook 02's mixture head (``gmm_log_prob``, ``gmm_sample``), K components;
 * ``diffusion``: notebook 04's diffusion head (its schedule, loss and DDIM sampler);
-* ``diffusion, chunks``: the same head on (To, Tp, Ta) chunks.
+* ``diffusion, chunks``: notebook 04's diffusion on (To, Tp, Ta) chunks, denoised by Diffusion Policy's 1-D
+  temporal U-Net (``course_il.policies.unet.ChunkUNet``, with a moving average of its weights);
+* ``flow matching, chunks``: notebook 07's flow matching on the same chunks and network.
 
 The metric is PushT's: per episode the **maximum coverage** reached (coverage =
 area of the T inside the goal pose / the goal's area), averaged over episodes;
@@ -20,8 +22,9 @@ also the final coverage and the success rate (coverage >= 0.95 within 300
 steps). Means are pooled over every episode of every training seed, with a 95 %
 normal interval; the per-seed means and the worst seed beside them.
 
-Claim **C8-PushT**: the diffusion head (one step, DDIM) reaches a pooled mean
-maximum coverage >= 0.70.
+Claim **C8-PushT**: the diffusion head on chunks (U-Net, DDIM-10) reaches a pooled mean
+maximum coverage >= 0.90 with its worst training seed >= 0.85, and is above every other
+head measured beside it (MSE, the mixture and diffusion with one action per step).
 """
 
 from __future__ import annotations
@@ -41,14 +44,17 @@ NOTEBOOK = "07_pusht"
 DIFFUSION_NOTEBOOK = "04_diffusion"
 GMM_NOTEBOOK = "02_gaussian_mixtures"
 BC_NOTEBOOK = "01_behavior_cloning"
-COVERAGE_GOAL = 0.70
+COVERAGE_GOAL = 0.90
+WORST_SEED_GOAL = 0.85
+CLAIM_HEAD = "diffusion, chunks"
 PUBLISHED = {"diffusion policy (state, CNN)": (0.95, 0.91), "LSTM-GMM (state)": (0.67, 0.61)}
 """Chi et al. (2023), PushT with state observations, max coverage: (best checkpoint, average of the last ten)"""
 
 GOALS = {
-    "C8-PushT": "on PushT (scripted demonstrations, keypoint observations) a diffusion policy reaches >= 0.70 mean "
-                "maximum coverage over an episode, pooled over the training seeds with a 95 % interval; MSE, GMM and "
-                "diffusion on action chunks measured beside it",
+    "C8-PushT": "on PushT (scripted demonstrations, keypoint observations) diffusion on action chunks (a 1-D temporal "
+                "U-Net, DDIM-10) reaches >= 0.90 mean maximum coverage over an episode, pooled over the training "
+                "seeds with a 95 % interval, worst seed >= 0.85, above MSE, a GMM and one-step diffusion; flow "
+                "matching on the same chunks measured beside it",
 }
 
 
@@ -87,9 +93,10 @@ def pusht_seed(ctx: Context, seed: int) -> dict:
     from course_il.exercises import require
 
     # an unfinished exercise stops this seed before a minute of collection, not after
-    require(chunks.chunk_demos, chunks.receding_horizon_step, mse_loss, gmm.gmm_log_prob, gmm.gmm_sample,
-            diffusion.cosine_beta_schedule, diffusion.diffusion_loss, diffusion.ddim_sample)
     r = ctx.recipe_for("pusht")
+    require(chunks.chunk_demos, chunks.receding_horizon_step, mse_loss, gmm.gmm_log_prob, gmm.gmm_sample,
+            diffusion.cosine_beta_schedule, diffusion.diffusion_loss, diffusion.ddim_sample,
+            *((chunks.flow_matching_loss, chunks.flow_sample) if "flow matching, chunks" in r.heads else ()))
     t0 = time.perf_counter()
     demos = collect(r, seed)
     collect_s = time.perf_counter() - t0
@@ -99,11 +106,11 @@ def pusht_seed(ctx: Context, seed: int) -> dict:
         if head in r.first_seed_only and seed != r.train_seeds[0]:
             continue
         policy, agent, losses, train_s = train_head(head, demos, r, seed, chunks=chunks, diffusion=diffusion,
-                                                    gmm=gmm, mse_loss=mse_loss)
+                                                    gmm=gmm, mse_loss=mse_loss, flow=chunks)
         run = coverage_run(agent, seed, r.n_eval)
         run.update(train_s=train_s, final_loss=float(np.mean(losses[-200:])))
         runs[head] = run
-        if seed == r.train_seeds[0] and head == "diffusion":
+        if seed == r.train_seeds[0] and head == CLAIM_HEAD:
             figures = [str(f) for f in _gifs(ctx, r, agent)]
     print(f"  PushT seed {seed}: " + ", ".join(f"{h} {np.mean(run['max_coverage']):.2f}" for h, run in runs.items())
           + f" (collected {collect_s:.0f} s, trained " + "/".join(f"{run['train_s']:.0f}" for run in runs.values())
@@ -129,8 +136,10 @@ def pusht_heads(ctx: Context) -> list[Claim]:
         name = h + (f" {chunk_of(h, r)}" if h.endswith("chunks") else "") + (
             f" (seed {r.train_seeds[0]})" if h in r.first_seed_only and len(r.train_seeds) > 1 else "")
         ctx.heads.append(head_row(name, ENV_ID, r.demos, pooled(results[h]), runs=results[h]))
-    diff = rates["diffusion"]
-    holds = diff["mean"] >= COVERAGE_GOAL
+    diff = rates[CLAIM_HEAD]
+    others = {h: p for h, p in rates.items() if h != CLAIM_HEAD and not h.startswith("flow")}
+    holds = (diff["mean"] >= COVERAGE_GOAL and diff["worst_seed_mean"] >= WORST_SEED_GOAL
+             and all(diff["mean"] > p["mean"] for p in others.values()))
     figures = [_bar_figure(ctx, rates, r), *gifs]
     rows = [{"head": h + (f" (To, Tp, Ta) = {chunk_of(h, r)}" if h.endswith("chunks") else "")
              + (f", seed {r.train_seeds[0]} only" if h in r.first_seed_only and len(r.train_seeds) > 1 else ""),
@@ -142,23 +151,27 @@ def pusht_heads(ctx: Context) -> list[Claim]:
              "train s": round(p["train_s"]), "ms/action": round(p["ms_per_action"], 2)} for h, p in rates.items()]
     published = ", ".join(f"{k} {b:.2f} best / {a:.2f} average" for k, (b, a) in PUBLISHED.items())
     ctx.sections.append(
-        "## C8-PushT: a diffusion policy on PushT, beside MSE and a Gaussian mixture\n\n"
+        "## C8-PushT: diffusion on action chunks on PushT, beside MSE, a Gaussian mixture and one-step diffusion\n\n"
         f"Recipe: {r.describe()}; every head run by notebook 07's receding-horizon executor (one-step heads: "
         f"To = Tp = Ta = 1), evaluated on {r.n_eval} seeded episodes of at most 300 steps per training seed. "
         "Maximum coverage: the largest coverage an episode reached (PushT's score); final coverage: at its end; "
         "success: coverage >= 0.95. Intervals: 95 % normal over the pooled episodes.\n\n"
         + format_table(rows, list(rows[0]), markdown=True)
-        + f"\n\nPublished (Chi et al. 2023, state observations, human demonstrations, a 1-D temporal U-Net, GPU "
-          f"training): {published}. Here: scripted demonstrations, MLP heads, {r.n_steps} Adam steps on one CPU "
-          "thread.\n\n" + "\n".join(f"![{f.stem}]({f.name})" for f in figures if f.suffix == ".png") + "\n\n"
+        + f"\n\nPublished (Chi et al. 2023, state observations, 200 human demonstrations, a 1-D temporal U-Net of "
+          f"256/512/1024 channels, thousands of epochs on a GPU): {published}. Here: {r.n_demos} scripted "
+          f"demonstrations, one-step heads as MLPs ({r.n_steps} Adam steps), the chunked heads "
+          + (f"as a U-Net of {'/'.join(map(str, r.unet_channels))} channels ({r.chunk_steps} steps)"
+             if r.chunk_net == "unet" else "as the eps-MLP over the flattened chunk")
+          + ", on one CPU thread.\n\n" + "\n".join(f"![{f.stem}]({f.name})" for f in figures if f.suffix == ".png") + "\n\n"
         + "".join(f"Rollout: [{f.name}]({f.name})\n" for f in figures if f.suffix == ".gif"))
     measured = {h: {k: v for k, v in p.items()} for h, p in rates.items()}
     measured["recipe"] = r.describe()
-    others = ", ".join(f"{h}{' (seed ' + str(r.train_seeds[0]) + ')' if h in r.first_seed_only and len(r.train_seeds) > 1 else ''} "
-                       f"{fmt_cov(rates[h])}" for h in r.heads if h != "diffusion")
+    beside = ", ".join(f"{h}{' (seed ' + str(r.train_seeds[0]) + ')' if h in r.first_seed_only and len(r.train_seeds) > 1 else ''} "
+                       f"{fmt_cov(rates[h])}" for h in r.heads if h != CLAIM_HEAD)
     return [Claim("C8-PushT", GOALS["C8-PushT"], measured, holds,
-                  f"diffusion max coverage {fmt_cov(diff)} (worst seed {diff['worst_seed_mean']:.2f}); {others}",
-                  points_right=diff["mean"] > rates["MSE"]["mean"] if "MSE" in rates else None)]
+                  f"diffusion on chunks max coverage {fmt_cov(diff)} (worst seed {diff['worst_seed_mean']:.2f}); "
+                  f"{beside}",
+                  points_right=all(diff["mean"] > p["mean"] for p in others.values()) if others else None)]
 
 
 def _bar_figure(ctx: Context, rates: dict, r) -> Any:

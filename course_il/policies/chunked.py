@@ -207,13 +207,29 @@ class PushTRecipe(DiffusionRecipe):
     """mixture components K of the GMM head"""
     diffusion_hidden: int | None = None
     """width of the diffusion heads' eps-MLP (None: ``hidden``, the MSE and mixture heads' width)"""
+    chunk_net: str = "unet"
+    """the network of the diffusion and flow heads on chunks: "unet" (:class:`~course_il.policies.unet.ChunkUNet`,
+    Diffusion Policy's 1-D temporal U-Net, trained with ``chunk_steps``, ``chunk_lr``, ``chunk_warmup`` and
+    ``chunk_ema``) or "mlp" (the one-step heads' eps-MLP over the flattened chunk, with their budget)"""
+    unet_channels: tuple[int, ...] = (32, 64)
+    """the U-Net's features per level (Tp must be divisible by 2 ** (levels - 1))"""
+    chunk_steps: int = 4000
+    """Adam steps of a U-Net head"""
+    chunk_lr: float = 2e-3
+    """peak learning rate of a U-Net head (linear warm-up, then cosine decay to 0)"""
+    chunk_warmup: int = 100
+    """warm-up steps of a U-Net head"""
+    chunk_ema: float | None = 0.999
+    """decay of the moving average of a U-Net head's weights, which sampling uses (None: the last weights)"""
     heads: tuple[str, ...] = ("MSE", "GMM", "diffusion", "diffusion, chunks")
-    """the heads C8-PushT trains (``course_il.pusht_heads.HEADS``; the claim's own, "diffusion", always)"""
-    first_seed_only: tuple[str, ...] = ("diffusion, chunks",)
+    """the heads C8-PushT trains (``course_il.pusht_heads.HEADS``; the claim's own, "diffusion, chunks", always)"""
+    first_seed_only: tuple[str, ...] = ()
     """heads trained on the first training seed only: measured beside the claim, not part of it"""
 
-    POSITIVE_INTS = DiffusionRecipe.POSITIVE_INTS + ("obs_horizon", "pred_horizon", "action_horizon", "n_components")
-    HEADS = ("MSE", "GMM", "diffusion", "diffusion, chunks")
+    POSITIVE_INTS = DiffusionRecipe.POSITIVE_INTS + ("obs_horizon", "pred_horizon", "action_horizon", "n_components",
+                                                     "chunk_steps")
+    HEADS = ("MSE", "GMM", "diffusion", "diffusion, chunks", "flow matching, chunks")
+    CLAIM_HEAD = "diffusion, chunks"
 
     def _validate(self) -> None:
         super()._validate()
@@ -223,7 +239,7 @@ class PushTRecipe(DiffusionRecipe):
             self._bad("demos", self.demos, f"one of {tuple(PushTExpert.MIXES)}")
         if self.action_horizon > self.pred_horizon:
             self._bad("action_horizon", self.action_horizon, f"at most pred_horizon = {self.pred_horizon}")
-        for name in ("mse_lr", "gmm_lr"):
+        for name in ("mse_lr", "gmm_lr", "chunk_lr"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
                 self._bad(name, v, "a finite number > 0")
@@ -234,8 +250,22 @@ class PushTRecipe(DiffusionRecipe):
         h = self.diffusion_hidden
         if h is not None and (isinstance(h, bool) or not isinstance(h, int) or h < 1):
             self._bad("diffusion_hidden", h, "None or an integer >= 1")
-        if "diffusion" not in self.heads or "diffusion" in self.first_seed_only:
-            self._bad("heads", self.heads, "the claim's head 'diffusion' on every seed")
+        if self.CLAIM_HEAD not in self.heads or self.CLAIM_HEAD in self.first_seed_only:
+            self._bad("heads", self.heads, f"the claim's head {self.CLAIM_HEAD!r} on every seed")
+        if self.chunk_net not in ("unet", "mlp"):
+            self._bad("chunk_net", self.chunk_net, '"unet" or "mlp"')
+        ch = self.unet_channels
+        if not isinstance(ch, tuple) or not ch or any(isinstance(c, bool) or not isinstance(c, int) or c < 1 for c in ch):
+            self._bad("unet_channels", ch, "a non-empty tuple of integers >= 1, e.g. (32, 64)")
+        elif self.chunk_net == "unet" and self.pred_horizon % 2 ** (len(ch) - 1):
+            self._bad("unet_channels", ch, f"at most {1 + int(np.log2(self.pred_horizon & -self.pred_horizon))} "
+                                           f"levels for pred_horizon = {self.pred_horizon} (each level halves the chunk)")
+        w = self.chunk_warmup
+        if isinstance(w, bool) or not isinstance(w, int) or not 0 <= w < self.chunk_steps:
+            self._bad("chunk_warmup", w, f"an integer in [0, chunk_steps = {self.chunk_steps})")
+        e = self.chunk_ema
+        if e is not None and (isinstance(e, bool) or not isinstance(e, (int, float)) or not 0 < e < 1):
+            self._bad("chunk_ema", e, "None or a decay between 0 and 1 (e.g. 0.999)")
 
     @property
     def chunk(self) -> tuple[int, int, int]:
@@ -247,12 +277,24 @@ class PushTRecipe(DiffusionRecipe):
                 f"MLPs {self.depth}x{self.hidden}"
                 + (f" (diffusion's eps-MLP {self.depth}x{self.diffusion_hidden})" if self.diffusion_hidden else "")
                 + f", diffusion T = {self.T} / DDIM {self.ddim_steps}, "
-                f"chunks (To, Tp, Ta) = {self.chunk}, {len(self.train_seeds)} seeds x {self.n_eval} episodes")
+                f"chunks (To, Tp, Ta) = {self.chunk}"
+                + (f" with a U-Net {'/'.join(map(str, self.unet_channels))} ({self.chunk_steps} steps, lr "
+                   f"{self.chunk_lr:g}" + (f", EMA {self.chunk_ema}" if self.chunk_ema else "") + ")"
+                   if self.chunk_net == "unet" else " with an MLP over the flattened chunk")
+                + f", {len(self.train_seeds)} seeds x {self.n_eval} episodes")
 
 
 PUSHT_FULL = PushTRecipe(name="pusht-full", n_demos=1000, n_steps=15000, batch_size=256, lr=3e-3, hidden=256, depth=3,
-                         T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4))
+                         T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4),
+                         heads=("MSE", "GMM", "diffusion", "diffusion, chunks", "flow matching, chunks"),
+                         first_seed_only=("flow matching, chunks",))
 """Notebook 07 and ``course-il reproduce`` (measured in ``benchmarks/pusht_imitation.py``; see docs/exercises.md).
+
+The chunked heads' U-Net (32/64 channels, kernel 5, 343k weights; 4000 steps of batch 256 at lr 2e-3 with 100
+warm-up steps, cosine decay and a moving average of the weights, decay 0.999) was calibrated on the default
+profile's seeds 0 and 1 (60 episodes each, mean max coverage, DDIM-10): 0.86 / 0.84 at lr 1e-3, 0.88 on seed 0
+at lr 2e-3, against 0.43-0.52 for the eps-MLP over the flattened chunk and 0.71 for one-step diffusion; about
+270 CPU s of training per seed on one thread (67 ms per step).
 
 Every head is 3 x 256. A 3 x 128 eps-MLP for the diffusion head (``diffusion_hidden=128``, at about 0.4 of
 the CPU per step) matched it on the calibration seeds 0-2 of the default profile (mean max coverage 0.70
@@ -261,15 +303,16 @@ the CPU per step) matched it on the calibration seeds 0-2 of the default profile
 The mixture needs its width too: 3 x 128 gave 0.73 / 0.70 on seeds 0 and 1 against 0.78 / 0.91."""
 
 PUSHT_FAST = PUSHT_FULL.replace(name="pusht-fast", n_demos=40, n_steps=300, hidden=128, T=20, ddim_steps=5,
-                                n_eval=8, train_seeds=(0,))
+                                n_eval=8, train_seeds=(0,), chunk_steps=300, chunk_warmup=30)
 """Fast mode (COURSE_IL_FAST=1): CI and nbgrader run notebook 07 with it; the numbers are not the claims'."""
 
 
 PUSHT_DEFAULT = PUSHT_FULL.replace(name="pusht-default", train_seeds=(0, 1, 2), n_eval=60,
-                                   heads=("MSE", "GMM", "diffusion"), first_seed_only=("MSE",))
+                                   heads=("MSE", "GMM", "diffusion", "diffusion, chunks"),
+                                   first_seed_only=("MSE", "GMM", "diffusion"))
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds for the claim's
-diffusion head and the mixture beside it; MSE on the first seed (0.54-0.58 on every seed of the full profile);
-the chunked head left to the full profile and notebook 07 (it cost 117 of 440 s on the first seed)."""
+head (diffusion on chunks); MSE, the mixture and one-step diffusion beside it on the first seed (the full
+profile runs them on every seed); flow matching left to the full profile and notebook 07."""
 
 
 __all__ = ["PUSHT_DEFAULT", "PUSHT_FAST", "PUSHT_FULL", "ChunkDataset", "ChunkedAgent", "PushTRecipe", "check_horizons",

@@ -61,6 +61,20 @@ class VelocityNet(EpsNet):
         return self.net(h)  # (B, D)
 
 
+class TimeScaled(nn.Module):
+    """A network of diffusion's interface, ``net(obs, x, t)`` with integer-like timesteps ``t`` in [0, T) (e.g.
+    :class:`~course_il.policies.unet.ChunkUNet`), as a velocity field of flow time ``tau`` in [0, 1]: it is fed
+    ``tau * TIME_SCALE``, the range its sinusoidal features resolve (as :class:`VelocityNet` does)."""
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.net = net
+        self.obs_dim, self.act_dim = getattr(net, "obs_dim", None), getattr(net, "act_dim", None)
+
+    def forward(self, obs: torch.Tensor, a_tau: torch.Tensor, tau: torch.Tensor | float) -> torch.Tensor:
+        return self.net(obs, a_tau, torch.as_tensor(tau, dtype=torch.float32) * TIME_SCALE)
+
+
 class FlowPolicy(nn.Module):
     """A flow-matching policy over actions (or flattened chunks), built from notebook 07's exercises.
 
