@@ -332,15 +332,17 @@ def run_jobs(names: Sequence[str], impl: Path, recipe: Recipe, out_dir: Path, pr
     """Every experiment of ``names``: in this process with ``jobs=1`` (printing as it goes), else in ``jobs``
     worker processes of one torch thread each, each experiment's log printed when it ends; a sharded
     experiment runs one seed per job, then pools them here."""
-    if jobs <= 1 or len(names) <= 1:
+    planned: list[tuple[str, ...]] = []
+    if jobs > 1:
+        ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, profile=profile_name, seeds_given=seeds)
+        seeds_of = {n: tuple(seeds_fn(ctx)) for n, (seeds_fn, _) in shards().items()
+                    if n in names and not (ctx.fast and n in not_in_fast())}
+        planned = plan_jobs(names, seeds_of)
+    if len(planned) <= 1:  # one worker, or one job (one experiment whose seeds do not run apart): this process
         return {o.name: o for o in run_job(names, impl, recipe, out_dir, profile_name, seeds=seeds)}
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    ctx = Context(impl=impl, recipe=recipe, out_dir=out_dir, profile=profile_name, seeds_given=seeds)
-    seeds_of = {n: tuple(seeds_fn(ctx)) for n, (seeds_fn, _) in shards().items()
-                if n in names and not (ctx.fast and n in not_in_fast())}
-    planned = plan_jobs(names, seeds_of)
     outcomes: dict[str, Outcome] = {}
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(planned)), mp_context=multiprocessing.get_context("spawn"),
                                initializer=_worker_init)
