@@ -91,10 +91,11 @@ def test_three_profiles_by_name_flag_or_environment(monkeypatch):
 def test_a_pusht_recipe_names_its_heads_and_keeps_the_claims_head_on_every_seed():
     from course_il.policies.chunked import PUSHT_DEFAULT, PUSHT_FULL
 
-    assert PUSHT_FULL.heads == PUSHT_FULL.HEADS and PUSHT_DEFAULT.first_seed_only == ("MSE",)
+    assert PUSHT_FULL.heads == PUSHT_FULL.HEADS and PUSHT_DEFAULT.first_seed_only == ("MSE", "GMM")
+    assert PUSHT_FULL.CLAIM_HEAD == "diffusion, chunks" and PUSHT_FULL.CLAIM_HEAD in PUSHT_DEFAULT.heads
     with pytest.raises(ValueError, match="heads"):
-        PUSHT_FULL.replace(heads=("MSE", "GMM"))
+        PUSHT_FULL.replace(heads=("MSE", "GMM", "diffusion"))
     with pytest.raises(ValueError, match="heads"):
-        PUSHT_FULL.replace(first_seed_only=("diffusion",))
+        PUSHT_FULL.replace(first_seed_only=("diffusion, chunks",))
     with pytest.raises(ValueError, match="first_seed_only"):
         PUSHT_FULL.replace(first_seed_only=("LSTM",))

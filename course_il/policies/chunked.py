@@ -308,11 +308,11 @@ PUSHT_FAST = PUSHT_FULL.replace(name="pusht-fast", n_demos=40, n_steps=300, hidd
 
 
 PUSHT_DEFAULT = PUSHT_FULL.replace(name="pusht-default", train_seeds=(0, 1, 2), n_eval=60,
-                                   heads=("MSE", "GMM", "diffusion", "diffusion, chunks"),
-                                   first_seed_only=("MSE", "GMM", "diffusion"))
+                                   heads=("MSE", "GMM", "diffusion, chunks"), first_seed_only=("MSE", "GMM"))
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds for the claim's
-head (diffusion on chunks); MSE, the mixture and one-step diffusion beside it on the first seed (the full
-profile runs them on every seed); flow matching left to the full profile and notebook 07."""
+head (diffusion on chunks, about 250 CPU s of training per seed); MSE and the mixture beside it on the first
+seed (the full profile runs them, and one-step diffusion, on every seed: on the fresh seeds 10-14 MSE 0.52-0.65,
+the mixture 0.83-0.88, one-step diffusion 0.68-0.76); flow matching left to the full profile and notebook 07."""
 
 
 __all__ = ["PUSHT_DEFAULT", "PUSHT_FAST", "PUSHT_FULL", "ChunkDataset", "ChunkedAgent", "PushTRecipe", "check_horizons",
