@@ -189,7 +189,9 @@ def _bar_figure(ctx: Context, rates: dict, r) -> Any:
                     capsize=4)
         ax.scatter([i] * len(p["per_seed"]), [s["mean"] for s in p["per_seed"]], color="black", s=10, zorder=3)
     ax.axhline(COVERAGE_GOAL, color="tab:red", ls="--", lw=1, label=f"goal {COVERAGE_GOAL}")
-    ax.set_xticks(range(len(names)), [n.replace(", ", "\n") for n in names])
+    one_seed = len(r.train_seeds) > 1  # a head of the first seed only says so under its bar
+    ax.set_xticks(range(len(names)), [n.replace(", ", "\n") + (f"\n(seed {r.train_seeds[0]})" if one_seed and n in
+                                      r.first_seed_only else "") for n in names])
     ax.set(ylim=(0, 1), ylabel="mean max coverage",
            title=f"PushT, {r.n_demos} '{r.demos}' demos: pooled mean (bar, 95 % CI) and per seed (dots)")
     ax.legend(loc="upper left", fontsize=8)
