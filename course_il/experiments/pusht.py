@@ -37,6 +37,7 @@ import numpy as np
 from course_il.evaluate import eval_seed, pooled, rate, worst_of
 # the heads' training and evaluation, shared with notebook 07
 from course_il.pusht_heads import ENV_ID, ExpertAgent, chunk_of, collect, coverage_run, mean_ci, train_head
+from course_il.policies.chunked import PushTRecipe
 from course_il.reproduce import Claim, Context, head_row
 from course_il.viz.media import rollout_gif
 
@@ -46,7 +47,7 @@ GMM_NOTEBOOK = "02_gaussian_mixtures"
 BC_NOTEBOOK = "01_behavior_cloning"
 COVERAGE_GOAL = 0.90
 WORST_SEED_GOAL = 0.85
-CLAIM_HEAD = "diffusion, chunks"
+CLAIM_HEAD = PushTRecipe.CLAIM_HEAD  # diffusion on chunks
 PUBLISHED = {"diffusion policy (state, CNN)": (0.95, 0.91), "LSTM-GMM (state)": (0.67, 0.61)}
 """Chi et al. (2023), PushT with state observations, max coverage: (best checkpoint, average of the last ten)"""
 

@@ -230,6 +230,7 @@ class PushTRecipe(DiffusionRecipe):
                                                      "chunk_steps")
     HEADS = ("MSE", "GMM", "diffusion", "diffusion, chunks", "flow matching, chunks")
     CLAIM_HEAD = "diffusion, chunks"
+    DECAYS = DiffusionRecipe.DECAYS + ("chunk_ema",)
 
     def _validate(self) -> None:
         super()._validate()
@@ -263,9 +264,6 @@ class PushTRecipe(DiffusionRecipe):
         w = self.chunk_warmup
         if isinstance(w, bool) or not isinstance(w, int) or not 0 <= w < self.chunk_steps:
             self._bad("chunk_warmup", w, f"an integer in [0, chunk_steps = {self.chunk_steps})")
-        e = self.chunk_ema
-        if e is not None and (isinstance(e, bool) or not isinstance(e, (int, float)) or not 0 < e < 1):
-            self._bad("chunk_ema", e, "None or a decay between 0 and 1 (e.g. 0.999)")
 
     @property
     def chunk(self) -> tuple[int, int, int]:

@@ -291,6 +291,8 @@ class DiffusionRecipe(Recipe):
     """decay of the moving average of the weights that sampling uses (``train_loop``'s ``ema``; None: the last weights)"""
 
     POSITIVE_INTS = ("T", "ddim_steps")
+    DECAYS = ("ema",)
+    """fields that are None or a moving-average decay in (0, 1)"""
 
     def _validate(self) -> None:
         super()._validate()
@@ -298,9 +300,10 @@ class DiffusionRecipe(Recipe):
             self._bad("ddim_steps", self.ddim_steps, f"at most T = {self.T}")
         if not isinstance(self.clip_denoised, bool):
             self._bad("clip_denoised", self.clip_denoised, "True or False")
-        if self.ema is not None and (isinstance(self.ema, bool) or not isinstance(self.ema, (int, float))
-                                     or not 0 < self.ema < 1):
-            self._bad("ema", self.ema, "None or a decay between 0 and 1 (e.g. 0.999)")
+        for name in self.DECAYS:
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1):
+                self._bad(name, v, "None or a decay between 0 and 1 (e.g. 0.999)")
 
     def describe(self) -> str:
         return (super().describe().replace("MLP", "eps-MLP") + f", T = {self.T}, DDIM {self.ddim_steps} steps"
