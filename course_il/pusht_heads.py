@@ -5,7 +5,8 @@ The runs notebook 07 makes once and ``course-il reproduce`` repeats over the tra
 
 - :func:`make_env`: PushT with keypoint observations; :class:`ExpertAgent`: the scripted expert as a
   batched agent; :func:`collect`: a recipe's demonstrations, in lockstep.
-- :func:`train_head`: one head (``HEADS``: MSE, GMM, diffusion, diffusion and flow matching on chunks)
+- :func:`train_head`: one head (``HEADS``: MSE, GMM and diffusion, one step and on chunks, and flow matching on
+  chunks; the mixture on chunks chooses its K by held-out NLL, :func:`select_components`)
   trained with ``train_loop`` on notebook 07's chunk pairs and wrapped in its receding-horizon executor
   (one-step heads are chunks with To = Tp = Ta = 1; the chunked heads denoise with a 1-D temporal U-Net);
   :func:`steps_of`: how many Adam steps a head trains for.
@@ -83,9 +84,52 @@ def chunk_of(head: str, r) -> tuple[int, int, int]:
     return r.chunk if head.endswith("chunks") else (1, 1, 1)
 
 
+def on_unet(head: str, r) -> bool:
+    """Whether ``head`` denoises with the recipe's U-Net: diffusion and flow matching on chunks, with
+    ``chunk_net="unet"``."""
+    return head.endswith("chunks") and head.startswith(("diffusion", "flow")) and r.chunk_net == "unet"
+
+
 def steps_of(head: str, r) -> int:
     """Adam steps a head trains for: the recipe's ``chunk_steps`` for a U-Net on chunks, else ``n_steps``."""
-    return r.chunk_steps if head.endswith("chunks") and r.chunk_net == "unet" else r.n_steps
+    return r.chunk_steps if on_unet(head, r) else r.n_steps
+
+
+VALIDATION_EVERY = 10
+"""the mixture on chunks holds out every 10th demonstration to choose its K"""
+
+
+def select_components(demos, r, seed: int, *, chunks: Any, gmm: Any, progress: bool = False) -> tuple[Any, dict]:
+    """(policy, selection): the mixture on chunks whose K, among ``r.chunk_components``, has the least
+    negative log-likelihood on held-out demonstrations, as a careful user would choose it.
+
+    Every :data:`VALIDATION_EVERY`-th episode of ``demos`` is held out; each candidate K is trained on the
+    others with the mixture head's budget (``n_steps`` at ``gmm_lr``, weights and batches from ``seed``) and
+    scored by its mean NLL per chunk on the held-out pairs. The winner is kept as trained (on nine tenths of
+    the demonstrations). ``selection``: ``{"K": k, "val_nll": {K: nll}}``.
+    """
+    from course_il.policies.chunked import chunk_dataset
+    from course_il.policies.gmm import make_policy, nll_loss
+    from course_il.train import train_loop
+
+    to, tp, _ = r.chunk
+    held = np.arange(demos.n_episodes) % VALIDATION_EVERY == VALIDATION_EVERY - 1
+    if held.all() or not held.any():
+        raise ValueError(f"choosing K needs at least {VALIDATION_EVERY} demonstrations, got {demos.n_episodes}")
+    train = chunk_dataset(demos.subset(np.flatnonzero(~held)), to, tp, chunk_fn=chunks.chunk_demos)
+    val = chunk_dataset(demos.subset(np.flatnonzero(held)), to, tp, chunk_fn=chunks.chunk_demos)
+    x, y = train.tensors()
+    best, scores = None, {}
+    for k in r.chunk_components:
+        policy = make_policy(gmm, x.shape[1], y.shape[1], r.replace(n_components=k), seed, actions=y)
+        train_loop(policy, nll_loss, train, r.n_steps, r.batch_size, r.gmm_lr, torch.Generator().manual_seed(seed),
+                   progress=progress)
+        policy.eval()
+        with torch.no_grad():
+            scores[k] = float(nll_loss(policy, *val.tensors()))
+        if best is None or scores[k] < scores[best[0]]:
+            best = (k, policy)
+    return best[1], {"K": best[0], "val_nll": scores}
 
 
 def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = None, gmm: Any = None,
@@ -94,12 +138,14 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
 
     ``chunks``: notebook 07's functions (``chunk_demos``, ``receding_horizon_step``); ``diffusion``:
     notebook 04's (for the diffusion heads); ``gmm``: notebook 02's (for ``GMM``); ``mse_loss``:
-    ``mse_bc_loss(policy, obs, act)`` (notebook 01's) for ``MSE``; ``flow``: notebook 07's
+    ``mse_bc_loss(policy, obs, act)`` (notebook 01's) for the MSE heads; ``flow``: notebook 07's
     ``flow_matching_loss`` and ``flow_sample`` (for ``flow matching, chunks``).
 
     The heads on chunks denoise with the recipe's ``chunk_net``: with "unet" a :class:`ChunkUNet`
     trained for ``chunk_steps`` at ``chunk_lr`` (warm-up, cosine decay, the moving average ``chunk_ema``
-    of its weights), else the one-step heads' MLP and budget.
+    of its weights), else the one-step heads' MLP and budget. ``MSE, chunks`` is the MSE head's MLP over
+    the chunk; ``GMM, chunks`` the mixture of the K chosen by :func:`select_components` (its ``losses``:
+    the winner's held-out NLL; the policy's ``selection``: every candidate's).
     """
     from course_il.policies.chunked import ChunkedAgent, chunk_dataset
     from course_il.train import train_loop
@@ -110,7 +156,7 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
     generator = torch.Generator().manual_seed(seed)
     act_kwargs: dict[str, Any] = {}
     t0 = time.perf_counter()
-    if head == "MSE":
+    if head in ("MSE", "MSE, chunks"):
         from course_il.policies.mlp import make_policy
 
         policy = make_policy(None, x.shape[1], y.shape[1], r, seed, tanh=False)
@@ -120,8 +166,12 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
 
         policy = make_policy(gmm, x.shape[1], y.shape[1], r, seed, actions=y)
         losses = train_loop(policy, nll_loss, data, r.n_steps, r.batch_size, r.gmm_lr, generator, progress=progress)
+    elif head == "GMM, chunks":
+        policy, selection = select_components(demos, r, seed, chunks=chunks, gmm=gmm, progress=progress)
+        policy.selection = selection
+        losses = [selection["val_nll"][selection["K"]]]
     elif head.startswith(("diffusion", "flow")):
-        unet = head.endswith("chunks") and r.chunk_net == "unet"
+        unet = on_unet(head, r)
         budget = dict(lr=r.chunk_lr, warmup=r.chunk_warmup, ema=r.chunk_ema) if unet else \
             dict(lr=r.lr, warmup=0, ema=r.ema)
         sized = r.replace(hidden=r.diffusion_hidden) if r.diffusion_hidden else r
@@ -194,5 +244,5 @@ def mean_ci(values: Any) -> tuple[float, float, float]:
     return float(v.mean()), float(max(0.0, v.mean() - half)), float(min(1.0, v.mean() + half))
 
 
-__all__ = ["ENV_ID", "HEADS", "ExpertAgent", "chunk_of", "collect", "coverage_run", "make_env", "mean_ci",
-           "steps_of", "train_head"]
+__all__ = ["ENV_ID", "HEADS", "VALIDATION_EVERY", "ExpertAgent", "chunk_of", "collect", "coverage_run", "make_env",
+           "mean_ci", "on_unet", "select_components", "steps_of", "train_head"]

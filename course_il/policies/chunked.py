@@ -221,6 +221,12 @@ class PushTRecipe(DiffusionRecipe):
     """warm-up steps of a U-Net head"""
     chunk_ema: float | None = 0.999
     """decay of the moving average of a U-Net head's weights, which sampling uses (None: the last weights)"""
+    chunk_components: tuple[int, ...] = (2, 5, 10)
+    """the candidate K of the mixture on chunks ("GMM, chunks"): each is trained on nine tenths of the
+    demonstrations and the one of least negative log-likelihood on the held-out tenth is kept"""
+    one_demo_heads: tuple[str, ...] = ()
+    """heads trained a second time on the one-demonstrator mix ("one") for C3-PushT (the gap between diffusion
+    and the mixture on chunks, one demonstrator against many); () skips it"""
     heads: tuple[str, ...] = ("MSE", "GMM", "diffusion", "diffusion, chunks")
     """the heads C8-PushT trains (``course_il.pusht_heads.HEADS``; the claim's own, "diffusion, chunks", always)"""
     first_seed_only: tuple[str, ...] = ()
@@ -228,7 +234,7 @@ class PushTRecipe(DiffusionRecipe):
 
     POSITIVE_INTS = DiffusionRecipe.POSITIVE_INTS + ("obs_horizon", "pred_horizon", "action_horizon", "n_components",
                                                      "chunk_steps")
-    HEADS = ("MSE", "GMM", "diffusion", "diffusion, chunks", "flow matching, chunks")
+    HEADS = ("MSE", "GMM", "diffusion", "MSE, chunks", "GMM, chunks", "diffusion, chunks", "flow matching, chunks")
     CLAIM_HEAD = "diffusion, chunks"
     DECAYS = DiffusionRecipe.DECAYS + ("chunk_ema",)
 
@@ -244,7 +250,7 @@ class PushTRecipe(DiffusionRecipe):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
                 self._bad(name, v, "a finite number > 0")
-        for name in ("heads", "first_seed_only"):
+        for name in ("heads", "first_seed_only", "one_demo_heads"):
             v = getattr(self, name)
             if not isinstance(v, tuple) or any(h not in self.HEADS for h in v):
                 self._bad(name, v, f"a tuple of heads among {self.HEADS}")
@@ -261,6 +267,9 @@ class PushTRecipe(DiffusionRecipe):
         elif self.chunk_net == "unet" and self.pred_horizon % 2 ** (len(ch) - 1):
             self._bad("unet_channels", ch, f"at most {1 + int(np.log2(self.pred_horizon & -self.pred_horizon))} "
                                            f"levels for pred_horizon = {self.pred_horizon} (each level halves the chunk)")
+        ks = self.chunk_components
+        if not isinstance(ks, tuple) or not ks or any(isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in ks):
+            self._bad("chunk_components", ks, "a non-empty tuple of integers >= 1, e.g. (2, 5, 10)")
         w = self.chunk_warmup
         if isinstance(w, bool) or not isinstance(w, int) or not 0 <= w < self.chunk_steps:
             self._bad("chunk_warmup", w, f"an integer in [0, chunk_steps = {self.chunk_steps})")
