@@ -160,6 +160,32 @@ def test_the_chunked_heads_denoise_with_the_recipes_unet() -> None:
     assert all(torch.equal(a, b) for a, b in zip(policy.state_dict().values(), again.state_dict().values()))
 
 
+def test_the_mixture_on_chunks_keeps_the_k_of_least_held_out_nll() -> None:
+    from course_il.data import Dataset
+    from course_il.policies.gmm import GMMPolicy
+    from course_il.pusht_heads import select_components, train_head
+
+    chunks = load(ROOT / "solutions" / "07_pusht.ipynb")
+    gmm = load(ROOT / "solutions" / "02_gaussian_mixtures.ipynb", ["gmm_log_prob", "gmm_sample"])
+    bc = load(ROOT / "solutions" / "01_behavior_cloning.ipynb", ["mse_bc_loss"])
+    r = PUSHT_FAST.replace(batch_size=8, n_steps=20, hidden=16, chunk_components=(1, 3))
+    rng = np.random.default_rng(0)
+    episodes = [(rng.standard_normal((5, 18)).astype(np.float32), rng.uniform(-1, 1, (5, 2)).astype(np.float32))
+                for _ in range(20)]
+    demos = Dataset(np.concatenate([o for o, _ in episodes]), np.concatenate([a for _, a in episodes]),
+                    np.cumsum([len(a) for _, a in episodes]), {"env_id": "course_il/PushT-v0"})
+    policy, selection = select_components(demos, r, seed=0, chunks=chunks, gmm=gmm)
+    assert set(selection["val_nll"]) == {1, 3} and isinstance(policy, GMMPolicy)
+    assert selection["K"] == min(selection["val_nll"], key=selection["val_nll"].get) == policy.n_components
+    policy2, agent, losses, _ = train_head("GMM, chunks", demos, r, seed=0, chunks=chunks, gmm=gmm)
+    assert policy2.selection == selection and losses == [selection["val_nll"][selection["K"]]]
+    assert agent.act_batch(episodes[0][0][:3]).shape == (3, 2) and agent.pred_horizon == r.pred_horizon
+    mse, agent, losses, _ = train_head("MSE, chunks", demos, r, seed=0, chunks=chunks, mse_loss=bc.mse_bc_loss)
+    assert mse(torch.zeros(1, r.obs_horizon * 18)).shape == (1, r.pred_horizon * 2) and len(losses) == r.n_steps
+    with pytest.raises(ValueError, match="at least 10 demonstrations"):
+        select_components(demos.subset(range(5)), r, seed=0, chunks=chunks, gmm=gmm)
+
+
 @pytest.mark.parametrize("change, message", [
     ({"chunk_net": "cnn"}, "chunk_net"),
     ({"unet_channels": ()}, "unet_channels"),
@@ -170,6 +196,9 @@ def test_the_chunked_heads_denoise_with_the_recipes_unet() -> None:
     ({"chunk_ema": 1.0}, "chunk_ema"),
     ({"chunk_lr": 0}, "chunk_lr"),
     ({"first_seed_only": ("diffusion, chunks",)}, "the claim's head"),
+    ({"chunk_components": ()}, "chunk_components"),
+    ({"chunk_components": (2, 0)}, "chunk_components"),
+    ({"one_demo_heads": ("LSTM",)}, "one_demo_heads"),
 ])
 def test_the_recipe_rejects_a_bad_chunk_network(change, message) -> None:
     with pytest.raises(ValueError, match=message):

@@ -14,7 +14,9 @@ its training pairs made by notebook 07's ``chunk_demos``:
 * ``diffusion``: notebook 04's diffusion head (its schedule, loss and DDIM sampler);
 * ``diffusion, chunks``: notebook 04's diffusion on (To, Tp, Ta) chunks, denoised by Diffusion Policy's 1-D
   temporal U-Net (``course_il.policies.unet.ChunkUNet``, with a moving average of its weights);
-* ``flow matching, chunks``: notebook 07's flow matching on the same chunks and network.
+* ``flow matching, chunks``: notebook 07's flow matching on the same chunks and network;
+* ``MSE, chunks`` and ``GMM, chunks``: the MSE and mixture heads over the same chunks (the mixture's K chosen
+  among ``PushTRecipe.chunk_components`` by held-out NLL, ``course_il.pusht_heads.select_components``).
 
 The metric is PushT's: per episode the **maximum coverage** reached (coverage =
 area of the T inside the goal pose / the goal's area), averaged over episodes;
@@ -24,7 +26,13 @@ normal interval; the per-seed means and the worst seed beside them.
 
 Claim **C8-PushT**: the diffusion head on chunks (U-Net, DDIM-10) reaches a pooled mean
 maximum coverage >= 0.90 with its worst training seed >= 0.85, and is above every other
-head measured beside it (MSE, the mixture and diffusion with one action per step).
+head measured beside it (MSE and the mixture, one step and on chunks, and diffusion with one
+action per step).
+
+Claim **C3-PushT** (the lecture's reason for diffusion: high-dimensional, multimodal actions): on
+chunks (Tp x 2 = 16 numbers per prediction) diffusion beats the best mixture, K chosen by held-out NLL,
+on many-demonstrator data, and the gap is larger there than on one-demonstrator data (the heads of
+``PushTRecipe.one_demo_heads`` trained a second time on the mix "one", the short way round).
 """
 
 from __future__ import annotations
@@ -56,7 +64,12 @@ GOALS = {
                 "U-Net, DDIM-10) reaches >= 0.90 mean maximum coverage over an episode, pooled over the training "
                 "seeds with a 95 % interval, worst seed >= 0.85, above MSE, a GMM and one-step diffusion; flow "
                 "matching on the same chunks measured beside it",
+    "C3-PushT": "on PushT action chunks diffusion (U-Net, DDIM-10) beats a Gaussian mixture on the same chunks "
+                "(K chosen by held-out NLL) on many-demonstrator data, pooled over the training seeds, and the gap "
+                "is larger than on one-demonstrator data",
 }
+ONE = "one"
+"""the demonstrator mix C3-PushT compares against ("one": every demonstration the short way round)"""
 
 
 def pooled_coverage(runs: list[dict]) -> dict:
@@ -101,22 +114,37 @@ def pusht_seed(ctx: Context, seed: int) -> dict:
     t0 = time.perf_counter()
     demos = collect(r, seed)
     collect_s = time.perf_counter() - t0
-    runs: dict[str, dict] = {}
     figures: list[str] = []
-    for head in r.heads:
-        if head in r.first_seed_only and seed != r.train_seeds[0]:
-            continue
-        policy, agent, losses, train_s = train_head(head, demos, r, seed, chunks=chunks, diffusion=diffusion,
-                                                    gmm=gmm, mse_loss=mse_loss, flow=chunks)
-        run = coverage_run(agent, seed, r.n_eval)
-        run.update(train_s=train_s, final_loss=float(np.mean(losses[-200:])))
-        runs[head] = run
-        if seed == r.train_seeds[0] and head == CLAIM_HEAD:
-            figures = [str(f) for f in _gifs(ctx, r, agent)]
+
+    def run_heads(heads, demos) -> dict[str, dict]:
+        runs = {}
+        for head in heads:
+            if head in r.first_seed_only and seed != r.train_seeds[0]:
+                continue
+            policy, agent, losses, train_s = train_head(head, demos, r, seed, chunks=chunks, diffusion=diffusion,
+                                                        gmm=gmm, mse_loss=mse_loss, flow=chunks)
+            run = coverage_run(agent, seed, r.n_eval)
+            run.update(train_s=train_s, final_loss=float(np.mean(losses[-200:])))
+            if hasattr(policy, "selection"):
+                run["selection"] = policy.selection
+            runs[head] = run
+            if seed == r.train_seeds[0] and head == CLAIM_HEAD and demos is many and not figures:
+                figures.extend(str(f) for f in _gifs(ctx, r, agent))
+        return runs
+
+    many = demos
+    runs = run_heads(r.heads, demos)
+    one: dict[str, dict] = {}
+    if r.one_demo_heads:
+        t1 = time.perf_counter()
+        demos_one = collect(r.replace(demos=ONE), seed)
+        collect_s += time.perf_counter() - t1
+        one = run_heads(r.one_demo_heads, demos_one)
     print(f"  PushT seed {seed}: " + ", ".join(f"{h} {np.mean(run['max_coverage']):.2f}" for h, run in runs.items())
-          + f" (collected {collect_s:.0f} s, trained " + "/".join(f"{run['train_s']:.0f}" for run in runs.values())
-          + " s)", flush=True)
-    return {"seed": seed, "runs": runs, "collect_s": collect_s, "figures": figures}
+          + "".join(f", {h} ({ONE}) {np.mean(run['max_coverage']):.2f}" for h, run in one.items())
+          + f" (trained " + "/".join(f"{run['train_s']:.0f}" for run in [*runs.values(), *one.values()]) + " s)",
+          flush=True)
+    return {"seed": seed, "runs": runs, "one": one, "collect_s": collect_s, "figures": figures}
 
 
 def pusht_heads(ctx: Context) -> list[Claim]:
@@ -172,7 +200,49 @@ def pusht_heads(ctx: Context) -> list[Claim]:
     return [Claim("C8-PushT", GOALS["C8-PushT"], measured, holds,
                   f"diffusion on chunks max coverage {fmt_cov(diff)} (worst seed {diff['worst_seed_mean']:.2f}); "
                   f"{beside}",
-                  points_right=all(diff["mean"] > p["mean"] for p in others.values()) if others else None)]
+                  points_right=all(diff["mean"] > p["mean"] for p in others.values()) if others else None),
+            c3_pusht(ctx, r, per_seed, rates)]
+
+
+MIXTURE_ON_CHUNKS = "GMM, chunks"
+
+
+def c3_pusht(ctx: Context, r, per_seed: dict, rates: dict) -> Claim:
+    """C3-PushT from the seeds' runs: diffusion on chunks against the mixture on chunks (its K chosen by
+    held-out NLL), on the many-demonstrator data and on the one-demonstrator data of ``one_demo_heads``."""
+    from course_il.evaluate import format_table
+
+    pair = (CLAIM_HEAD, MIXTURE_ON_CHUNKS)
+    missing = [h for h in pair if h not in r.heads or h not in r.one_demo_heads or h in r.first_seed_only]
+    if missing:
+        return Claim("C3-PushT", GOALS["C3-PushT"], {"error": f"the recipe {r.name} does not train {missing} on "
+                                                              f"both mixes on every seed"}, None,
+                     f"not measured: {r.name} trains {', '.join(missing)} on one mix only")
+    by_mix = {r.demos: {h: rates[h] for h in pair},
+              ONE: {h: pooled_coverage([per_seed[s]["one"][h] for s in r.train_seeds]) for h in pair}}
+    gaps = {mix: p[CLAIM_HEAD]["mean"] - p[MIXTURE_ON_CHUNKS]["mean"] for mix, p in by_mix.items()}
+    ks = {mix: [int(per_seed[s]["runs" if mix == r.demos else "one"][MIXTURE_ON_CHUNKS]["selection"]["K"])
+                for s in r.train_seeds] for mix in by_mix}
+    holds = gaps[r.demos] > 0 and gaps[r.demos] > gaps[ONE]
+    rows = [{"demonstrators": mix, "diffusion, chunks": fmt_cov(p[CLAIM_HEAD]),
+             "diffusion per seed": " ".join(f"{v['mean']:.2f}" for v in p[CLAIM_HEAD]["per_seed"]),
+             "GMM, chunks": fmt_cov(p[MIXTURE_ON_CHUNKS]),
+             "GMM per seed": " ".join(f"{v['mean']:.2f}" for v in p[MIXTURE_ON_CHUNKS]["per_seed"]),
+             "K per seed": " ".join(map(str, ks[mix])), "gap": f"{gaps[mix]:+.3f}"} for mix, p in by_mix.items()]
+    ctx.sections.append(
+        "## C3-PushT: diffusion against a Gaussian mixture on action chunks, many demonstrators and one\n\n"
+        f"Both heads predict chunks of Tp = {r.pred_horizon} actions ({2 * r.pred_horizon} numbers) from To = "
+        f"{r.obs_horizon} observations. The mixture's K is chosen per seed among {r.chunk_components} by its NLL "
+        "on every tenth demonstration, held out (the winner is kept as trained on the other nine tenths). "
+        "Mean maximum coverage, pooled over the training seeds with 95 % intervals.\n\n"
+        + format_table(rows, list(rows[0]), markdown=True) + "\n")
+    measured = {"gap": gaps, "K": ks,
+                "rates": {mix: {h: dict(p) for h, p in heads.items()} for mix, heads in by_mix.items()}}
+    return Claim("C3-PushT", GOALS["C3-PushT"], measured, holds,
+                 f"gap diffusion - GMM on chunks: {gaps[r.demos]:+.3f} with '{r.demos}' demos "
+                 f"({fmt_cov(by_mix[r.demos][CLAIM_HEAD])} against {fmt_cov(by_mix[r.demos][MIXTURE_ON_CHUNKS])}, "
+                 f"K {'/'.join(map(str, ks[r.demos]))}), {gaps[ONE]:+.3f} with '{ONE}'",
+                 points_right=gaps[r.demos] > 0)
 
 
 def _bar_figure(ctx: Context, rates: dict, r) -> Any:
@@ -218,7 +288,7 @@ def _gifs(ctx: Context, r, diffusion_agent: Any) -> list:
 
 
 EXPERIMENTS = {
-    "pusht_heads": (pusht_heads, ("C8-PushT",)),
+    "pusht_heads": (pusht_heads, ("C8-PushT", "C3-PushT")),
 }
 SHARDS = {"pusht_heads": (lambda ctx: ctx.recipe_for("pusht").train_seeds, pusht_seed)}
 """experiments whose training seeds can run in separate workers: name -> (its seeds, one seed's plain data);

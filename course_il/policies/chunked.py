@@ -292,9 +292,8 @@ class PushTRecipe(DiffusionRecipe):
 
 
 PUSHT_FULL = PushTRecipe(name="pusht-full", n_demos=1000, n_steps=15000, batch_size=256, lr=3e-3, hidden=256, depth=3,
-                         T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4),
-                         heads=("MSE", "GMM", "diffusion", "diffusion, chunks", "flow matching, chunks"),
-                         first_seed_only=("flow matching, chunks",))
+                         T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4), heads=PushTRecipe.HEADS,
+                         first_seed_only=("flow matching, chunks",), one_demo_heads=("GMM, chunks", "diffusion, chunks"))
 """Notebook 07 and ``course-il reproduce`` (measured in ``benchmarks/pusht_imitation.py``; see docs/exercises.md).
 
 The chunked heads' U-Net (32/64 channels, kernel 5, 343k weights; 4000 steps of batch 256 at lr 2e-3 with 100
@@ -315,11 +314,14 @@ PUSHT_FAST = PUSHT_FULL.replace(name="pusht-fast", n_demos=40, n_steps=300, hidd
 
 
 PUSHT_DEFAULT = PUSHT_FULL.replace(name="pusht-default", train_seeds=(0, 1, 2), n_eval=60,
-                                   heads=("MSE", "GMM", "diffusion, chunks"), first_seed_only=("MSE", "GMM"))
+                                   heads=("MSE", "GMM", "diffusion, chunks"), first_seed_only=("MSE", "GMM"),
+                                   one_demo_heads=())
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds for the claim's
 head (diffusion on chunks, about 250 CPU s of training per seed); MSE and the mixture beside it on the first
 seed (the full profile runs them, and one-step diffusion, on every seed: on the fresh seeds 10-14 MSE 0.52-0.65,
-the mixture 0.83-0.88, one-step diffusion 0.68-0.76); flow matching left to the full profile and notebook 07."""
+the mixture 0.83-0.88, one-step diffusion 0.68-0.76); flow matching, MSE and the mixture on chunks, and
+C3-PushT's second training on the one-demonstrator data (about 11 more CPU minutes per seed), left to the full
+profile."""
 
 
 __all__ = ["PUSHT_DEFAULT", "PUSHT_FAST", "PUSHT_FULL", "ChunkDataset", "ChunkedAgent", "PushTRecipe", "check_horizons",
