@@ -1,5 +1,16 @@
 """Shared helpers of the kit's tests.
 
+The tests stand by subject, as the packages do: ``tests/kit`` (the library: envs, experts, data, policies,
+training, evaluation, recipes, the experiments and the CLI), ``tests/checks`` (the autograder's checks: one
+``test_checks_NN.py`` per checks module, the one wrong-answer test over every corpus, stand-ins, what a failing
+check cell shows), ``tests/grading`` (the grader: ``course-il grade``, the sandbox, timeouts, hostile
+submissions, Gradescope, the release), ``tests/notebooks`` (the notebooks run top to bottom, the nbgrader round
+trips, the instructors' walkthrough, a student's copy), ``tests/browser`` (notebook 08's widget in JupyterLab,
+``make test-browser``) and ``tests/test_architecture.py`` (the import rules of both packages). Shared helpers sit
+beside this file and are imported by name (pytest puts this folder on ``sys.path``): ``wrong`` (the wrong-answer
+corpora and the notebook copies made from the solutions), ``nbgrader_course``; a subject's own helpers sit in its
+folder (``tests/kit/lockstep.py``, ``tests/grading/hostile``). Test modules' names are unique across folders.
+
 ``requires_solutions``: a test that needs the instructor's ``solutions/`` (the
 reference notebooks) is skipped, with a reason that says so, in a student copy
 of the repository that has no ``solutions/`` folder (the README tells
@@ -81,6 +92,8 @@ XDIST_GROUPS = {
                       "test_checks_01", "test_checks_02", "test_checks_03"),
 }
 _GROUP_OF = {module: group for group, modules in XDIST_GROUPS.items() for module in modules}
+_UNKNOWN = sorted(m for m in _GROUP_OF if not any(Path(__file__).parent.glob(f"*/{m}.py")))
+assert not _UNKNOWN, f"XDIST_GROUPS names test modules that do not exist (moved or renamed?): {_UNKNOWN}"
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -13,7 +13,7 @@ built with the kit's own ``nbgrader_config.py`` (``release.make_course_dir``), w
 
 The solved notebooks' experiment cells (the code cells nbgrader neither grades nor locks) are dropped,
 so that autograde runs only the exercises and their checks (the walkthrough of the instructor's guide,
-tests/test_instructor_guide.py, autogrades a whole notebook).
+tests/notebooks/test_instructor_guide.py, autogrades a whole notebook).
 
 ``nbgrader autograde`` and ``nbgrader generate_feedback`` have run on all three, so a test reads
 ``autograded/``, ``feedback/`` and ``gradebook.db``; it must not change them.
@@ -26,8 +26,8 @@ autograded (``nbgrader autograde NAME``):
 - ``solved``: the release with the solutions pasted into its exercise cells, experiment cells kept: nbgrader
   restores the test cells (hidden tests included) from the gradebook and runs the whole notebook top to
   bottom in a fresh kernel, in the fast profile; the executed copy is the solution notebook's run for
-  tests/test_notebooks.py (which checks it is: the same code cells, in order) and the solved submission
-  of the round trips (tests/test_nbgrader_notebooks.py, tests/test_gmm_grading.py);
+  tests/notebooks/test_notebooks.py (which checks it is: the same code cells, in order) and the solved submission
+  of the round trips (tests/notebooks/test_nbgrader_notebooks.py, tests/notebooks/test_gmm_grading.py);
 - ``untouched``: the release as handed out, experiment cells dropped.
 
 It is autograded with the kit's config but for the stderr filter (``--IgnorePattern.enabled=False``): the

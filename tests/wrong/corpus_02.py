@@ -18,7 +18,7 @@ UNITS = ('gmm_log_prob', 'gmm_sample')  # the exercises' checks the corpus cover
 MINIMUM = 5  # wrong answers per check in UNITS, at least
 NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
 RIGHT: dict[str, dict[str, str]] = {}  # correct answers written another way: name -> {cell: code}
-# (a sampler that draws differently: tests/test_checks_02.py, over 20 seeds)
+# (a sampler that draws differently: tests/checks/test_checks_02.py, over 20 seeds)
 
 _lp = written("gmm_log_prob", "import math\nimport torch\n\ndef gmm_log_prob(logits, means, log_stds, act):\n",
               prefix="log_prob_")

@@ -17,7 +17,7 @@ SOLUTION = SOLUTION_04 = solution_path(NOTEBOOK)
 CHECKS = checks_04.CHECKS  # the checks that judge this corpus (autograder/checks_04.py)
 UNITS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample", "ddim_sample")
 MINIMUM = 3  # wrong answers per check in UNITS, at least
-NEIGHBOURS = False  # not asserted: ddpm_sample runs the notebook's ddpm_step (tests/test_checks_04.py)
+NEIGHBOURS = False  # not asserted: ddpm_sample runs the notebook's ddpm_step (tests/checks/test_checks_04.py)
 
 
 _w = edited(SOLUTION)

@@ -1,0 +1,64 @@
+"""Notebook 04's checks beyond the wrong-answer corpus (``tests/checks/test_wrong_answers.py``) and what every notebook's
+checks do alike (``tests/checks/test_checks_common.py``): a wrong ddpm_step costs its own exercise only (the sampler's
+check runs with a stand-in and says so), and the exact noise predictor the sampler checks drive is the score of
+the noised mixture."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from autograder import checks_04
+from autograder.core import expected_for
+from course_il.exercises import load
+from wrong import corpus_04
+from wrong.build import judge, replace_cells
+from wrong.corpus_04 import CORPUS, NOTEBOOK, SOLUTION as SOLUTION_04
+
+FUNCTIONS = list(corpus_04.UNITS)  # each unit check takes the function of its name
+
+
+@pytest.mark.requires_solutions(NOTEBOOK)
+def test_a_wrong_step_does_not_fail_the_sampler_built_on_it(tmp_path: Path) -> None:
+    # ddpm_sample calls the notebook's own ddpm_step: when that fails its own check, the sampler's check runs
+    # with the grader's stand-in for it (autograder.core.install_stand_ins) and says so, so one mistake costs
+    # one exercise; a wrong sampler on a wrong step still fails, with the same one-line note
+    for name in ("step_variance_beta", "step_no_one_over_sqrt_alpha", "step_alphas_for_alphas_cumprod"):
+        wrong = next(w for w in CORPUS if w.name == name)
+        ex = load(replace_cells(SOLUTION_04, tmp_path / f"{name}.ipynb", {wrong.cell: wrong.source}), FUNCTIONS)
+        check = checks_04.CHECKS["ddpm_sample"]
+        data = check.probe(ex.ddpm_sample)
+        assert [r["name"] for r in data["stand_ins"]] == ["ddpm_step"], data["stand_ins"]
+        check.judge(data, expected_for(NOTEBOOK, "ddpm_sample", "visible"), False)
+    sampler = next(w for w in CORPUS if w.name == "ddpm_forward_order")
+    step = next(w for w in CORPUS if w.name == "step_variance_beta")
+    ex = load(replace_cells(SOLUTION_04, tmp_path / "both.ipynb", {sampler.cell: sampler.source, step.cell: step.source}),
+              FUNCTIONS)
+    with pytest.raises(AssertionError) as exc:
+        judge(corpus_04, "ddpm_sample", ex, "visible")
+    assert sampler.says in str(exc.value)
+    assert str(exc.value).splitlines()[-1] == ("note: `ddpm_step` fails its own check; `ddpm_sample` was graded with "
+                                               "a correct stand-in for it")
+
+
+def test_exact_predictor_is_the_score_of_the_noised_mixture() -> None:
+    # finite differences of log p_t against the closed-form predictor: eps* = -sqrt(1 - ab) grad log p_t
+    ac = torch.tensor([0.9, 0.5, 0.1], dtype=torch.float64).numpy()
+    model = checks_04.MixtureEps([0.3, 0.7], [[0.5, -0.5], [-0.5, 0.5]], 0.2, ac)
+    obs = torch.tensor([[0.1, -0.2]])
+    x = torch.tensor([[0.3, 0.1]], dtype=torch.float64)
+    for t in range(3):
+        ab = float(ac[t])
+        var = ab * 0.2 ** 2 + 1 - ab
+
+        def log_p(y: torch.Tensor) -> torch.Tensor:
+            mu = torch.tensor([[0.5, -0.5], [-0.5, 0.5]], dtype=torch.float64) + obs.double()
+            comp = -0.5 * ((y - ab ** 0.5 * mu) ** 2).sum(-1) / var
+            return torch.logsumexp(torch.log(torch.tensor([0.3, 0.7], dtype=torch.float64)) + comp, 0)
+
+        y = x[0].clone().requires_grad_(True)
+        log_p(y).backward()
+        eps = model(obs, x.float(), torch.tensor([t]))[0].double()
+        assert torch.allclose(eps, -(1 - ab) ** 0.5 * y.grad, atol=1e-5)

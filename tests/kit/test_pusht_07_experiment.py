@@ -1,0 +1,75 @@
+"""Notebook 07's experiment (C8-PushT) end to end in its fast profile: claims, report section, figure, GIFs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from course_il.experiments import pusht
+from course_il.pusht_heads import HEADS
+from course_il.reproduce import Context, registry
+
+pytestmark = pytest.mark.requires_solutions
+
+
+def test_the_experiment_is_registered() -> None:
+    experiments, claims, goals = registry()
+    assert claims["pusht_heads"] == ("C8-PushT",) and "0.90" in goals["C8-PushT"]
+
+
+def test_pooled_coverage_has_an_interval_and_the_worst_seed() -> None:
+    runs = [{"seed": s, "max_coverage": list(v), "final_coverage": list(v), "successes": 1, "episodes": 4,
+             "train_s": 1.0, "ms_per_action": 0.1, "plans_per_step": 1.0}
+            for s, v in ((10, (0.9, 0.8, 0.7, 1.0)), (11, (0.1, 0.2, 0.3, 0.2)))]
+    p = pusht.pooled_coverage(runs)
+    assert p["mean"] == pytest.approx(0.525) and p["worst_seed"] == 11 and p["worst_seed_mean"] == pytest.approx(0.2)
+    assert 0 <= p["ci95"][0] < p["mean"] < p["ci95"][1] <= 1 and p["success"] == pytest.approx(0.25)
+    assert pusht.mean_ci([0.0, 0.0, 0.1]) [1] == 0.0  # clipped at 0: coverage is never negative
+
+
+@pytest.mark.slow
+def test_fast_profile_runs_and_reports(tmp_path: Path) -> None:
+    from course_il.recipe import FAST
+
+    root = Path(__file__).resolve().parents[2]
+    ctx = Context(impl=root / "solutions", recipe=FAST.with_seeds((0,)), out_dir=tmp_path, profile="fast")
+    (claim,) = pusht.pusht_heads(ctx)
+    assert claim.id == "C8-PushT" and claim.holds in (True, False)
+    assert set(HEADS) <= set(claim.measured)
+    for head in HEADS:
+        m = claim.measured[head]
+        assert 0 <= m["ci95"][0] <= m["mean"] <= m["ci95"][1] <= 1 and m["episodes"] == ctx.recipe_for("pusht").n_eval
+    assert np.isclose(claim.measured["diffusion, chunks"]["plans_per_step"], 1 / ctx.recipe_for("pusht").action_horizon,
+                      atol=0.05)
+    assert len(ctx.heads) == len(HEADS) and "C8-PushT" in ctx.sections[0]
+    for name in ("c8_pusht_heads.png", "c8_pusht_expert.gif", "c8_pusht_diffusion.gif"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+        assert name in ctx.sections[0]
+
+
+@pytest.mark.slow
+def test_seeds_run_apart_pool_to_the_same_claim(tmp_path: Path) -> None:
+    """``course-il reproduce --jobs N`` runs each training seed of C8-PushT in a worker of its own
+    (``pusht.SHARDS``): pooled, the seeds give the claim one process gives."""
+    from course_il.recipe import FAST
+
+    root = Path(__file__).resolve().parents[2]
+
+    def ctx(out: str, **kw) -> Context:
+        (tmp_path / out).mkdir(exist_ok=True)
+        return Context(impl=root / "solutions", recipe=FAST.with_seeds((0, 1)), out_dir=tmp_path / out,
+                       profile="fast", seeds_given=(0, 1), **kw)
+
+    (whole,) = pusht.pusht_heads(ctx("whole"))
+    parts = {seed: pusht.pusht_seed(ctx(f"seed{seed}"), seed) for seed in (0, 1)}  # fresh contexts, as workers
+    assert parts[0]["figures"] and not parts[1]["figures"]  # the first seed renders the rollouts
+    pooled_ctx = ctx("seed0", shard_results={"pusht_heads": parts})
+    (pooled,) = pusht.pusht_heads(pooled_ctx)
+    def untimed(measured: dict) -> dict:  # the seconds differ from run to run, the numbers must not
+        return {h: {k: v for k, v in m.items() if k not in ("train_s", "ms_per_action")} if isinstance(m, dict) else m
+                for h, m in measured.items()}
+
+    assert untimed(pooled.measured) == untimed(whole.measured) and pooled.summary == whole.summary
+    assert "c8_pusht_diffusion.gif" in pooled_ctx.sections[0]
