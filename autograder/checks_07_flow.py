@@ -44,7 +44,7 @@ field in NumPy from the same starting noise (``Euler`` here is the numerical
 reference of the check, on one known field, in float64). The mixture is shifted
 by ``obs[:, :D]``, so the sampler must hand ``obs`` to the model row by row. The
 field records the times it is called at, which show the loop's schedule directly.
-``tests/test_checks_07_flow.py`` checks the field against a Monte Carlo estimate
+``tests/checks/test_checks_07_flow.py`` checks the field against a Monte Carlo estimate
 of ``E[a - a0 | a_tau]``.
 """
 

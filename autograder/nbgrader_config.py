@@ -43,7 +43,7 @@ c.ClearSolutions.text_stub = ("> \u270f\ufe0f **Your answer** (written, graded b
 # integration checks, which train as `course-il grade` does (04's: 27 s on a quiet machine, 43 s at load 4.5).
 # The limit is per cell; a cell that hits it is interrupted, shows the message below and scores 0, and the
 # notebook's next cells still run. It is never below an exercise's own timeout in autograder/contract.py
-# (`course-il grade --list`), so both front ends give a correct answer the same time (tests/test_timeouts.py).
+# (`course-il grade --list`), so both front ends give a correct answer the same time (tests/grading/test_timeouts.py).
 cell_timeout = 120  # seconds
 c.Execute.timeout = cell_timeout
 c.Execute.interrupt_on_timeout = True

@@ -3,7 +3,7 @@
 The same trained policy is evaluated twice in one run: one episode after
 another (``batched=False``, one network call per step of each episode) and in
 lockstep (one ``act_batch`` call per step for all live episodes). Both give the
-same trajectories bit for bit (``tests/test_evaluate.py``); the ratio of the
+same trajectories bit for bit (``tests/kit/test_evaluate.py``); the ratio of the
 two times is what a head that costs many network passes per action gains.
 "unpadded" is the sequential path with one row per network call, as it was
 before batching (the default agent pads a deterministic network's batches to

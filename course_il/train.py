@@ -9,7 +9,7 @@ Two training loops meet here:
   mixtures, binned heads, diffusion, DAgger). It is deliberately another
   algorithm — epochs of shuffled permutations, Adam with a cosine learning-rate
   decay, gradient-norm clipping — so it does not hand out 01's answer (pasted
-  in as ``fit`` it fails ``check_fit``; ``tests/test_train.py`` shows it), and a
+  in as ``fit`` it fails ``check_fit``; ``tests/kit/test_train.py`` shows it), and a
   later notebook's grade never depends on the student's ``fit``.
   ``docs/exercises.md`` records the decision.
 

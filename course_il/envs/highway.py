@@ -8,7 +8,7 @@ throttle) drives into the slow car, and a policy that hesitates is too late for
 every one of the three: the picture of why mean-squared-error behavior cloning
 fails on multimodal demonstrations.
 
-Calibration (the defaults; ``tests/test_highway.py`` checks the mechanics). MSE
+Calibration (the defaults; ``tests/kit/test_highway.py`` checks the mechanics). MSE
 behavior cloning with notebook 01's reference ``fit`` and ``mse_bc_loss``
 through ``course_il.train.train_bc`` and the full recipe
 (``course_il.recipe.FULL``: 100 demonstration episodes, 3000 Adam steps, batch
@@ -23,7 +23,7 @@ seed ``100_000 + 1000 * training seed``), successes per 100:
 
 Pooled over the 15 seeds: one 99.4 %, many 12.9 % (worst seed 62 %). Every
 expert style succeeds in every episode (100/100 on the evaluation seeds of
-training seeds 0 and 20, and in ``tests/test_highway.py``). The
+training seeds 0 and 20, and in ``tests/kit/test_highway.py``). The
 many-demonstrator policies fail by driving into the lead car, straddling a lane line or stalling; the ones that
 get through mostly brake late enough to follow (seed 0: 66 of 100 passed on
 the right). What made it sharp, in the order it was found: (1) a shared

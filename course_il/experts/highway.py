@@ -21,7 +21,7 @@ The choice is late on purpose: braking at once stops under a metre short of
 the lead car, and the overtakers clear its corner with little room. The average
 of the three (steering ~0, some throttle) drives into the lead car, and a
 policy that hesitates a few steps before it commits to one of them is too late
-for any (``tests/test_highway.py`` measures both).
+for any (``tests/kit/test_highway.py`` measures both).
 
 Control, in detail:
 

@@ -37,7 +37,7 @@ every jump (the average of "push here" and "go there" holds the disk still).
 
 Carried round a still T at 130 px, the disk's target moves about 1 px per
 0.5 degree and jumps once (the earlier version: 3 to 11 jumps of up to 190 px,
-``tests/test_pusht.py``).
+``tests/kit/test_pusht.py``).
 
 Styles differ in the way they turn the T (on screen, where a growing angle is
 clockwise):
