@@ -20,7 +20,7 @@ from types import ModuleType
 import pytest
 
 from course_il.exercises import load
-from wrong.build import Wrong, judge, replace_cells
+from wrong.build import Wrong, judge, replace_cells, solution_path
 
 CASES = ("visible", "hidden")
 CORPORA: dict[str, ModuleType] = {
@@ -46,8 +46,15 @@ REFERENCE = [pytest.param(key, case, marks=_needs(corpus), id=f"{key}-{case}")
 
 
 @pytest.mark.parametrize("key", list(CORPORA))
-def test_corpus_has_its_minimum_of_wrong_answers_per_exercise_and_unique_names(key: str) -> None:
+def test_corpus_has_the_common_names_its_minimum_per_exercise_and_unique_names(key: str) -> None:
     corpus = CORPORA[key]
+    # the one corpus format (tests/wrong/__init__.py): the same names, of the same kinds, in every corpus
+    assert corpus.SOLUTION == solution_path(corpus.NOTEBOOK)
+    assert corpus.CHECKS is importlib.import_module(f"autograder.checks_{key}").CHECKS
+    assert set(corpus.UNITS) <= set(corpus.CHECKS), sorted(set(corpus.UNITS) - set(corpus.CHECKS))
+    assert isinstance(corpus.MINIMUM, int) and corpus.MINIMUM >= 1 and isinstance(corpus.NEIGHBOURS, bool)
+    assert isinstance(corpus.CORPUS, tuple) and all(isinstance(w, Wrong) for w in corpus.CORPUS)
+    assert all(isinstance(cells, dict) and cells for cells in corpus.RIGHT.values()), key
     for name in corpus.UNITS:
         assert sum(w.check == name for w in corpus.CORPUS) >= corpus.MINIMUM, name
     assert all(w.check in corpus.UNITS for w in corpus.CORPUS), [

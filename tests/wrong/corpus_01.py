@@ -1,23 +1,17 @@
-"""Typical wrong answers to notebook 01's exercises, with what their check must say.
-
-Each entry replaces the body of one solution cell (``cell``: its grade_id) in a
-copy of ``solutions/01_behavior_cloning.ipynb``. ``check`` names the check that
-must reject it and ``says`` a phrase its message must contain (case-insensitive),
-so a wrong answer rejected for the wrong reason fails the test.
-"""
+"""Wrong answers to notebook 01 (behaviour cloning), each a cell written out with a mistake (``wrong/__init__.py``)."""
 
 from __future__ import annotations
+
+from functools import partial
 
 from autograder import checks_01
 from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "01_behavior_cloning"
-SOLUTION = solution_path(NOTEBOOK)
-CHECKS = checks_01.CHECKS  # the checks that judge this corpus (autograder/checks_01.py)
-UNITS = ('mse_bc_loss', 'fit')  # the exercises' checks the corpus covers
-MINIMUM = 3  # wrong answers per check in UNITS, at least
-NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
-RIGHT: dict[str, dict[str, str]] = {}  # correct answers written another way: name -> {cell: code}
+SOLUTION, CHECKS = solution_path(NOTEBOOK), checks_01.CHECKS
+UNITS = ("mse_bc_loss", "fit")
+MINIMUM, NEIGHBOURS = 3, True
+RIGHT: dict[str, dict[str, str]] = {}
 
 
 _loss = written("mse_bc_loss", "import torch\n\ndef mse_bc_loss(policy, obs, act):\n")
@@ -38,8 +32,7 @@ _GOOD_LOOP = """\
 """
 
 
-def _loop(**replace: str) -> str:
-    return edit(_GOOD_LOOP, **replace)
+_loop = partial(edit, _GOOD_LOOP)  # _GOOD_LOOP with old=new edits
 
 
 CORPUS: tuple[Wrong, ...] = (

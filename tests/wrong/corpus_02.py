@@ -1,23 +1,17 @@
-"""Typical wrong answers to notebook 02's exercises, with what their check must say.
-
-Each entry replaces the body of one solution cell (``cell``: its grade_id) in a
-copy of ``solutions/02_gaussian_mixtures.ipynb``. ``check`` names the check that
-must reject it and ``says`` a phrase its message must contain (case-insensitive),
-so a wrong answer rejected for the wrong reason fails the test.
-"""
+"""Wrong answers to notebook 02 (Gaussian mixtures), each a cell written out with a mistake (``wrong/__init__.py``)."""
 
 from __future__ import annotations
+
+from functools import partial
 
 from autograder import checks_02
 from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "02_gaussian_mixtures"
-SOLUTION = solution_path(NOTEBOOK)
-CHECKS = checks_02.CHECKS  # the checks that judge this corpus (autograder/checks_02.py)
-UNITS = ('gmm_log_prob', 'gmm_sample')  # the exercises' checks the corpus covers
-MINIMUM = 5  # wrong answers per check in UNITS, at least
-NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
-RIGHT: dict[str, dict[str, str]] = {}  # correct answers written another way: name -> {cell: code}
+SOLUTION, CHECKS = solution_path(NOTEBOOK), checks_02.CHECKS
+UNITS = ("gmm_log_prob", "gmm_sample")
+MINIMUM, NEIGHBOURS = 5, True
+RIGHT: dict[str, dict[str, str]] = {}
 # (a sampler that draws differently: tests/checks/test_checks_02.py, over 20 seeds)
 
 _lp = written("gmm_log_prob", "import math\nimport torch\n\ndef gmm_log_prob(logits, means, log_stds, act):\n",
@@ -44,12 +38,10 @@ _GOOD_S = """\
 """
 
 
-def _lp_edit(**replace: str) -> str:
-    return edit(_GOOD_LP, **replace)
+_lp_edit = partial(edit, _GOOD_LP)  # _GOOD_LP with old=new edits
 
 
-def _s_edit(**replace: str) -> str:
-    return edit(_GOOD_S, **replace)
+_s_edit = partial(edit, _GOOD_S)  # _GOOD_S with old=new edits
 
 
 CORPUS: tuple[Wrong, ...] = (

@@ -1,22 +1,16 @@
-"""Typical wrong answers to notebook 03's exercises, with what their check must say.
-
-Each entry replaces the body of one solution cell (``cell``: its grade_id) in a
-copy of ``solutions/03_autoregressive.ipynb``. ``check`` names the check that
-must reject it and ``says`` a phrase its message must contain (case-insensitive),
-so a wrong answer rejected for the wrong reason fails the test.
-"""
+"""Wrong answers to notebook 03 (binned actions), each a cell written out with a mistake (``wrong/__init__.py``)."""
 
 from __future__ import annotations
+
+from functools import partial
 
 from autograder import checks_03
 from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "03_autoregressive"
-SOLUTION = solution_path(NOTEBOOK)
-CHECKS = checks_03.CHECKS  # the checks that judge this corpus (autograder/checks_03.py)
-UNITS = ('discretize', 'ar_log_prob', 'ar_sample')  # the exercises' checks the corpus covers
-MINIMUM = 5  # wrong answers per check in UNITS, at least
-NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
+SOLUTION, CHECKS = solution_path(NOTEBOOK), checks_03.CHECKS
+UNITS = ("discretize", "ar_log_prob", "ar_sample")
+MINIMUM, NEIGHBOURS = 5, True
 
 
 _DISC = "import torch\n\ndef discretize(act, low, high, n_bins):\n"
@@ -50,12 +44,10 @@ _GOOD_SAMPLE = """\
 """
 
 
-def _lp_edit(**replace: str) -> str:
-    return edit(_GOOD_LP, **replace)
+_lp_edit = partial(edit, _GOOD_LP)  # _GOOD_LP with old=new edits
 
 
-def _sample_edit(**replace: str) -> str:
-    return edit(_GOOD_SAMPLE, **replace)
+_sample_edit = partial(edit, _GOOD_SAMPLE)  # _GOOD_SAMPLE with old=new edits
 
 
 CORPUS: tuple[Wrong, ...] = (

@@ -1,11 +1,4 @@
-"""Typical wrong answers to notebook 04's exercises (diffusion), with what their check must say.
-
-Each entry is the reference cell of one exercise (``cell``: its grade_id, read from
-``solutions/04_diffusion.ipynb``) with one typical mistake edited in: ``edits`` are
-(old, new) replacements that must each match. ``check`` names the check that must
-reject it and ``says`` a phrase its message must contain (case-insensitive), so a
-wrong answer rejected for the wrong reason fails the test.
-"""
+"""Wrong answers to notebook 04 (diffusion), each a mistake edited into a reference cell (``wrong/__init__.py``)."""
 
 from __future__ import annotations
 
@@ -14,10 +7,9 @@ from wrong.build import Wrong, edited, solution_path
 
 NOTEBOOK = "04_diffusion"
 SOLUTION = SOLUTION_04 = solution_path(NOTEBOOK)
-CHECKS = checks_04.CHECKS  # the checks that judge this corpus (autograder/checks_04.py)
+CHECKS = checks_04.CHECKS
 UNITS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample", "ddim_sample")
-MINIMUM = 3  # wrong answers per check in UNITS, at least
-NEIGHBOURS = False  # not asserted: ddpm_sample runs the notebook's ddpm_step (tests/checks/test_checks_04.py)
+MINIMUM, NEIGHBOURS = 3, False  # NEIGHBOURS not asserted: ddpm_sample runs the notebook's ddpm_step (tests/checks/test_checks_04.py)
 
 
 _w = edited(SOLUTION)

@@ -1,21 +1,16 @@
-"""Typical wrong answers to notebook 05's exercises, with what their check must say.
-
-Each entry replaces the body of one solution cell (``cell``: its grade_id) in a
-copy of ``solutions/05_covariate_shift.ipynb``. ``check`` names the check that
-must reject it and ``says`` a phrase its message must contain (case-insensitive).
-"""
+"""Wrong answers to notebook 05 (covariate shift), each a cell written out with a mistake (``wrong/__init__.py``)."""
 
 from __future__ import annotations
+
+from functools import partial
 
 from autograder import checks_05
 from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "05_covariate_shift"
-SOLUTION = solution_path(NOTEBOOK)
-CHECKS = checks_05.CHECKS  # the checks that judge this corpus (autograder/checks_05.py)
-UNITS = ('state_visitation', 'expected_mistakes')  # the exercises' checks the corpus covers
-MINIMUM = 3  # wrong answers per check in UNITS, at least
-NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
+SOLUTION, CHECKS = solution_path(NOTEBOOK), checks_05.CHECKS
+UNITS = ("state_visitation", "expected_mistakes")
+MINIMUM, NEIGHBOURS = 3, True
 
 _visit = written("state_visitation", "import numpy as np\n\ndef state_visitation(trajectories, shape):\n")
 _MISTAKES_SIG = "def expected_mistakes(env, policy, expert, horizon, n_episodes, seed):\n"
@@ -52,12 +47,10 @@ _GOOD_MISTAKES = """\
 """
 
 
-def _v(**replace: str) -> str:
-    return edit(_GOOD_VISIT, **replace)
+_v = partial(edit, _GOOD_VISIT)  # _GOOD_VISIT with old=new edits
 
 
-def _m(**replace: str) -> str:
-    return edit(_GOOD_MISTAKES, **replace)
+_m = partial(edit, _GOOD_MISTAKES)  # _GOOD_MISTAKES with old=new edits
 
 
 CORPUS: tuple[Wrong, ...] = (

@@ -1,9 +1,4 @@
-"""Typical wrong answers to notebook 06's exercises, with what their check must say.
-
-Each entry replaces the body of one solution cell (``cell``: its grade_id) in a
-copy of ``solutions/06_dagger.ipynb``. ``check`` names the check that must
-reject it and ``says`` a phrase its message must contain (case-insensitive).
-"""
+"""Wrong answers to notebook 06 (DAgger), each a cell written out with a mistake (``wrong/__init__.py``)."""
 
 from __future__ import annotations
 
@@ -11,11 +6,9 @@ from autograder import checks_06
 from wrong.build import Wrong, edit, solution_path, written
 
 NOTEBOOK = "06_dagger"
-SOLUTION = solution_path(NOTEBOOK)
-CHECKS = checks_06.CHECKS  # the checks that judge this corpus (autograder/checks_06.py)
-UNITS = ('dagger', 'hg_dagger')  # the exercises' checks the corpus covers
-MINIMUM = 3  # wrong answers per check in UNITS, at least
-NEIGHBOURS = True  # a wrong answer leaves the other checks in UNITS passing (asserted)
+SOLUTION, CHECKS = solution_path(NOTEBOOK), checks_06.CHECKS
+UNITS = ("dagger", "hg_dagger")
+MINIMUM, NEIGHBOURS = 3, True
 
 _DAGGER_SIG = "def dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round, beta_schedule, seed):\n"
 _HG_SIG = "def hg_dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round, should_intervene, seed):\n"

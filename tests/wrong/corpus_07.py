@@ -1,12 +1,4 @@
-"""Typical wrong answers to notebook 07's exercises (action chunks on PushT), with what their check must say,
-and correct answers written differently, which the checks must accept.
-
-Each wrong entry is the reference cell of one exercise (``cell``: its grade_id, read from
-``solutions/07_pusht.ipynb``) with one typical mistake edited in: ``edits`` are (old, new)
-replacements that must each match. ``check`` names the check that must reject it and
-``says`` a phrase its message must contain (case-insensitive). ``RIGHT`` holds whole
-cells that solve the exercise another way.
-"""
+"""Wrong answers to notebook 07 (action chunks), each a mistake edited into a reference cell (``wrong/__init__.py``)."""
 
 from __future__ import annotations
 
@@ -14,11 +6,9 @@ from autograder import checks_07
 from wrong.build import Wrong, edited, solution_path
 
 NOTEBOOK = "07_pusht"
-SOLUTION = solution_path(NOTEBOOK)
-CHECKS = checks_07.CHECKS  # the checks that judge this corpus (autograder/checks_07.py)
-UNITS = ("chunk_demos", "receding_horizon_step")  # the exercises' checks the corpus covers
-MINIMUM = 5  # wrong answers per check in UNITS, at least
-NEIGHBOURS = False  # not asserted for this corpus
+SOLUTION, CHECKS = solution_path(NOTEBOOK), checks_07.CHECKS
+UNITS = ("chunk_demos", "receding_horizon_step")
+MINIMUM, NEIGHBOURS = 5, False
 
 
 _w = edited(SOLUTION)

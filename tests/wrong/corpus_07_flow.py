@@ -1,11 +1,4 @@
-"""Typical wrong answers to notebook 07's flow-matching exercises, with what their check must say, and correct
-answers written differently, which the checks must accept.
-
-As in ``corpus_07``: each wrong entry is the reference cell of one exercise (``cell``: its grade_id, read from
-``solutions/07_pusht.ipynb``) with one typical mistake edited in (``edits``: (old, new) replacements that must
-each match); ``says`` is a phrase the check's message must contain (case-insensitive). ``RIGHT`` holds whole
-cells that solve an exercise another way.
-"""
+"""Wrong answers to notebook 07 (flow matching), each a mistake edited into a reference cell (``wrong/__init__.py``)."""
 
 from __future__ import annotations
 
@@ -13,11 +6,9 @@ from autograder import checks_07_flow
 from wrong.build import Wrong, edited, solution_path
 
 NOTEBOOK = "07_pusht"
-SOLUTION = solution_path(NOTEBOOK)
-CHECKS = checks_07_flow.CHECKS  # the checks that judge this corpus (autograder/checks_07_flow.py)
-UNITS = ("flow_matching_loss", "flow_sample")  # the exercises' checks the corpus covers
-MINIMUM = 8  # wrong answers per check in UNITS, at least
-NEIGHBOURS = False  # not asserted for this corpus
+SOLUTION, CHECKS = solution_path(NOTEBOOK), checks_07_flow.CHECKS
+UNITS = ("flow_matching_loss", "flow_sample")
+MINIMUM, NEIGHBOURS = 8, False
 
 
 _w = edited(SOLUTION)
