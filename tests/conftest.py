@@ -9,7 +9,7 @@ trips, the instructors' walkthrough, a student's copy), ``tests/browser`` (noteb
 ``make test-browser``) and ``tests/test_architecture.py`` (the import rules of both packages). Shared helpers sit
 beside this file and are imported by name (pytest puts this folder on ``sys.path``): ``wrong`` (the wrong-answer
 corpora and the notebook copies made from the solutions), ``nbgrader_course``; a subject's own helpers sit in its
-folder (``tests/kit/lockstep.py``, ``tests/grading/hostile``). Test modules' names are unique across folders.
+folder (``tests/kit/env_testing.py``, ``tests/grading/hostile``). Test modules' names are unique across folders.
 
 ``requires_solutions``: a test that needs the instructor's ``solutions/`` (the
 reference notebooks) is skipped, with a reason that says so, in a student copy

@@ -40,6 +40,13 @@ def solution(grade_id: str, source: str) -> tuple[str, str, dict]:
     return ("code", source, _nbgrader(grade_id, solution=True))
 
 
+def load_error(path: Path, cells: list[tuple[str, str, dict]]) -> ExerciseLoadError:
+    """The error ``load`` gives on the notebook ``make_notebook(path, cells)`` (the test fails if it loads)."""
+    with pytest.raises(ExerciseLoadError) as exc:
+        load(make_notebook(path, cells))
+    return exc.value
+
+
 @pytest.fixture
 def simple(tmp_path: Path) -> Path:
     return make_notebook(tmp_path / "simple.ipynb", [
@@ -120,13 +127,7 @@ def test_a_directory_is_not_a_notebook(tmp_path: Path) -> None:
 
 
 def test_syntax_error_names_cell_and_line(tmp_path: Path) -> None:
-    nb = make_notebook(tmp_path / "syn.ipynb", [
-        SETUP,
-        solution("fit", "def fit(x):\n    y = x +\n    return y"),
-    ])
-    with pytest.raises(ExerciseLoadError) as exc:
-        load(nb)
-    err = exc.value
+    err = load_error(tmp_path / "syn.ipynb", [SETUP, solution("fit", "def fit(x):\n    y = x +\n    return y")])
     text = str(err)
     # named by grade_id and by the 1-based position a student counts in Jupyter
     assert "SyntaxError" in text and "cell 'fit' (cell 2 of the notebook), line 2" in text
@@ -141,17 +142,12 @@ def test_indentation_error_is_a_syntax_error_too(tmp_path: Path) -> None:
 
 
 def test_cell_that_raises_names_cell_exception_and_line(tmp_path: Path) -> None:
-    nb = make_notebook(tmp_path / "raises.ipynb", [
-        SETUP,
-        solution("loss", "def loss():\n    return 1\n\nvalue = 1 / 0\n"),
-    ])
-    with pytest.raises(ExerciseLoadError) as exc:
-        load(nb)
-    text = str(exc.value)
+    err = load_error(tmp_path / "raises.ipynb", [SETUP, solution("loss", "def loss():\n    return 1\n\nvalue = 1 / 0\n")])
+    text = str(err)
     assert "cell 'loss' (cell 2 of the notebook) raised ZeroDivisionError: division by zero, line 4" in text
     assert "value = 1 / 0" in text
-    assert exc.value.lineno == 4
-    assert isinstance(exc.value.__cause__, ZeroDivisionError)
+    assert err.lineno == 4
+    assert isinstance(err.__cause__, ZeroDivisionError)
 
 
 def test_setup_cell_that_fails_is_a_load_error(tmp_path: Path) -> None:
@@ -248,14 +244,12 @@ def test_load_does_not_leak_warning_filters_or_torch_threads(tmp_path: Path) -> 
 
 
 def test_name_error_at_load_says_the_other_cells_do_not_run(tmp_path: Path) -> None:
-    nb = make_notebook(tmp_path / "helper.ipynb", [
+    err = load_error(tmp_path / "helper.ipynb", [
         ("code", "def helper():\n    return 2", {}),  # an ordinary cell: Jupyter runs it, the grader does not
         solution("f", "FACTOR = helper()\ndef f():\n    return FACTOR"),
     ])
-    with pytest.raises(ExerciseLoadError) as exc:
-        load(nb)
-    assert "raised NameError: name 'helper' is not defined" in str(exc.value)
-    assert NAME_ERROR_HINT in str(exc.value)
+    assert "raised NameError: name 'helper' is not defined" in str(err)
+    assert NAME_ERROR_HINT in str(err)
 
 
 def test_traceback_shows_the_students_source(simple: Path) -> None:

@@ -50,7 +50,7 @@ from course_il.envs.highway import (  # noqa: E402
 from course_il.experts import make_expert, mixes  # noqa: E402
 from course_il.experts.base import Demonstrators  # noqa: E402
 from course_il.experts.highway import MIXES, STYLES, HighwayExpert, at_decision, steer_to  # noqa: E402
-import lockstep  # noqa: E402  (tests/kit/lockstep.py)
+import env_testing  # noqa: E402  (tests/kit/env_testing.py)
 
 ENV_ID = "course_il/Highway-v0"
 N_EPISODES = 60
@@ -58,12 +58,12 @@ INFO_KEYS = {"success", "end_reason", "agent_pos", "lead_pos", "lane", "lane_off
 OWN_MODE = {"patient": "patient", "overtake_left": "overtake_left", "overtake_right": "overtake_right"}
 
 
-# --- many episodes in lockstep (tests/kit/lockstep.py) ------------------------------------
+# --- many episodes in lockstep (tests/kit/env_testing.py) ------------------------------------
 
 
 def run_lockstep(policies: list[Callable[[np.ndarray], np.ndarray]], seeds: list[int], **env_kwargs) -> list[dict]:
     """One episode per (policy, seed), all envs stepped together; returns each final info."""
-    return lockstep.run_lockstep(lambda: HighwayEnv(**env_kwargs), policies, seeds)
+    return env_testing.run_lockstep(lambda: HighwayEnv(**env_kwargs), policies, seeds)
 
 
 @pytest.fixture(scope="module")
@@ -580,21 +580,7 @@ def test_demonstrator_mixes_give_their_modes(style_results):
 @pytest.mark.slow
 def test_mse_behavior_cloning_succeeds_on_one_demonstrator_and_fails_on_many():
     """Claim C1-Highway on one training seed, the full recipe and the kit's loop (the env's docstring has five seeds)."""
-    import torch
-
-    from course_il.evaluate import evaluate
-    from course_il.policies import TorchAgent
     from course_il.recipe import FULL
-    from course_il.train import train_bc, train_loop
 
-    torch.set_num_threads(1)
-
-    def mse(policy, obs, act):
-        return ((policy(obs) - act) ** 2).sum(-1).mean()
-
-    def success_after_training(mix: str, seed: int = 0) -> float:
-        trained = train_bc(ENV_ID, mixes(ENV_ID)[mix], train_loop, mse, FULL, seed=seed)
-        return evaluate(ENV_ID, TorchAgent(trained.policy), n_episodes=50, seed=50_000).success_rate
-
-    assert success_after_training("one") >= 0.9
-    assert success_after_training("many") <= 0.3
+    assert env_testing.mse_bc_success(ENV_ID, "one", FULL, n_episodes=50) >= 0.9
+    assert env_testing.mse_bc_success(ENV_ID, "many", FULL, n_episodes=50) <= 0.3

@@ -24,14 +24,14 @@ import course_il  # noqa: E402,F401  (registers the environments)
 from course_il.envs.obstacle import MAX_STEPS, MODES, N_FORKS, ObstacleAvoidEnv, make_course  # noqa: E402
 from course_il.experts import make_expert, mixes  # noqa: E402
 from course_il.experts.obstacle import ObstacleAvoidExpert  # noqa: E402
-import lockstep  # noqa: E402  (tests/kit/lockstep.py)
+import env_testing  # noqa: E402  (tests/kit/env_testing.py)
 
 ENV_ID = "course_il/ObstacleAvoid-v0"
 N_EPISODES = 200
 INFO_KEYS = {"success", "end_reason", "agent_pos", "fork_sides", "mode"}
 
 
-# --- many episodes in lockstep (tests/kit/lockstep.py) ------------------------------------
+# --- many episodes in lockstep (tests/kit/env_testing.py) ------------------------------------
 
 
 def run_lockstep(policies: list[Callable[[np.ndarray], np.ndarray]], seeds: list[int]) -> list[dict]:
@@ -40,7 +40,7 @@ def run_lockstep(policies: list[Callable[[np.ndarray], np.ndarray]], seeds: list
     A policy maps obs (B, 3) -> actions (B, 2); episodes whose policies are equal
     (e.g. the same expert's ``label``) are labelled in one call per step.
     """
-    return lockstep.run_lockstep(ObstacleAvoidEnv, policies, seeds)
+    return env_testing.run_lockstep(ObstacleAvoidEnv, policies, seeds)
 
 
 def rollout(env: ObstacleAvoidEnv, policy: Callable[[np.ndarray], np.ndarray], seed: int) -> tuple[list[dict], np.ndarray]:
@@ -150,13 +150,7 @@ def test_bad_actions_raise_value_error(env: ObstacleAvoidEnv, action: np.ndarray
 
 
 def test_out_of_range_actions_are_clipped() -> None:
-    a, b = ObstacleAvoidEnv(), ObstacleAvoidEnv()
-    a.reset(seed=1)
-    b.reset(seed=1)
-    for _ in range(5):
-        oa = a.step(np.array([7.0, -3.0]))[0]
-        ob = b.step(np.array([1.0, -1.0]))[0]
-        np.testing.assert_array_equal(oa, ob)
+    env_testing.assert_clipped(ObstacleAvoidEnv, np.array([7.0, -3.0]), np.array([1.0, -1.0]))
 
 
 def test_step_outside_an_episode_raises() -> None:
@@ -469,21 +463,7 @@ def test_demonstrator_mixes_give_the_expected_modes(experts) -> None:
 @pytest.mark.slow
 def test_mse_behavior_cloning_succeeds_on_one_demonstrator_and_fails_on_many() -> None:
     """The geometry's purpose (claim C1, one training seed): the fast recipe, two datasets, the kit's loop."""
-    import torch
-
-    from course_il.evaluate import evaluate
-    from course_il.policies import TorchAgent
     from course_il.recipe import FAST
-    from course_il.train import train_bc, train_loop
 
-    torch.set_num_threads(1)
-
-    def mse(policy, obs, act):
-        return ((policy(obs) - act) ** 2).sum(-1).mean()
-
-    def success_after_training(mix: str, seed: int = 0) -> float:
-        trained = train_bc(ENV_ID, mixes(ENV_ID)[mix], train_loop, mse, FAST, seed=seed)
-        return evaluate(ENV_ID, TorchAgent(trained.policy), n_episodes=30, seed=50_000).success_rate
-
-    assert success_after_training("one") >= 0.9
-    assert success_after_training("many") <= 0.3
+    assert env_testing.mse_bc_success(ENV_ID, "one", FAST, n_episodes=30) >= 0.9
+    assert env_testing.mse_bc_success(ENV_ID, "many", FAST, n_episodes=30) <= 0.3

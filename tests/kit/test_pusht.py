@@ -16,7 +16,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import course_il  # noqa: F401  (registers the environments)
-import lockstep  # tests/kit/lockstep.py
+import env_testing  # tests/kit/env_testing.py
 from course_il.envs.pusht import (
     GOAL_POSE,
     MAX_STEPS,
@@ -199,13 +199,7 @@ def test_bad_actions_raise_and_out_of_range_actions_are_clipped() -> None:
                      (np.array([np.nan, 0.0]), "finite"), (np.array([0.0, np.inf]), "finite")]:
         with pytest.raises(ValueError, match=msg):
             env.step(bad)
-    a, b = PushTEnv(), PushTEnv()
-    a.reset(seed=1)
-    b.reset(seed=1)
-    for _ in range(5):
-        oa = a.step(np.array([5.0, -3.0]))[0]
-        ob = b.step(np.array([1.0, -1.0]))[0]
-    np.testing.assert_array_equal(oa, ob)
+    env_testing.assert_clipped(PushTEnv, np.array([5.0, -3.0]), np.array([1.0, -1.0]))
     with pytest.raises(RuntimeError, match="before reset"):
         PushTEnv().step(np.zeros(2))
 
@@ -320,7 +314,7 @@ def style_finals(style: str) -> list[dict]:
     """Final infos of 200 seeded episodes of one style, stepped in lockstep (cached for the module)."""
     if style not in _FINALS:
         expert = PushTExpert(PushTEnv(), style)
-        _FINALS[style] = lockstep.run_lockstep(PushTEnv, [expert.label] * N_EPISODES, list(range(N_EPISODES)))
+        _FINALS[style] = env_testing.run_lockstep(PushTEnv, [expert.label] * N_EPISODES, list(range(N_EPISODES)))
     return _FINALS[style]
 
 
@@ -400,7 +394,7 @@ def test_each_style_succeeds_on_a_few_seeds() -> None:
         expert = PushTExpert(PushTEnv(), style)
         policies += [expert.label] * 4
         seeds += [1, 2, 3, 4]
-    finals = lockstep.run_lockstep(PushTEnv, policies, seeds)
+    finals = env_testing.run_lockstep(PushTEnv, policies, seeds)
     assert sum(f["success"] for f in finals) >= 11, [f["max_coverage"] for f in finals]
     # seeds 1-4 start 170-300 degrees clockwise of the goal angle: cw turns clockwise, ccw the other way
     assert [f["mode"] for f in finals[4:8]].count("cw") >= 3
@@ -426,7 +420,7 @@ def test_cw_and_ccw_demonstrators_split_the_modes_and_their_average_fails() -> N
     def averaged(obs: np.ndarray) -> np.ndarray:
         return 0.5 * (a.label(obs) + b.label(obs))
 
-    finals = lockstep.run_lockstep(PushTEnv, [averaged] * 60, list(range(60)))
+    finals = env_testing.run_lockstep(PushTEnv, [averaged] * 60, list(range(60)))
     assert np.mean([f["success"] for f in finals]) <= 0.5  # measured 0.28: only starts near the goal angle
 
 

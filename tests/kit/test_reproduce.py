@@ -44,13 +44,16 @@ def test_stub_notebooks_mark_claims_not_run(tmp_path, capsys):
     assert "not run" in report and "**no**" not in report
 
 
+def _usage_error(args: list[str], out: Path, capsys) -> str:
+    """What ``course-il reproduce ARGS --out OUT`` prints to stderr as it exits with a usage error."""
+    with pytest.raises(SystemExit):
+        main(["reproduce", *args, "--out", str(out)])
+    return capsys.readouterr().err
+
+
 def test_seeds_option_is_validated(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        main(["reproduce", "--seeds", "1,x", "--out", str(tmp_path)])
-    assert "--seeds takes integers" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["reproduce", "--seeds", "3,3", "--out", str(tmp_path)])
-    assert "distinct" in capsys.readouterr().err
+    assert "--seeds takes integers" in _usage_error(["--seeds", "1,x"], tmp_path, capsys)
+    assert "distinct" in _usage_error(["--seeds", "3,3"], tmp_path, capsys)
 
 
 def test_list_names_every_experiment_and_its_claims(capsys):
@@ -160,12 +163,8 @@ def test_a_fast_claim_that_points_the_right_way_is_indicative_not_no():
 
 
 def test_profile_options(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        main(["reproduce", "--fast", "--full", "--out", str(tmp_path)])
-    assert "not allowed with argument" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["reproduce", "--jobs", "0", "--out", str(tmp_path)])
-    assert "--jobs takes a whole number >= 1" in capsys.readouterr().err
+    assert "not allowed with argument" in _usage_error(["--fast", "--full"], tmp_path, capsys)
+    assert "--jobs takes a whole number >= 1" in _usage_error(["--jobs", "0"], tmp_path, capsys)
 
 
 def test_a_sharded_experiment_that_fails_says_why_as_in_one_worker(tmp_path):
