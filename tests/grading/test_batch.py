@@ -7,7 +7,6 @@ console script where a test kills or interrupts them.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -21,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from autograder.cli import main as course_il_main
 from autograder.grading.batch import CSV_COLUMNS, GradesCsv, Progress, expand_paths, student_names
-from autograder.commands import grade as grade_cmd
 from wrong.build import RELEASE_01, SOLUTION_01, replace_cells
 
 EXERCISE = "01.mse_bc_loss"
@@ -75,9 +74,8 @@ def worker_above(pid: int) -> int | None:
 
 
 def run_grade(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser()
-    grade_cmd.add_arguments(parser)
-    return grade_cmd.run(parser.parse_args(argv))
+    """``course-il grade ARGV``, in this process; its exit status."""
+    return course_il_main(["grade", *argv])
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:

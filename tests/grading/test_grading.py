@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
@@ -11,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from autograder import contract
+from autograder.cli import main as course_il_main
 from autograder.commands import grade as grade_cmd
 from course_il.exercises import exercise_cells
 from autograder.grading import (GRADER_ERROR, ExerciseResult, GradingError, NotebookResult, StaleExpectedError,
@@ -22,9 +22,8 @@ UNIT = ["01.mse_bc_loss", "01.fit"]  # the fast exercises (the integration check
 
 
 def run_grade(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser()
-    grade_cmd.add_arguments(parser)
-    return grade_cmd.run(parser.parse_args(argv))
+    """``course-il grade ARGV``, in this process; its exit status."""
+    return course_il_main(["grade", *argv])
 
 
 # ------------------------------------------------------------------ the contract

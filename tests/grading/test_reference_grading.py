@@ -17,17 +17,16 @@ reference outputs stops the grading before any student code runs.
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import pytest
 
 from autograder import contract
+from autograder.cli import main as course_il_main
 from autograder.core import probe_seed, salted, schema_problem
 from autograder.grading.runner import REJECTED, ReferenceFailed, _verdict, grade_notebook
 from autograder.grading.sandbox import ProbeRun
-from autograder.commands import grade as grade_cmd
 from wrong.build import RELEASE_01, ROOT, SOLUTION_01, replace_cells, solution_sources, solved_release
 
 pytestmark = pytest.mark.requires_solutions
@@ -40,9 +39,8 @@ SIG = "import torch\n\ndef mse_bc_loss(policy, obs, act):\n"
 
 
 def run_grade(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser()
-    grade_cmd.add_arguments(parser)
-    return grade_cmd.run(parser.parse_args(argv))
+    """``course-il grade ARGV``, in this process; its exit status."""
+    return course_il_main(["grade", *argv])
 
 
 def _attacked(tmp_path: Path, cell: str, source: str) -> Path:

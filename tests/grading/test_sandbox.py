@@ -148,12 +148,19 @@ def mse_bc_loss(policy, obs, act):
 """
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the sweep uses /proc (Linux)")
-@pytest.mark.parametrize("pidns", ["1", "0"], ids=["pid_namespace", "subreaper"])
-def test_detached_processes_do_not_survive_the_exercise(tmp_path: Path, monkeypatch, pidns: str) -> None:
-    if pidns == "1" and os.geteuid() != 0:
+@pytest.fixture(params=["1", "0"], ids=["pid_namespace", "subreaper"])
+def pidns(request, monkeypatch) -> str:
+    """The sweep of what an exercise left running, both ways: in a PID namespace of its own (root only) and as
+    the processes' subreaper (``COURSE_IL_GRADE_PIDNS`` 1 or 0)."""
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the sweep uses /proc (Linux)")
+    if request.param == "1" and os.geteuid() != 0:
         pytest.skip("a PID namespace needs root")
-    monkeypatch.setenv("COURSE_IL_GRADE_PIDNS", pidns)
+    monkeypatch.setenv("COURSE_IL_GRADE_PIDNS", request.param)
+    return request.param
+
+
+def test_detached_processes_do_not_survive_the_exercise(tmp_path: Path, pidns: str) -> None:
     token = f"course-il-leftover-{os.getpid()}-{pidns}"
     nb = _notebook(tmp_path, DETACH.format(token=token))
     run = run_isolated(ProbeSpec(nb, LOSS, CASES, timeout=30))
@@ -173,12 +180,7 @@ def mse_bc_loss(policy, obs, act):
 """
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the sweep uses /proc (Linux)")
-@pytest.mark.parametrize("pidns", ["1", "0"], ids=["pid_namespace", "subreaper"])
-def test_a_process_that_ended_by_itself_is_no_leftover(tmp_path: Path, monkeypatch, pidns: str) -> None:
-    if pidns == "1" and os.geteuid() != 0:
-        pytest.skip("a PID namespace needs root")
-    monkeypatch.setenv("COURSE_IL_GRADE_PIDNS", pidns)
+def test_a_process_that_ended_by_itself_is_no_leftover(tmp_path: Path, pidns: str) -> None:
     run = run_isolated(ProbeSpec(_notebook(tmp_path, ZOMBIE), LOSS, CASES, timeout=30))
     assert run.status == "ok" and run.cases["visible"]["message"] == "left an ended process unwaited"
     assert run.leftovers == 0 and run.leftover_note() == ""  # nothing was running: no "left N processes running"

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from autograder import contract
+from autograder.cli import main as course_il_main
 from autograder.grading import DEFAULT_TIMEOUT, grade_notebook
 from autograder.grading.runner import check_timeouts, timeout_for
 from autograder.grading.sandbox import ProbeRun
@@ -27,9 +28,8 @@ LOSS = "01.mse_bc_loss"
 
 
 def run_grade(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser()
-    grade_cmd.add_arguments(parser)
-    return grade_cmd.run(parser.parse_args(argv))
+    """``course-il grade ARGV``, in this process; its exit status."""
+    return course_il_main(["grade", *argv])
 
 
 @pytest.fixture

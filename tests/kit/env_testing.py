@@ -1,5 +1,6 @@
 """What the environments' tests share: many seeded episodes stepped together, so an expert labels all of them
-in one batched call (``run_lockstep``); out-of-range actions clipped (``assert_clipped``); and the calibration
+in one batched call (``run_lockstep``); out-of-range actions clipped (``assert_clipped``); ``render`` by
+Gymnasium's conventions (``assert_render_conventions``); and the calibration
 every multimodal environment is built for, MSE behaviour cloning's success on one demonstrator and on many
 (``mse_bc_success``)."""
 
@@ -7,8 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
+import pytest
 
 
 def run_lockstep(make_env: Callable[[], gym.Env], policies: list[Callable[[np.ndarray], np.ndarray]],
@@ -64,3 +68,15 @@ def mse_bc_success(env_id: str, mix: str, recipe, n_episodes: int, seed: int = 0
 
     trained = train_bc(env_id, mixes(env_id)[mix], train_loop, mse, recipe, seed=seed)
     return evaluate(env_id, TorchAgent(trained.policy), n_episodes=n_episodes, seed=50_000).success_rate
+
+
+def assert_render_conventions(bare: gym.Env, make_rendering: Callable[[], gym.Env], reset_says: str = "reset") -> None:
+    """Gymnasium's conventions for ``render``: ``bare`` (no render mode) warns once, then not again, and returns
+    None; a fresh ``make_rendering()`` (a render mode) raises ``ResetNeeded`` saying ``reset_says`` before reset."""
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert bare.render() is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert bare.render() is None  # warned once only
+    with pytest.raises(gym.error.ResetNeeded, match=reset_says):
+        make_rendering().render()

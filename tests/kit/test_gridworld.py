@@ -11,6 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import course_il  # noqa: F401  (registers the environments)
+import env_testing  # tests/kit/env_testing.py
 from course_il.envs.gridworld import DOWN, GOAL_REWARD, LAVA_REWARD, LEFT, MAPS, RIGHT, STEP_REWARD, UP, GridWorldEnv
 from course_il.experts import Demonstrators, make_expert
 from course_il.experts.gridworld import GridWorldExpert
@@ -238,13 +239,7 @@ def test_render_and_draw() -> None:
     assert rows.min() >= 9 * px and rows.max() < 10 * px and cols.min() >= 5 * px and cols.max() < 6 * px
     bare = GridWorldEnv("pillar")
     bare.reset(seed=0)
-    with pytest.warns(UserWarning, match="render_mode"):
-        assert bare.render() is None  # Gymnasium's convention: warn, return None
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert bare.render() is None  # warned once only
-    with pytest.raises(gym.error.ResetNeeded, match="reset"):
-        GridWorldEnv("pillar", render_mode="rgb_array").render()
+    env_testing.assert_render_conventions(bare, lambda: GridWorldEnv("pillar", render_mode="rgb_array"))
 
     import matplotlib.pyplot as plt
 

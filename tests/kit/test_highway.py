@@ -383,14 +383,7 @@ def test_render_is_a_uint8_frame_following_the_ego():
     red = (later == np.array([210, 50, 45], dtype=np.uint8)).all(axis=2)
     assert 400 < red.sum() < 600  # the lead car has come into view
     # without a render mode: Gymnasium's warning, once, and None; before reset: ResetNeeded
-    bare = HighwayEnv()
-    with pytest.warns(UserWarning, match="render_mode"):
-        assert bare.render() is None
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert bare.render() is None
-    with pytest.raises(gym.error.ResetNeeded, match="reset"):
-        HighwayEnv(render_mode="rgb_array").render()
+    env_testing.assert_render_conventions(HighwayEnv(), lambda: HighwayEnv(render_mode="rgb_array"))
 
 
 def test_draw_uses_world_units():

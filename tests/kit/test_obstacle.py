@@ -192,13 +192,7 @@ def test_reset_options_and_render_follow_the_kit_conventions() -> None:
     with pytest.raises(ValueError, match="dict"):
         env.reset(seed=0, options=[("start_y", 0.0)])
     # render without a render mode: Gymnasium's warning, once, and None
-    with pytest.warns(UserWarning, match="render_mode"):
-        assert env.render() is None
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert env.render() is None
-    with pytest.raises(gym.error.ResetNeeded, match="before reset"):
-        ObstacleAvoidEnv(render_mode="rgb_array").render()
+    env_testing.assert_render_conventions(env, lambda: ObstacleAvoidEnv(render_mode="rgb_array"), "before reset")
     assert ObstacleAvoidEnv.MODES == MODES and "goal" in ObstacleAvoidEnv.END_REASONS
     for made in (ENV_ID, "ObstacleAvoid", env, gym.make(ENV_ID)):
         assert isinstance(make_expert(made, "left"), ObstacleAvoidExpert)
