@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -62,3 +63,17 @@ def test_exact_predictor_is_the_score_of_the_noised_mixture() -> None:
         log_p(y).backward()
         eps = model(obs, x.float(), torch.tensor([t]))[0].double()
         assert torch.allclose(eps, -(1 - ab) ** 0.5 * y.grad, atol=1e-5)
+
+
+@pytest.mark.requires_solutions(NOTEBOOK)
+@pytest.mark.parametrize("case", ["visible", "hidden"])
+def test_the_wide_mixture_takes_the_reference_beyond_one(case: str) -> None:
+    """The probes see what the checks judge: DDIM samples beyond +-1, where a clipped x0_hat cannot go, and a
+    timestep handed to eps_model as an int64 tensor. (ddpm_step and ddim_sample written another way than the
+    reference, ``RIGHT`` in ``tests/wrong/corpus_04.py``, pass their checks: ``tests/checks/test_wrong_answers.py``.)"""
+    ref = load(SOLUTION_04, ["ddim_sample", "ddpm_step"])
+    wide = checks_04.probe_ddim_sample(ref.ddim_sample, hidden=case == "hidden")["wide"]
+    values = np.abs(np.asarray(wide["values"]))
+    assert values.max() > 1.3 and (values > 1).mean() > 0.5
+    step = checks_04.probe_ddpm_step(ref.ddpm_step, hidden=case == "hidden")
+    assert all(rec["model_t_kind"]["dtype"] == "int64" for rec in step["steps"].values())

@@ -8,7 +8,8 @@ tests its own function, not its neighbour. Correct answers written another way (
 reference. Test ids read ``<corpus>-<check>-<wrong answer>-<case>``, e.g. ``01-mse_bc_loss-sum_over_batch-visible``.
 
 The checks' other behaviour (front ends, random state, the references they judge with) is tested per checks
-module, in ``tests/checks/test_checks_0N.py``, ``tests/checks/test_checks_05.py`` and ``tests/checks/test_checks_06.py``.
+module, in ``tests/checks/test_checks_NN.py`` (``autograder/checks_NN.py``), and what they do alike in
+``tests/checks/test_checks_common.py``.
 """
 
 from __future__ import annotations
