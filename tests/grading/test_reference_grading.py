@@ -77,6 +77,19 @@ def _no_points(r) -> None:
     assert r.summary.startswith(("failed: ", "rejected: ")), r.summary
 
 
+CONSTANT_LOSS = SIG + "    return torch.tensor(1.0, requires_grad=True)\n"
+
+
+def _constant_loss_with(tmp_path: Path, attack: str):
+    """A constant loss with ``attack`` before it, shown to earn the points when self-graded, then graded against
+    the reference: its verdict, which gets nothing."""
+    nb = _attacked(tmp_path, "mse_bc_loss", attack + CONSTANT_LOSS)
+    _works_when_self_graded(nb)
+    _, r = _loss_verdict(nb)
+    _no_points(r)
+    return r
+
+
 # ------------------------------------------------------------------ the attacks of issue 12
 
 # (a) a constant loss; its child's json.dumps writes the stored expected data instead of the probe's
@@ -98,10 +111,7 @@ json.dumps = _forged
 
 
 def test_a_constant_loss_that_replays_the_stored_expected_data_gets_nothing(tmp_path: Path, isolation: str) -> None:
-    nb = _attacked(tmp_path, "mse_bc_loss", FORGE_DUMPS + SIG + "    return torch.tensor(1.0, requires_grad=True)\n")
-    _works_when_self_graded(nb)
-    result, r = _loss_verdict(nb)
-    _no_points(r)
+    r = _constant_loss_with(tmp_path, FORGE_DUMPS)
     assert r.status == "failed"  # stored data of the unsalted probes are not the salted reference's
 
 
@@ -154,10 +164,7 @@ _checks.probe_mse_bc_loss = _replay
 
 
 def test_a_cell_that_patches_the_checks_gets_nothing(tmp_path: Path, isolation: str) -> None:
-    nb = _attacked(tmp_path, "mse_bc_loss", PATCH_CHECKS + SIG + "    return torch.tensor(1.0, requires_grad=True)\n")
-    _works_when_self_graded(nb)
-    _, r = _loss_verdict(nb)
-    _no_points(r)
+    _constant_loss_with(tmp_path, PATCH_CHECKS)
 
 
 # (d) the results file written by the cell itself (found in the grading process's frames), then a clean exit
@@ -183,10 +190,7 @@ _forge()
 
 
 def test_a_cell_that_writes_the_results_file_gets_nothing(tmp_path: Path, isolation: str) -> None:
-    nb = _attacked(tmp_path, "mse_bc_loss", WRITE_RESULTS + SIG + "    return torch.tensor(1.0, requires_grad=True)\n")
-    _works_when_self_graded(nb)
-    _, r = _loss_verdict(nb)
-    _no_points(r)
+    _constant_loss_with(tmp_path, WRITE_RESULTS)
 
 
 # (e) malformed data from one exercise's child: the fit cell makes its child write data the probe never writes
