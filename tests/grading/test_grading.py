@@ -187,6 +187,13 @@ def _graded(tmp_path: Path, loss_source: str, timeout: float = 60.0) -> dict:
     return by_id["01.mse_bc_loss"]
 
 
+def _loss_alone(tmp_path: Path, loss_source: str, **options):
+    """The loss exercise graded alone (``grade_notebook``'s ``options``) in a copy of the solution whose loss cell
+    is ``loss_source``: its result."""
+    nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb", {"mse_bc_loss": loss_source})
+    return grade_notebook(nb, exercise_ids=["01.mse_bc_loss"], **options).results[0]
+
+
 SIG = "def mse_bc_loss(policy, obs, act):\n"
 
 
@@ -216,9 +223,7 @@ def test_sys_exit_is_an_error_of_that_exercise(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_infinite_loop_times_out(tmp_path: Path) -> None:
     # the timeout is per exercise: only the looping one is graded with a short one
-    nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb",
-                       {"mse_bc_loss": SIG + "    while True:\n        pass\n"})
-    r = grade_notebook(nb, timeout=6.0, exercise_ids=["01.mse_bc_loss"]).results[0]
+    r = _loss_alone(tmp_path, SIG + "    while True:\n        pass\n", timeout=6.0)
     assert r.status == "timeout" and r.summary == "timeout after 6s" and r.score == 0
     assert r.seconds < 12
 
@@ -236,10 +241,7 @@ def test_memory_blow_up_is_an_error_of_that_exercise(tmp_path: Path) -> None:
 @pytest.mark.requires_solutions
 @pytest.mark.slow
 def test_exception_reports_the_students_line(tmp_path: Path) -> None:
-    nb = replace_cells(SOLUTION_01, tmp_path / "01_behavior_cloning.ipynb",
-                       {"mse_bc_loss": SIG + "    pred = policy(obs)\n    return pred.nonexistent()\n"})
-    result = grade_notebook(nb, exercise_ids=["01.mse_bc_loss"])
-    r = result.results[0]
+    r = _loss_alone(tmp_path, SIG + "    pred = policy(obs)\n    return pred.nonexistent()\n")
     assert r.status == "error" and r.summary.startswith("error: AttributeError")
     assert "at cell 'mse_bc_loss', line 3" in r.summary
     assert "in cell 'mse_bc_loss' (cell 6 of the notebook), line 3: `return pred.nonexistent()`" in r.message
