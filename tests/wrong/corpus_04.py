@@ -9,7 +9,7 @@ NOTEBOOK = "04_diffusion"
 SOLUTION = SOLUTION_04 = solution_path(NOTEBOOK)
 CHECKS = checks_04.CHECKS
 UNITS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample", "ddim_sample")
-MINIMUM, NEIGHBOURS = 3, False  # NEIGHBOURS not asserted: ddpm_sample runs the notebook's ddpm_step (tests/checks/test_checks_04.py)
+MINIMUM, NEIGHBOURS = 3, False  # not asserted: ddpm_sample runs the notebook's ddpm_step (test_checks_04.py)
 
 
 _w = edited(SOLUTION)
