@@ -293,8 +293,15 @@ class PushTRecipe(DiffusionRecipe):
 
 PUSHT_FULL = PushTRecipe(name="pusht-full", n_demos=1000, n_steps=15000, batch_size=256, lr=3e-3, hidden=256, depth=3,
                          T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4), heads=PushTRecipe.HEADS,
-                         first_seed_only=("flow matching, chunks",), one_demo_heads=("GMM, chunks", "diffusion, chunks"))
+                         first_seed_only=("flow matching, chunks",), one_demo_heads=("GMM, chunks", "diffusion, chunks"),
+                         chunk_components=(20,))
 """Notebook 07 and ``course-il reproduce`` (measured in ``benchmarks/pusht_imitation.py``; see docs/exercises.md).
+
+The mixture on chunks (``GMM, chunks``) takes K = 20, the least held-out NLL among K = 1, 2, 5, 10, 20 on seed
+0 for both mixes (many / one: -26.6 / -27.2, -28.2 / -28.4, -29.4 / -29.7, -30.1 / -30.3, -30.5 / -30.8 per
+chunk; mean max coverage 0.75 / 0.81, 0.82 / 0.85, 0.83 / 0.88, 0.82 / 0.88, 0.88 / 0.91, against diffusion on
+chunks' 0.88 / 0.92 on the same seed); about 210 CPU s of training. With chunks of Tp = 16, Ta = 8 (seed 0, many)
+diffusion fell to 0.83 and the mixture (K = 20) reached 0.85, so the chunks stay at Tp = 8.
 
 The chunked heads' U-Net (32/64 channels, kernel 5, 343k weights; 4000 steps of batch 256 at lr 2e-3 with 100
 warm-up steps, cosine decay and a moving average of the weights, decay 0.999) was calibrated on the default
