@@ -103,33 +103,38 @@ def select_components(demos, r, seed: int, *, chunks: Any, gmm: Any, progress: b
     """(policy, selection): the mixture on chunks whose K, among ``r.chunk_components``, has the least
     negative log-likelihood on held-out demonstrations, as a careful user would choose it.
 
-    Every :data:`VALIDATION_EVERY`-th episode of ``demos`` is held out; each candidate K is trained on the
-    others with the mixture head's budget (``n_steps`` at ``gmm_lr``, weights and batches from ``seed``) and
-    scored by its mean NLL per chunk on the held-out pairs. The winner is kept as trained (on nine tenths of
-    the demonstrations). ``selection``: ``{"K": k, "val_nll": {K: nll}}``.
+    With several candidates, every :data:`VALIDATION_EVERY`-th episode of ``demos`` is held out; each K is
+    trained on the others with the mixture head's budget (``n_steps`` at ``gmm_lr``, weights and batches from
+    ``seed``) and scored by its mean NLL per chunk on the held-out pairs; the winner is then trained again on
+    every demonstration, as the other heads are. With one candidate it is trained on every demonstration
+    directly. ``selection``: ``{"K": k, "val_nll": {K: nll}}`` (empty ``val_nll`` for one candidate).
     """
     from course_il.policies.chunked import chunk_dataset
     from course_il.policies.gmm import make_policy, nll_loss
     from course_il.train import train_loop
 
     to, tp, _ = r.chunk
-    held = np.arange(demos.n_episodes) % VALIDATION_EVERY == VALIDATION_EVERY - 1
-    if held.all() or not held.any():
-        raise ValueError(f"choosing K needs at least {VALIDATION_EVERY} demonstrations, got {demos.n_episodes}")
-    train = chunk_dataset(demos.subset(np.flatnonzero(~held)), to, tp, chunk_fn=chunks.chunk_demos)
-    val = chunk_dataset(demos.subset(np.flatnonzero(held)), to, tp, chunk_fn=chunks.chunk_demos)
-    x, y = train.tensors()
-    best, scores = None, {}
-    for k in r.chunk_components:
+
+    def fit(k: int, data):
+        x, y = data.tensors()
         policy = make_policy(gmm, x.shape[1], y.shape[1], r.replace(n_components=k), seed, actions=y)
-        train_loop(policy, nll_loss, train, r.n_steps, r.batch_size, r.gmm_lr, torch.Generator().manual_seed(seed),
+        train_loop(policy, nll_loss, data, r.n_steps, r.batch_size, r.gmm_lr, torch.Generator().manual_seed(seed),
                    progress=progress)
-        policy.eval()
-        with torch.no_grad():
-            scores[k] = float(nll_loss(policy, *val.tensors()))
-        if best is None or scores[k] < scores[best[0]]:
-            best = (k, policy)
-    return best[1], {"K": best[0], "val_nll": scores}
+        return policy
+
+    scores: dict[int, float] = {}
+    if len(r.chunk_components) > 1:
+        held = np.arange(demos.n_episodes) % VALIDATION_EVERY == VALIDATION_EVERY - 1
+        if held.all() or not held.any():
+            raise ValueError(f"choosing K needs at least {VALIDATION_EVERY} demonstrations, got {demos.n_episodes}")
+        train = chunk_dataset(demos.subset(np.flatnonzero(~held)), to, tp, chunk_fn=chunks.chunk_demos)
+        val = chunk_dataset(demos.subset(np.flatnonzero(held)), to, tp, chunk_fn=chunks.chunk_demos)
+        for k in r.chunk_components:
+            policy = fit(k, train).eval()
+            with torch.no_grad():
+                scores[k] = float(nll_loss(policy, *val.tensors()))
+    best = min(scores, key=scores.get) if scores else r.chunk_components[0]
+    return fit(best, chunk_dataset(demos, to, tp, chunk_fn=chunks.chunk_demos)), {"K": best, "val_nll": scores}
 
 
 def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = None, gmm: Any = None,
@@ -144,8 +149,8 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
     The heads on chunks denoise with the recipe's ``chunk_net``: with "unet" a :class:`ChunkUNet`
     trained for ``chunk_steps`` at ``chunk_lr`` (warm-up, cosine decay, the moving average ``chunk_ema``
     of its weights), else the one-step heads' MLP and budget. ``MSE, chunks`` is the MSE head's MLP over
-    the chunk; ``GMM, chunks`` the mixture of the K chosen by :func:`select_components` (its ``losses``:
-    the winner's held-out NLL; the policy's ``selection``: every candidate's).
+    the chunk; ``GMM, chunks`` the mixture of the K chosen by :func:`select_components` (the policy's
+    ``selection``: the K and every candidate's held-out NLL).
     """
     from course_il.policies.chunked import ChunkedAgent, chunk_dataset
     from course_il.train import train_loop
@@ -167,9 +172,12 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
         policy = make_policy(gmm, x.shape[1], y.shape[1], r, seed, actions=y)
         losses = train_loop(policy, nll_loss, data, r.n_steps, r.batch_size, r.gmm_lr, generator, progress=progress)
     elif head == "GMM, chunks":
+        from course_il.policies.gmm import nll_loss
+
         policy, selection = select_components(demos, r, seed, chunks=chunks, gmm=gmm, progress=progress)
         policy.selection = selection
-        losses = [selection["val_nll"][selection["K"]]]
+        with torch.no_grad():
+            losses = [float(nll_loss(policy.eval(), x, y))]
     elif head.startswith(("diffusion", "flow")):
         unet = on_unet(head, r)
         budget = dict(lr=r.chunk_lr, warmup=r.chunk_warmup, ema=r.chunk_ema) if unet else \

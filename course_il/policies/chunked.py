@@ -222,8 +222,9 @@ class PushTRecipe(DiffusionRecipe):
     chunk_ema: float | None = 0.999
     """decay of the moving average of a U-Net head's weights, which sampling uses (None: the last weights)"""
     chunk_components: tuple[int, ...] = (2, 5, 10)
-    """the candidate K of the mixture on chunks ("GMM, chunks"): each is trained on nine tenths of the
-    demonstrations and the one of least negative log-likelihood on the held-out tenth is kept"""
+    """the candidate K of the mixture on chunks ("GMM, chunks"): with several, each is trained on nine tenths
+    of the demonstrations and the one of least negative log-likelihood on the held-out tenth is trained again
+    on all of them; one is trained on all of them directly"""
     one_demo_heads: tuple[str, ...] = ()
     """heads trained a second time on the one-demonstrator mix ("one") for C3-PushT (the gap between diffusion
     and the mixture on chunks, one demonstrator against many); () skips it"""

@@ -178,12 +178,17 @@ def test_the_mixture_on_chunks_keeps_the_k_of_least_held_out_nll() -> None:
     assert set(selection["val_nll"]) == {1, 3} and isinstance(policy, GMMPolicy)
     assert selection["K"] == min(selection["val_nll"], key=selection["val_nll"].get) == policy.n_components
     policy2, agent, losses, _ = train_head("GMM, chunks", demos, r, seed=0, chunks=chunks, gmm=gmm)
-    assert policy2.selection == selection and losses == [selection["val_nll"][selection["K"]]]
+    assert policy2.selection == selection and len(losses) == 1
+    # the winner is trained again on every demonstration: the same weights as K fixed to it
+    fixed, one = select_components(demos, r.replace(chunk_components=(selection["K"],)), seed=0, chunks=chunks, gmm=gmm)
+    assert one == {"K": selection["K"], "val_nll": {}}
+    assert all(torch.equal(a, b) for a, b in zip(policy.state_dict().values(), fixed.state_dict().values()))
     assert agent.act_batch(episodes[0][0][:3]).shape == (3, 2) and agent.pred_horizon == r.pred_horizon
     mse, agent, losses, _ = train_head("MSE, chunks", demos, r, seed=0, chunks=chunks, mse_loss=bc.mse_bc_loss)
     assert mse(torch.zeros(1, r.obs_horizon * 18)).shape == (1, r.pred_horizon * 2) and len(losses) == r.n_steps
     with pytest.raises(ValueError, match="at least 10 demonstrations"):
         select_components(demos.subset(range(5)), r, seed=0, chunks=chunks, gmm=gmm)
+    select_components(demos.subset(range(5)), r.replace(chunk_components=(2,)), seed=0, chunks=chunks, gmm=gmm)
 
 
 @pytest.mark.parametrize("change, message", [
