@@ -300,8 +300,9 @@ PUSHT_FULL = PushTRecipe(name="pusht-full", n_demos=1000, n_steps=15000, batch_s
 
 The mixture on chunks (``GMM, chunks``) takes K = 20, the least held-out NLL among K = 1, 2, 5, 10, 20 on seed
 0 for both mixes (many / one: -26.6 / -27.2, -28.2 / -28.4, -29.4 / -29.7, -30.1 / -30.3, -30.5 / -30.8 per
-chunk; mean max coverage 0.75 / 0.81, 0.82 / 0.85, 0.83 / 0.88, 0.82 / 0.88, 0.88 / 0.91, against diffusion on
-chunks' 0.88 / 0.92 on the same seed); about 210 CPU s of training. With chunks of Tp = 16, Ta = 8 (seed 0, many)
+chunk; mean max coverage, each K trained on the nine tenths of the demonstrations not held out, 0.75 / 0.81,
+0.82 / 0.85, 0.83 / 0.88, 0.82 / 0.88, 0.88 / 0.91, against diffusion on chunks' 0.88 / 0.92 on the same seed);
+about 210 CPU s of training. With chunks of Tp = 16, Ta = 8 (seed 0, many)
 diffusion fell to 0.83 and the mixture (K = 20) reached 0.85, so the chunks stay at Tp = 8.
 
 The chunked heads' U-Net (32/64 channels, kernel 5, 343k weights; 4000 steps of batch 256 at lr 2e-3 with 100
