@@ -33,6 +33,7 @@ independently of ``cosine_beta_schedule``.
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 from collections.abc import Callable
 from typing import Any
@@ -737,7 +738,9 @@ def _sample_stats(out: Any, obs: torch.Tensor, mix: dict[str, Any]) -> dict[str,
 
 
 def _run_sampler(fn: Callable[..., Any], mix: dict[str, Any], gen_seed: int, global_seed: int, kind: str,
-                 n_steps: int | None = None) -> dict[str, Any]:
+                 n_steps: int | None = None, eta: float | None = None) -> dict[str, Any]:
+    """One sampler call on the exact predictor of ``mix``; ``eta`` is passed (as a keyword) only when given, so
+    the DDIM check proper calls ``ddim_sample`` as the contract did before eta existed."""
     T = mix["T"]
     betas, ac = _logsnr_schedule(T)
     model = MixtureEps(mix["weights"], mix["means"], mix["std"], ac)
@@ -749,9 +752,13 @@ def _run_sampler(fn: Callable[..., Any], mix: dict[str, Any], gen_seed: int, glo
     with isolated_rng(global_seed):
         if kind == "ddpm":
             out = fn(model, obs, D, b, gen)
-        else:
+        elif eta is None:
             out = fn(model, obs, D, a, n_steps, gen)
+        else:
+            out = fn(model, obs, D, a, n_steps, gen, eta=eta)
     rec = _sample_stats(out, obs, mix)
+    if eta is not None:
+        rec["n_draws"] = _n_draws(gen, gen_seed, (obs.shape[0], D), n_steps + 2)
     one_draw = torch.Generator().manual_seed(gen_seed)
     torch.randn((obs.shape[0], D), generator=one_draw)
     rec["one_draw_only"] = bool(torch.equal(gen.get_state(), one_draw.get_state()))
@@ -966,6 +973,209 @@ def _judge_ddim_wide(rec: dict[str, Any], ref: dict[str, Any], hint: str) -> Non
              got=rec["values"][:4], hint=hint)
 
 
+# ====================================================================== ddim_sample with eta > 0
+
+# case -> (eta of the strided run and of the step coefficients, generator seed of the coefficients' run)
+_ETA_CASES: dict[str, dict[str, Any]] = {
+    "visible": {"eta": 0.5, "B": 256, "seed": 31},
+    "hidden": {"eta": 0.8, "B": 192, "seed": 32},
+}
+ETA_SIGNATURE = "ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None, eta=0.0)"
+ETA_DRAW = ("x = torch.randn((B, act_dim), generator=generator) first; when eta > 0, after every step but the last "
+            "z = torch.randn((B, act_dim), generator=generator); with eta = 0 no draw but the first")
+ETA_FORMULA = ("sigma_t = eta * sqrt((1 - ab_t') / (1 - ab_t)) * sqrt(1 - ab_t / ab_t'), "
+               "x = sqrt(ab_t') x0_hat + sqrt(1 - ab_t' - sigma_t^2) eps + sigma_t z")
+COEF_RTOL, COEF_ATOL = 1e-3, 1e-4
+"""the step coefficients against the reference's (float32 sampling, exact least squares: the reference's own
+residual is about 1e-7)"""
+RESIDUAL_MAX = 1e-3
+"""a step whose new x is not sqrt-linear in (x, eps, z) up to this relative residual is not a DDIM step"""
+
+
+def _n_draws(gen: torch.Generator, seed: int, shape: tuple[int, int], most: int) -> int | None:
+    """How many ``torch.randn(shape, generator=...)`` draws took a generator seeded with ``seed`` to the state
+    of ``gen`` (0 .. ``most``), or None when no such count does (other shapes or other kinds of draws)."""
+    g = torch.Generator().manual_seed(seed)
+    state = gen.get_state()
+    for k in range(most + 1):
+        if torch.equal(g.get_state(), state):
+            return k
+        torch.randn(shape, generator=g)
+    return None
+
+
+def _takes_eta(fn: Callable[..., Any]) -> tuple[bool, list[str]]:
+    """Whether ``fn`` accepts the keyword ``eta`` (a parameter of that name, or ``**kwargs``), and its parameters."""
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return True, []  # no signature to read: the call shows it
+    names = [str(p) for p in params.values()]
+    takes = "eta" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    return takes, names
+
+
+class _NoiseEps:
+    """A noise 'predictor' that answers every call with fresh seeded noise, independent of x_t, and records
+    (x_t, eps): the new x of a DDIM step is then ``a x + b eps + c z`` with (a, b, c) read off by least squares
+    over all rows (x, eps and the step's noise z are independent), whatever order the sampler computes in."""
+
+    def __init__(self, seed: int):
+        self.g = torch.Generator().manual_seed(seed)
+        self.x: list[torch.Tensor] = []
+        self.eps: list[torch.Tensor] = []
+        self.t: list[float] = []
+
+    def __call__(self, obs: torch.Tensor, x_t: torch.Tensor, t: Any) -> torch.Tensor:
+        eps = torch.randn(x_t.shape, generator=self.g)
+        self.x.append(x_t.detach().double().clone())
+        self.eps.append(eps.double())
+        flat = torch.as_tensor(t).reshape(-1)
+        self.t.append(float(flat[0]) if flat.numel() else float("nan"))
+        return eps.to(x_t.dtype)
+
+
+def _step_coefficients(fn: Callable[..., Any], mix: dict[str, Any], case: dict[str, Any], eta: float) -> dict[str, Any]:
+    """Runs ``ddim_sample(..., eta=eta)`` with ``_NoiseEps`` on the probes' schedule and reads off, for every step
+    i, the coefficients of ``x_{i+1}`` on ``x_i``, ``eps_i`` and the i-th step noise of the generator (the draws
+    after the starting noise; the last step gets one more draw, which a correct sampler never makes)."""
+    T, n, B, D = mix["T"], mix["ddim_steps"], case["B"], len(mix["means"][0])
+    _, ac = _logsnr_schedule(T)
+    model = _NoiseEps(case["seed"] + 1000)
+    obs = torch.zeros(B, mix["O"])
+    gen = torch.Generator().manual_seed(case["seed"])
+    with isolated_rng(12):
+        out, err = _call(fn, model, obs, D, f32(ac), n, gen, eta=eta)
+    rec: dict[str, Any] = {"eta": eta, "n_steps": n, "T": T, "ac": plain(ac), "calls": model.t,
+                           "n_draws": _n_draws(gen, case["seed"], (B, D), n + 2)}
+    if err is not None or not isinstance(out, torch.Tensor) or tuple(out.shape) != (B, D) or len(model.x) != n:
+        rec.update(coefficients=None, error=err or f"{type_name(out)} after {len(model.x)} calls")
+        return rec
+    draws = torch.Generator().manual_seed(case["seed"])
+    torch.randn((B, D), generator=draws)  # the starting noise
+    zs = [torch.randn((B, D), generator=draws).double() for _ in range(n)]
+    coefs, resid = [], []
+    for i in range(n):
+        nxt = model.x[i + 1] if i + 1 < n else out.detach().double()
+        A = torch.stack([model.x[i].reshape(-1), model.eps[i].reshape(-1), zs[i].reshape(-1)], dim=1)  # (B D, 3)
+        y = nxt.reshape(-1, 1)
+        sol = torch.linalg.lstsq(A, y).solution
+        coefs.append([float(v) for v in sol[:, 0]])
+        scale = float(y.pow(2).mean().sqrt()) or 1.0
+        resid.append(float((A @ sol - y).pow(2).mean().sqrt()) / scale if torch.all(torch.isfinite(y)) else 1e30)
+    rec.update(coefficients=coefs, residuals=resid)
+    return rec
+
+
+def probe_ddim_eta(ddim_sample: Callable[..., Any], hidden: bool = False) -> dict[str, Any]:
+    """``ddim_sample`` with eta > 0: on the exact predictor of the DDIM check (its strided steps, at the case's
+    eta; again under another global seed and with another generator seed; at eta = 1 with all T steps, which is
+    DDPM), and each step's coefficients on (x, eps, z) read off with a noise predictor, at eta and at eta = 0."""
+    takes, params = _takes_eta(ddim_sample)
+    if not takes:
+        return {"takes_eta": False, "params": params}
+    mix = _MIXTURES["hidden" if hidden else "visible"]
+    case = _ETA_CASES["hidden" if hidden else "visible"]
+    seed_a, seed_b = mix["gen_seeds"]
+    T, n, eta = mix["T"], mix["ddim_steps"], case["eta"]
+    strided = _run_sampler(ddim_sample, mix, seed_a, 10, "ddim", n, eta=eta)
+    repeat = _run_sampler(ddim_sample, mix, seed_a, 11, "ddim", n, eta=eta)
+    other = _run_sampler(ddim_sample, mix, seed_b, 10, "ddim", n, eta=eta)
+    deterministic = _run_sampler(ddim_sample, mix, seed_a, 10, "ddim", n, eta=0.0)
+    full = _run_sampler(ddim_sample, mix, seed_a, 10, "ddim", T, eta=1.0)
+    return {"takes_eta": True, "params": params, "mixture": {k: v for k, v in mix.items() if k != "gen_seeds"},
+            "eta": eta, "strided": strided, "full": full, "eta0_values": deterministic.get("values"),
+            "repeat_values": repeat.get("values"), "other_values": other.get("values"),
+            "steps": _step_coefficients(ddim_sample, mix, case, eta),
+            "steps_eta0": _step_coefficients(ddim_sample, mix, case, 0.0)}
+
+
+def judge_ddim_eta(data: dict[str, Any], expected: dict[str, Any] | None, hidden: bool = False) -> None:
+    """Song et al.'s eq. 12 on the strided timesteps: the draws of the contract, each step's coefficients on
+    (x, eps, z) those of the reference, the reference's samples for the same generator, and with eta = 1 on all T
+    steps the mixture recovered with DDPM's spread."""
+    if not data.get("takes_eta", True):
+        fail("ddim_sample has no parameter eta", expected=ETA_SIGNATURE,
+             got=f"ddim_sample({', '.join(data.get('params') or [])})",
+             hint="add eta=0.0 to the signature (with eta = 0 it is the deterministic DDIM you have); for eta > 0 "
+                  + ETA_FORMULA)
+    require_expected(expected, "judge_ddim_eta")
+    mix, eta, rec = data["mixture"], data["eta"], data["strided"]
+    T, n = mix["T"], mix["ddim_steps"]
+    what = f"ddim_sample with eta={eta}, n_steps={n} (T={T}) and the exact noise predictor"
+    hint = f"at each step: x0_hat = (x - sqrt(1 - ab_t) eps) / sqrt(ab_t), {ETA_FORMULA}"
+    _judge_sampler_basics(rec, mix, what, hint + "; 1 - ab_t' - sigma_t^2 must not go below 0")
+    want = [float(round(v)) for v in np.linspace(T - 1, 0, n)]
+    if rec["calls"] != want:
+        fail(f"{what}: the steps visit the wrong timesteps", expected=f"t = {want}", got=f"t = {rec['calls']}",
+             hint="the timesteps do not depend on eta: torch.linspace(T - 1, 0, n_steps).round().long()")
+    steps, steps0 = data["steps"], data["steps_eta0"]
+    if steps0["n_draws"] != 1:
+        fail(f"ddim_sample with eta=0 drew {steps0['n_draws'] if steps0['n_draws'] is not None else 'other'} "
+             "times from the generator: with eta = 0 draw the starting noise only",
+             expected="1 draw, x = torch.randn((B, act_dim), generator=generator)",
+             got=f"{steps0['n_draws']} draws of shape (B, act_dim)" if steps0["n_draws"] is not None else "other draws",
+             hint="draw the step noise z only when eta > 0 (its sigma_t is 0 at eta = 0, but the draw still moves the "
+                  "generator on, and the contract fixes the draws): " + ETA_DRAW)
+    draws = steps["n_draws"]
+    if draws == 1:
+        if allclose(rec["values"], data["eta0_values"], rtol=1e-6, atol=1e-7):
+            fail(f"{what}: the samples are those of eta = 0: eta is ignored",
+                 expected=f"noise sigma_t z added after every step but the last ({n - 1} draws after the starting noise)",
+                 got="the deterministic DDIM's samples, no draw after the starting noise", hint=ETA_FORMULA)
+        fail(f"{what}: the step noise z is not from the generator you are given (torch's global random generator, "
+             "or a new generator?)", expected=f"{n} draws from the generator: the starting noise, then {n - 1} steps'",
+             got="the starting noise only", hint="draw every z from the generator: " + ETA_DRAW)
+    if draws == n + 1:
+        fail(f"{what}: noise is drawn at the last step too ({n + 1} draws from the generator)",
+             expected=f"{n} draws: the starting noise, then one after each of the first {n - 1} steps",
+             got=f"{n + 1} draws", hint="the last step (ab_t' = 1) has sigma = 0: draw nothing there; " + ETA_DRAW)
+    if draws != n:
+        fail(f"{what}: the generator was not used as the contract says", expected=f"{n} draws of shape (B, act_dim)",
+             got=f"{draws} draws" if draws is not None else "draws of another shape or kind", hint=ETA_DRAW)
+    ref, ref0 = expected["steps"]["coefficients"], expected["steps_eta0"]["coefficients"]
+    coefs = steps["coefficients"]
+    if coefs is None:
+        fail(f"ddim_sample with eta={eta} and a noise predictor did not run {n} steps", expected=f"{n} calls, (B, D) out",
+             got=steps.get("error"), hint=hint)
+    ts = [int(t) for t in want]
+    for i, ((a, b, c), (ra, rb, rc), (_, rb0, _)) in enumerate(zip(coefs, ref, ref0)):
+        at = f"{what}: the step from t = {ts[i]}" + (f" to t' = {ts[i + 1]}" if i + 1 < n else " (the last)")
+        if steps["residuals"][i] > RESIDUAL_MAX:
+            fail(f"{at} is not of the form a x + b eps + sigma z", expected="x_t' = sqrt(ab_t') x0_hat + "
+                 "sqrt(1 - ab_t' - sigma_t^2) eps + sigma_t z", got=f"relative residual {steps['residuals'][i]:.2g}",
+                 hint="no clipping, no other terms; " + hint)
+        if not close(c, rc, COEF_RTOL, COEF_ATOL):
+            hint_c = ETA_FORMULA
+            if close(c, rc ** 2 / eta, 1e-2, COEF_ATOL):
+                hint_c = ("your sigma_t is eta * (1 - ab_t') / (1 - ab_t) * (1 - ab_t / ab_t'): the ratios are not "
+                          "under square roots; sigma_t = eta * sqrt((1 - ab_t') / (1 - ab_t)) * sqrt(1 - ab_t / ab_t')")
+            fail(f"{at}: the step noise z is scaled by {c:.5g}" + (" (sigma without the square root)"
+                 if hint_c != ETA_FORMULA else ""), expected=f"sigma_t = {rc:.5g}", got=f"{c:.5g}", hint=hint_c)
+        if not close(b, rb, COEF_RTOL, COEF_ATOL):
+            if close(b, rb0, COEF_RTOL, COEF_ATOL) and rc > 1e-3:
+                fail(f"{at}: eps keeps its coefficient of eta = 0, sqrt(1 - ab_t'); with noise it is "
+                     "sqrt(1 - ab_t' - sigma_t^2)", expected=f"x's coefficient on eps {rb:.5g}", got=f"{b:.5g}",
+                     hint="the noise sigma_t z takes its share of the variance 1 - ab_t' from the eps term: "
+                          + ETA_FORMULA)
+            fail(f"{at}: wrong coefficient on eps", expected=f"{rb:.5g}", got=f"{b:.5g}", hint=hint)
+        if not close(a, ra, COEF_RTOL, COEF_ATOL):
+            fail(f"{at}: wrong coefficient on x (through x0_hat)", expected=f"{ra:.5g}", got=f"{a:.5g}", hint=hint)
+    exp = expected["strided"]
+    _judge_recovery(rec, mix, what, exp, False, hint)
+    _judge_generator(data, rec["values"], what, ETA_DRAW)
+    if not allclose(rec["values"], exp["values"], rtol=1e-3, atol=1e-4):
+        fail(f"{what}: the samples differ from the reference's for the same generator", expected=exp["values"][:4],
+             got=rec["values"][:4], hint="draw in this order: " + ETA_DRAW)
+    full, exp = data["full"], expected["full"]
+    what = f"ddim_sample with eta=1 and n_steps={T} = T (DDPM's posterior noise on every step)"
+    _judge_sampler_basics(full, mix, what, hint)
+    _judge_recovery(full, mix, what, exp, True, "with eta = 1 and all T steps DDIM is DDPM: " + hint)
+    if not allclose(full["values"], exp["values"], rtol=1e-3, atol=1e-4):
+        fail(f"{what}: the samples differ from the reference's for the same generator", expected=exp["values"][:4],
+             got=full["values"][:4], hint="draw in this order: " + ETA_DRAW)
+
+
 # ====================================================================== integration
 
 ENV_ID = "course_il/ObstacleAvoid-v0"
@@ -1052,6 +1262,7 @@ CHECKS: dict[str, Check] = {
     "ddpm_step": Check("ddpm_step", ("ddpm_step",), probe_ddpm_step, judge_ddpm_step, points=3),
     "ddpm_sample": Check("ddpm_sample", ("ddpm_sample",), probe_ddpm_sample, judge_ddpm_sample, points=3),
     "ddim_sample": Check("ddim_sample", ("ddim_sample",), probe_ddim_sample, judge_ddim_sample, points=3),
+    "ddim_eta": Check("ddim_eta", ("ddim_sample",), probe_ddim_eta, judge_ddim_eta, points=2),
     # trains a diffusion policy: 27 s at load 3 from the zygote, 47 s in a fresh interpreter at load 5 (it once
     # timed out at 60 s, a correct solution); its timeout is as long as an nbgrader test cell may run
     "diffusion_integration": Check("diffusion_integration", ("cosine_beta_schedule", "diffusion_loss", "ddpm_sample"),
@@ -1075,6 +1286,8 @@ check_ddpm_sample = front_end(CHECKS, "ddpm_sample", NOTEBOOK,
     "Check ``ddpm_sample(eps_model, obs, act_dim, betas, generator=None) -> (B, D)`` with an exact predictor.")
 check_ddim_sample = front_end(CHECKS, "ddim_sample", NOTEBOOK,
     "Check ``ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None) -> (B, D)``.")
+check_ddim_eta = front_end(CHECKS, "ddim_eta", NOTEBOOK,
+    "Check ``ddim_sample(..., generator=None, eta=0.0)`` with eta > 0 (Song et al. 2021, eq. 12) with an exact predictor.")
 check_diffusion_integration = front_end(CHECKS, "diffusion_integration", NOTEBOOK,
     "Train the kit's diffusion policy with the student's functions and require the success threshold.",
     SUCCESS_MIN, lambda data: f"left at {data['left_share']:.0%} of the forks")
