@@ -8,7 +8,8 @@ from wrong.build import Wrong, edited, solution_path
 NOTEBOOK = "04_diffusion"
 SOLUTION = SOLUTION_04 = solution_path(NOTEBOOK)
 CHECKS = checks_04.CHECKS
-UNITS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample", "ddim_sample")
+UNITS = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample", "ddim_sample",
+         "ddim_eta")
 MINIMUM, NEIGHBOURS = 3, False  # not asserted: ddpm_sample runs the notebook's ddpm_step (test_checks_04.py)
 
 
@@ -17,6 +18,7 @@ _w = edited(SOLUTION)
 
 _S, _Q, _L, _P, _D, _I = ("cosine_beta_schedule", "q_sample", "diffusion_loss", "ddpm_step", "ddpm_sample",
                           "ddim_sample")
+_E = "ddim_eta"  # the check of ddim_sample with eta > 0: its wrong answers edit the ddim_sample cell
 
 CORPUS: tuple[Wrong, ...] = (
     # ---------------------------------------------------------------- cosine_beta_schedule
@@ -100,14 +102,41 @@ CORPUS: tuple[Wrong, ...] = (
     _w("ddim_stops_before_t0", _I, "last step must be at t = 0",
        ("torch.linspace(T - 1, 0, n_steps)", "torch.linspace(T - 1, T // n_steps, n_steps)")),
     _w("ddim_adds_fresh_noise", _I, "deterministic given x_T",
-       ("x = ab_next.sqrt() * x0_hat + (1 - ab_next).sqrt() * eps              # eta = 0: no noise",
-        "x = ab_next.sqrt() * x0_hat + (1 - ab_next).sqrt() * eps + 0.02 * torch.randn(x.shape, generator=generator)")),
+       ("x = ab_next.sqrt() * x0_hat + (1 - ab_next - sigma ** 2).clamp(min=0).sqrt() * eps",
+        "x = ab_next.sqrt() * x0_hat + (1 - ab_next - sigma ** 2).clamp(min=0).sqrt() * eps"
+        " + 0.02 * torch.randn(x.shape, generator=generator)")),
     _w("ddim_global_rng", _I, "global random generator",
        ("x = torch.randn((B, act_dim), generator=generator)", "x = torch.randn((B, act_dim))")),
     # x0_hat is not clipped: the kit's standardised actions go beyond +-1
     _w("ddim_clips_x0_hat", _I, "clipped to [-1, 1]",
        ("x0_hat = (x - (1 - ab).sqrt() * eps) / ab.sqrt()", "x0_hat = ((x - (1 - ab).sqrt() * eps) / ab.sqrt()).clamp(-1, 1)")),
     _w("ddim_clips_the_samples", _I, "every sample lies in [-1, 1]", ("    return x", "    return x.clamp(-1.0, 1.0)")),
+    # ---------------------------------------------------------------- ddim_sample with eta (check ddim_eta)
+    # the deterministic DDIM of the contract before eta: it keeps its points on ddim_sample (test_checks_04.py)
+    _w("eta_not_in_signature", _I, "add eta=0.0 to the signature",
+       ("generator: torch.Generator | None = None, eta: float = 0.0)", "generator: torch.Generator | None = None)"),
+       ("    sigma = eta *", "    eta = 0.0\n        sigma = eta *"), check=_E),
+    _w("eta_sigma_without_sqrt", _I, "without the square root",
+       ("sigma = eta * ((1 - ab_next) / (1 - ab)).sqrt() * (1 - ab / ab_next).sqrt()",
+        "sigma = eta * ((1 - ab_next) / (1 - ab)) * (1 - ab / ab_next)"), check=_E),
+    _w("eta_noise_at_the_last_step", _I, "at the last step too",
+       ("if eta > 0 and i + 1 < len(timesteps):", "if eta > 0:"), check=_E),
+    _w("eta_noise_drawn_at_eta_0", _I, "with eta = 0 draw the starting noise only",
+       ("if eta > 0 and i + 1 < len(timesteps):", "if i + 1 < len(timesteps):"), check=_E),
+    _w("eta_eps_coefficient_unchanged", _I, "sqrt(1 - ab_t' - sigma_t^2)",
+       ("(1 - ab_next - sigma ** 2).clamp(min=0).sqrt() * eps", "(1 - ab_next).sqrt() * eps"), check=_E),
+    _w("eta_global_rng", _I, "not from the generator",
+       ("x = x + sigma * torch.randn((B, act_dim), generator=generator)", "x = x + sigma * torch.randn((B, act_dim))"),
+       check=_E),
+    _w("eta_fresh_generator", _I, "not from the generator",
+       ("x = x + sigma * torch.randn((B, act_dim), generator=generator)",
+        "x = x + sigma * torch.randn((B, act_dim), generator=torch.Generator().manual_seed(t))"), check=_E),
+    _w("eta_ignored", _I, "eta is ignored",
+       ("        if eta > 0 and i + 1 < len(timesteps):                                # eta = 0: no noise\n"
+        "            x = x + sigma * torch.randn((B, act_dim), generator=generator)\n", ""),
+       ("sigma = eta * ", "sigma = 0 * "), check=_E),
+    _w("eta_squared_in_sigma", _I, "scaled by",
+       ("sigma = eta * ", "sigma = eta ** 2 * "), check=_E),
 )
 
 # correct ddpm_step and ddim_sample written another way (whole cells): the checks must accept them
@@ -129,20 +158,46 @@ def ddpm_step(eps_model, obs, x_t, t, betas, alphas_cumprod, noise):
         return mean
     return mean + ((1 - ab_prev) / (1 - ab) * betas[t]).sqrt() * noise
 '''},
-    # DDIM's update written on x and eps directly, the timesteps as Python ints
+    # DDIM's update written on x and eps directly, the timesteps as Python ints, every step's noise drawn up front
+    # (the same draws in the same order: the model draws nothing from the generator)
     "ddim_eps_form": {_I: '''
 import torch
 
 
-def ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None):
+def ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None, eta=0.0):
     T, B = len(alphas_cumprod), obs.shape[0]
     steps = [int(v) for v in torch.linspace(T - 1, 0, n_steps).round().long()]
     x = torch.randn((B, act_dim), generator=generator)
-    for t, nxt in zip(steps, steps[1:] + [None]):
+    zs = [torch.randn((B, act_dim), generator=generator) for _ in steps[1:]] if eta > 0 else []
+    for i, (t, nxt) in enumerate(zip(steps, steps[1:] + [None])):
         ab = alphas_cumprod[t]
         ab_next = alphas_cumprod[nxt] if nxt is not None else torch.tensor(1.0)
+        var = eta ** 2 * (1 - ab_next) / (1 - ab) * (1 - ab / ab_next)
         eps = eps_model(obs, x, torch.full((B,), t, dtype=torch.long))
-        x = (ab_next / ab).sqrt() * x + ((1 - ab_next).sqrt() - (ab_next * (1 - ab) / ab).sqrt()) * eps
+        x = (ab_next / ab).sqrt() * x + ((1 - ab_next - var).clamp(min=0).sqrt() - (ab_next * (1 - ab) / ab).sqrt()) * eps
+        if zs and nxt is not None:
+            x = x + var.sqrt() * zs[i]
+    return x
+'''},
+    # sigma as sqrt(1 - ab') / sqrt(1 - ab) * sqrt(1 - ab / ab') * eta, the noise added before the eps term
+    "ddim_eta_sigma_other_form": {_I: '''
+import torch
+
+
+def ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None, eta=0.0):
+    T, B = alphas_cumprod.shape[0], obs.shape[0]
+    timesteps = torch.linspace(T - 1, 0, n_steps).round().long()
+    x = torch.randn((B, act_dim), generator=generator)
+    for i in range(n_steps):
+        t = int(timesteps[i])
+        last = i == n_steps - 1
+        ab = alphas_cumprod[t]
+        ab_next = torch.tensor(1.0) if last else alphas_cumprod[int(timesteps[i + 1])]
+        eps = eps_model(obs, x, t * torch.ones(B, dtype=torch.long))
+        sigma = (1 - ab_next).sqrt() / (1 - ab).sqrt() * (1 - ab / ab_next).sqrt() * eta
+        x0_hat = (x - (1 - ab).sqrt() * eps) / ab.sqrt()
+        noise = sigma * torch.randn((B, act_dim), generator=generator) if eta != 0 and not last else 0.0
+        x = ab_next.sqrt() * x0_hat + noise + torch.sqrt(torch.clamp(1 - ab_next - sigma ** 2, min=0.0)) * eps
     return x
 '''},
 }
