@@ -1,7 +1,8 @@
 """Notebook 04's checks beyond the wrong-answer corpus (``tests/checks/test_wrong_answers.py``) and what every notebook's
 checks do alike (``tests/checks/test_checks_common.py``): a wrong ddpm_step costs its own exercise only (the sampler's
-check runs with a stand-in and says so), and the exact noise predictor the sampler checks drive is the score of
-the noised mixture."""
+check runs with a stand-in and says so), the exact noise predictor the sampler checks drive is the score of
+the noised mixture, and the eta check: a DDIM without eta keeps its points and is told to add it, DDIM at eta = 1
+on all steps is DDPM, and the step coefficients it reads off are eq. 12's."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ from wrong import corpus_04
 from wrong.build import judge, replace_cells
 from wrong.corpus_04 import CORPUS, NOTEBOOK, SOLUTION as SOLUTION_04
 
-FUNCTIONS = list(corpus_04.UNITS)  # each unit check takes the function of its name
+FUNCTIONS = list(dict.fromkeys(f for unit in corpus_04.UNITS for f in checks_04.CHECKS[unit].functions))
+"""the notebook functions the unit checks take (ddim_eta takes ddim_sample)"""
 
 
 @pytest.mark.requires_solutions(NOTEBOOK)
@@ -77,3 +79,50 @@ def test_the_wide_mixture_takes_the_reference_beyond_one(case: str) -> None:
     assert values.max() > 1.3 and (values > 1).mean() > 0.5
     step = checks_04.probe_ddpm_step(ref.ddpm_step, hidden=case == "hidden")
     assert all(rec["model_t_kind"]["dtype"] == "int64" for rec in step["steps"].values())
+
+
+@pytest.mark.requires_solutions(NOTEBOOK)
+def test_a_ddim_without_eta_keeps_its_points_and_is_told_to_add_the_parameter(tmp_path: Path) -> None:
+    # the contract before eta: ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None),
+    # deterministic; it passes the DDIM check as before, and the eta check says what to add (no TypeError)
+    wrong = next(w for w in CORPUS if w.name == "eta_not_in_signature")
+    ex = load(replace_cells(SOLUTION_04, tmp_path / "no_eta.ipynb", {wrong.cell: wrong.source}), ["ddim_sample"])
+    for case in ("visible", "hidden"):
+        judge(corpus_04, "ddim_sample", ex, case)
+        with pytest.raises(AssertionError) as exc:
+            judge(corpus_04, "ddim_eta", ex, case)
+        assert "add eta=0.0 to the signature" in str(exc.value)
+        got = next(line for line in str(exc.value).splitlines() if line.lstrip().startswith("got:"))
+        assert "ddim_sample(eps_model" in got and "eta" not in got  # the student's own signature, as it is
+
+
+@pytest.mark.requires_solutions(NOTEBOOK)
+@pytest.mark.parametrize("hidden", [False, True])
+def test_ddim_at_eta_1_on_all_steps_is_ddpm(hidden: bool) -> None:
+    # Song et al. 2021: with eta = 1 every step's noise is DDPM's posterior variance, so on all T steps DDIM is
+    # DDPM, draw for draw (the starting noise, then one per step but the last): the eta check's "full" run
+    ref = load(SOLUTION_04, ["ddpm_sample", "ddim_sample"])
+    ddpm = checks_04.probe_ddpm_sample(ref.ddpm_sample, hidden=hidden)["main"]
+    ddim = checks_04.probe_ddim_eta(ref.ddim_sample, hidden=hidden)["full"]
+    assert np.allclose(ddim["values"], ddpm["values"], atol=1e-5)
+    assert np.allclose(ddim["stds"], ddpm["stds"], rtol=1e-4)
+
+
+@pytest.mark.requires_solutions(NOTEBOOK)
+@pytest.mark.parametrize("hidden", [False, True])
+def test_the_step_coefficients_are_those_of_eq_12(hidden: bool) -> None:
+    # what the eta check reads off with its noise predictor, against Song et al.'s eq. 12 written out here
+    ref = load(SOLUTION_04, ["ddim_sample"])
+    data = checks_04.probe_ddim_eta(ref.ddim_sample, hidden=hidden)
+    for key in ("steps", "steps_eta0"):
+        rec = data[key]
+        eta, ac = rec["eta"], np.asarray(rec["ac"], dtype=np.float64)
+        ts = [int(round(v)) for v in np.linspace(rec["T"] - 1, 0, rec["n_steps"])]
+        assert rec["n_draws"] == (rec["n_steps"] if eta > 0 else 1)
+        assert max(rec["residuals"]) < 1e-5
+        for i, (a, b, c) in enumerate(rec["coefficients"]):
+            ab, abn = ac[ts[i]], (ac[ts[i + 1]] if i + 1 < len(ts) else 1.0)
+            sigma = eta * np.sqrt((1 - abn) / (1 - ab)) * np.sqrt(1 - ab / abn)
+            assert np.isclose(a, np.sqrt(abn / ab), rtol=1e-4)
+            assert np.isclose(b, np.sqrt(1 - abn - sigma ** 2) - np.sqrt(abn * (1 - ab) / ab), rtol=1e-4, atol=1e-5)
+            assert np.isclose(c, sigma if i + 1 < len(ts) else 0.0, rtol=1e-4, atol=1e-6)
