@@ -54,6 +54,40 @@ def test_policy_acts_inside_the_box_reproducibly_with_both_samplers(ex) -> None:
         policy.act(obs, sampler="euler")
 
 
+def test_ddim_eta_reaches_the_sampler_only_when_it_is_not_zero(ex) -> None:
+    seen = []
+
+    def deterministic(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None):  # the contract before eta
+        seen.append(None)
+        return ex.ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator)
+
+    def with_eta(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator=None, **kw):
+        seen.append(kw.get("eta"))
+        return ex.ddim_sample(eps_model, obs, act_dim, alphas_cumprod, n_steps, generator, **kw)
+
+    obs = torch.randn(32, 3)
+    policy = _policy(ex)
+    policy._ddim = deterministic
+    assert policy.ddim_eta == 0.0 and policy.act(obs, sampler="ddim", n_steps=4).shape == (32, 2)
+    assert seen == [None]  # eta = 0: called as before, so a deterministic ddim_sample keeps working
+    policy = _policy(ex, ddim_eta=1.0)
+    policy._ddim = with_eta
+    g = lambda: torch.Generator().manual_seed(3)  # noqa: E731
+    a1 = policy.act(obs, generator=g(), sampler="ddim", n_steps=4)
+    a0 = policy.act(obs, generator=g(), sampler="ddim", n_steps=4, eta=0)   # act's eta overrides ddim_eta
+    a05 = policy.act(obs, generator=g(), sampler="ddim", n_steps=4, eta=0.5)
+    assert seen[1:] == [1.0, None, 0.5]  # eta = 0 is not passed on
+    assert torch.equal(a1, policy.act(obs, generator=g(), sampler="ddim", n_steps=4))
+    assert not torch.allclose(a1, a0) and not torch.allclose(a05, a0)
+    for bad in (-0.1, float("nan"), float("inf"), True, "1"):
+        with pytest.raises(ValueError, match="eta must be a finite number >= 0"):
+            policy.act(obs, sampler="ddim", eta=bad)
+    with pytest.raises(ValueError, match="ddim_eta must be a finite number >= 0"):
+        _policy(ex, ddim_eta=-1.0)
+    with pytest.raises(ValueError, match="DDIM's"):
+        policy.act(obs, sampler="ddpm", eta=1.0)
+
+
 def test_loss_is_on_standardised_actions_and_trains(ex) -> None:
     policy = _policy(ex)
     act = torch.tensor([[0.45, 0.3], [0.45, -0.3], [0.45, 0.1], [0.45, -0.1]])
@@ -91,6 +125,24 @@ def test_recipe_validates_and_describes() -> None:
     with pytest.raises(ValueError, match="T must be"):
         DiffusionRecipe(T=0)
     assert "T = 100" in DIFFUSION_FULL.describe()
+
+
+@pytest.mark.parametrize("eta", [-0.5, float("nan"), float("inf"), True, "1", None])
+def test_recipe_rejects_a_bad_ddim_eta(eta) -> None:
+    with pytest.raises(ValueError, match="DiffusionRecipe.ddim_eta must be a finite number >= 0"):
+        DiffusionRecipe(ddim_eta=eta)
+
+
+def test_recipe_samples_ddim_at_its_eta(ex) -> None:
+    # the profiles sample DDIM at eta = 1 (docs/exercises.md, C2-diffusion); make_policy hands it to the policy
+    from course_il.policies.diffusion import DIFFUSION_DEFAULT, make_policy
+
+    assert DIFFUSION_FULL.ddim_eta == DIFFUSION_DEFAULT.ddim_eta == DIFFUSION_FAST.ddim_eta == 1.0
+    assert DiffusionRecipe().ddim_eta == 0.0 and DiffusionRecipe(ddim_eta=2).ddim_eta == 2
+    assert "DDIM 10 steps at eta 1" in DIFFUSION_FULL.describe()
+    assert "at eta 0" in DIFFUSION_FULL.replace(ddim_eta=0.0).describe()
+    policy = make_policy(ex, 3, 2, DIFFUSION_FAST.replace(hidden=16, depth=1), seed=0)
+    assert policy.ddim_eta == 1.0
 
 
 @pytest.mark.parametrize("ema", [1.0, True, 0, 1.5, -0.5, "0.999"])
