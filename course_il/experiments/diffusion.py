@@ -10,9 +10,11 @@ Claims:
 
 * **C2-diffusion** (ObstacleAvoid, many demonstrators): the diffusion policy
   (DDPM, all T = 100 steps) succeeds >= 90 % and uses both ways round (each
-  side 30-70 % of the forks passed); DDIM with 10 steps is within 5 points of
-  DDPM. Also the heads-table rows DDPM and DDIM-10 on ObstacleAvoid and
-  Highway, and the success / time against the number of DDIM steps.
+  side 30-70 % of the forks passed); DDIM with 10 steps at the recipe's eta
+  (``ddim_eta``: 1 in the profiles, DDPM's posterior noise on the strided
+  steps) is within 5 points of DDPM. The deterministic DDIM-10 (eta 0) is
+  measured beside it. Also the heads-table rows on ObstacleAvoid and Highway,
+  and the success / time against the number of DDIM steps (at the recipe's eta).
 * **C3** (Highway, three styles): diffusion against Gaussian mixtures, the
   mixture forced to K = 2 components against three styles and the best of
   K in ``C3_COMPONENTS``, all with 95 % intervals. The claim holds when
@@ -47,8 +49,9 @@ DDIM_GAP = 0.05
 
 GOALS = {
     "C2-diffusion": "on many-demonstrator ObstacleAvoid the diffusion policy (DDPM, 100 steps) succeeds >= 90 % and "
-                    "uses both ways round (each side 30-70 % of the forks); DDIM with 10 steps is within 5 points of "
-                    "DDPM",
+                    "uses both ways round (each side 30-70 % of the forks); DDIM with 10 steps at eta = 1 (DDPM's "
+                    "noise on the strided steps) is within 5 points of DDPM; the deterministic DDIM-10 (eta = 0) is "
+                    "measured beside it",
     "C3": "on many-demonstrator Highway (three styles) diffusion beats a Gaussian mixture forced to K = 2; "
           "measured against the best K too, with 95 % intervals",
 }
@@ -72,11 +75,14 @@ def _mean(runs: list[dict], key: str) -> float:
 def diffusion_heads(ctx: Context) -> list[Claim]:
     ex = ctx.exercises(NOTEBOOK)
     r = ctx.recipe_for("diffusion")
-    samplers = {"DDPM": {"sampler": "ddpm"}, f"DDIM-{r.ddim_steps}": {"sampler": "ddim", "n_steps": r.ddim_steps}}
+    ddim_key, det_key = ddim_names(r)
+    samplers = {"DDPM": {"sampler": "ddpm"}, ddim_key: {"sampler": "ddim", "n_steps": r.ddim_steps, "eta": r.ddim_eta},
+                det_key: {"sampler": "ddim", "n_steps": r.ddim_steps, "eta": 0.0}}  # one row when ddim_eta = 0
     first = r.train_seeds[0]
-    # the first seed's ObstacleAvoid network also plays the same episodes with n DDIM steps
+    # the first seed's ObstacleAvoid network also plays the same episodes with n DDIM steps (at the recipe's eta)
     sweep_steps = [n for n in DDIM_SWEEP[ctx.profile] if n <= r.T]
-    with_sweep = samplers | {f"DDIM {n} steps": {"sampler": "ddim", "n_steps": n} for n in sweep_steps}
+    with_sweep = samplers | {f"DDIM {n} steps": {"sampler": "ddim", "n_steps": n, "eta": r.ddim_eta}
+                             for n in sweep_steps}
     results: dict[str, dict[str, list[dict]]] = {}
     sweep: dict[int, list[dict]] = {}
     keep: dict[str, Any] = {}
@@ -97,8 +103,8 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
             runs = results[env_id][name]
             ctx.heads.append(head_row(f"diffusion {name}", env_id, "many", pooled(runs), runs=runs))
 
-    ddpm_runs, ddim_runs = results[OBSTACLE]["DDPM"], results[OBSTACLE][f"DDIM-{r.ddim_steps}"]
-    ddpm, ddim = pooled(ddpm_runs), pooled(ddim_runs)
+    ddpm_runs, ddim_runs = results[OBSTACLE]["DDPM"], results[OBSTACLE][ddim_key]
+    ddpm, ddim, det = pooled(ddpm_runs), pooled(ddim_runs), pooled(results[OBSTACLE][det_key])
     share = _left_share(ddpm_runs)
     sweep_rates = {n: pooled(runs) for n, runs in sweep.items()}
     figures = [_denoising_figure(ctx, ex, *keep["policy"])] + _figures(ctx, keep, sweep_rates, {n: _mean(runs, "ms_per_action") for n, runs in sweep.items()}, ddpm, r)
@@ -122,20 +128,29 @@ def diffusion_heads(ctx: Context) -> list[Claim]:
         "## C2-diffusion: a diffusion policy on many demonstrators, DDPM against DDIM\n\n"
         f"Recipe: {r.describe()}; each action sampled afresh from noise, evaluation in lockstep.\n\n"
         + format_table(rows, list(rows[0]), markdown=True)
-        + f"\n\nSuccess against the number of DDIM steps (ObstacleAvoid; the network of training seed "
-          f"{r.train_seeds[0]}, the same {r.n_eval} episodes for every step count):\n\n"
+        + f"\n\nSuccess against the number of DDIM steps at eta {r.ddim_eta:g} (ObstacleAvoid; the network of "
+          f"training seed {r.train_seeds[0]}, the same {r.n_eval} episodes for every step count):\n\n"
         + format_table(sweep_rows, list(sweep_rows[0]), markdown=True) + "\n\n"
         + "\n".join(f"![{f.stem}]({f.name})" for f in figures) + "\n")
-    measured = {"ddpm": ddpm, "ddim": ddim, "ddpm_left_share": share, "ddim_gap": ddim["rate"] - ddpm["rate"],
-                "ddim_sweep": sweep_rates, "highway_ddpm": pooled(results[HIGHWAY]["DDPM"]),
-                "highway_ddim": pooled(results[HIGHWAY][f"DDIM-{r.ddim_steps}"]), "recipe": r.describe()}
+    measured = {"ddpm": ddpm, "ddim": ddim, "ddim_eta": r.ddim_eta, "ddim_eta0": det,
+                "ddpm_left_share": share, "ddim_gap": ddim["rate"] - ddpm["rate"],
+                "ddim_eta0_gap": det["rate"] - ddpm["rate"], "ddim_sweep": sweep_rates,
+                "highway_ddpm": pooled(results[HIGHWAY]["DDPM"]), "highway_ddim": pooled(results[HIGHWAY][ddim_key]),
+                "highway_ddim_eta0": pooled(results[HIGHWAY][det_key]), "recipe": r.describe()}
     share_s = "-" if share is None else f"{100 * share:.0f}%"
     return [Claim("C2-diffusion", GOALS["C2-diffusion"], measured, holds,
-                  f"DDPM {fmt_rate(ddpm)} (worst {fmt_worst(ddpm)}), left {share_s}; DDIM-{r.ddim_steps} "
-                  f"{fmt_rate(ddim)} (worst {fmt_worst(ddim)})",
+                  f"DDPM {fmt_rate(ddpm)} (worst {fmt_worst(ddpm)}), left {share_s}; {ddim_key} "
+                  f"{fmt_rate(ddim)} (worst {fmt_worst(ddim)})"
+                  + (f"; {det_key} {fmt_rate(det)}" if det_key != ddim_key else ""),
                   # above the 30 % at which C1 calls MSE's averaging a failure on the same data, both ways round
                   points_right=max(ddpm["ci95"][0], ddim["ci95"][0]) > 0.30 and share is not None
                   and 0.0 < share < 1.0)]
+
+
+def ddim_names(r) -> tuple[str, str]:
+    """The DDIM rows of C2-diffusion: at the recipe's eta, and deterministic (eta 0; the same name when the
+    recipe's eta is 0, so the table has one row)."""
+    return f"DDIM-{r.ddim_steps} (eta {r.ddim_eta:g})", f"DDIM-{r.ddim_steps} (eta 0)"
 
 
 def fork_state(demos) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -214,7 +229,7 @@ def _figures(ctx: Context, keep: dict, sweep: dict, sweep_ms: dict, ddpm: dict, 
 
     paths = []
     fig, axes = figure_for(OBSTACLE, rows=2)
-    for ax, name in zip(axes, ("DDPM", f"DDIM-{r.ddim_steps}")):
+    for ax, name in zip(axes, ("DDPM", ddim_names(r)[0])):
         res = keep[(OBSTACLE, name)]
         plot_trajectories(OBSTACLE, res.trajectories[:30], ax=ax, color_by="mode", legend="below")
         ax.set_title(f"diffusion policy, {name}: {100 * res.success_rate:.0f}% success (first training seed)")
