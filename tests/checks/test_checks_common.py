@@ -23,7 +23,7 @@ FRONT_END = {
     "02": [("gmm_log_prob", ["gmm_log_prob"], False), ("gmm_sample", ["gmm_sample"], True)],
     "03": [("discretize", ["discretize", "undiscretize"], False), ("ar_log_prob", ["ar_log_prob"], True),
            ("ar_sample", ["ar_sample"], False)],
-    "04": [("q_sample", ["q_sample"], False), ("ddim_sample", ["ddim_sample"], True)],
+    "04": [("q_sample", ["q_sample"], False), ("ddim_sample", ["ddim_sample"], True), ("ddim_eta", ["ddim_sample"], True)],
     "07": [("chunk_demos", ["chunk_demos"], True), ("receding_horizon_step", ["receding_horizon_step"], False)],
     "07_flow": [("flow_matching_loss", ["flow_matching_loss"], True), ("flow_sample", ["flow_sample"], False)],
 }
@@ -72,7 +72,7 @@ def _params(table: dict, slow: bool = False) -> list:
 @cache
 def reference(key: str):
     """The solution notebook's functions: those the corpus covers and those the calls of ``key`` use."""
-    names = sorted({*corpus(key).UNITS,
+    names = sorted({*(f for unit in corpus(key).UNITS for f in corpus(key).CHECKS[unit].functions),
                     *(f for table in (FRONT_END, RANDOM_STATE) for _, fns, _ in table.get(key, []) for f in fns)})
     return load(corpus(key).SOLUTION, names)
 
