@@ -1110,6 +1110,10 @@ def judge_ddim_eta(data: dict[str, Any], expected: dict[str, Any] | None, hidden
         fail(f"{what}: the steps visit the wrong timesteps", expected=f"t = {want}", got=f"t = {rec['calls']}",
              hint="the timesteps do not depend on eta: torch.linspace(T - 1, 0, n_steps).round().long()")
     steps, steps0 = data["steps"], data["steps_eta0"]
+    if 0 in (steps0["n_draws"], steps["n_draws"]):
+        fail("ddim_sample did not draw its starting noise from the generator you are given",
+             expected="x = torch.randn((B, act_dim), generator=generator)", got="no draw from the generator",
+             hint=ETA_DRAW)
     if steps0["n_draws"] != 1:
         fail(f"ddim_sample with eta=0 drew {steps0['n_draws'] if steps0['n_draws'] is not None else 'other'} "
              "times from the generator: with eta = 0 draw the starting noise only",

@@ -135,6 +135,8 @@ CORPUS: tuple[Wrong, ...] = (
        ("        if eta > 0 and i + 1 < len(timesteps):                                # eta = 0: no noise\n"
         "            x = x + sigma * torch.randn((B, act_dim), generator=generator)\n", ""),
        ("sigma = eta * ", "sigma = 0 * "), check=_E),
+    _w("eta_start_from_global_rng", _I, "starting noise from the generator",
+       ("x = torch.randn((B, act_dim), generator=generator)", "x = torch.randn((B, act_dim))"), check=_E),
     _w("eta_squared_in_sigma", _I, "scaled by",
        ("sigma = eta * ", "sigma = eta ** 2 * "), check=_E),
 )
