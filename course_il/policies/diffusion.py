@@ -355,8 +355,8 @@ DDPM 94 % / DDIM-10 81 % on ObstacleAvoid and 73 % / 47 % on the Highway, agains
 60 % / 38 % (docs/exercises.md).
 
 DDIM samples at eta = 1 (``ddim_eta``): DDPM's posterior noise on the strided steps. Measured on the fresh seeds
-10-13 (ObstacleAvoid, 50 episodes each, the same networks), successes of 200: DDPM 187; DDIM-10 at eta 0 164, at
-eta 0.5 182, at eta 1 186; DDIM-20 at eta 1 191 (per seed in docs/exercises.md)."""
+10-14 (ObstacleAvoid, 50 episodes each, the same networks), successes of 250: DDPM 234; DDIM-10 at eta 0 202, at
+eta 0.5 225, at eta 1 231; DDIM-20 at eta 1 236 (per seed in docs/exercises.md)."""
 
 DIFFUSION_FAST = DiffusionRecipe.from_recipe(FAST, name="diffusion-fast", hidden=256, depth=3, n_steps=3000, lr=3e-3,
                                              n_demos=40, n_eval=20, train_seeds=(0,), T=20, ddim_steps=5, ddim_eta=1.0)
