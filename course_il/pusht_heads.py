@@ -190,7 +190,7 @@ def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = 
                 policy = DiffusionPolicy(_unet(r, x.shape[1], y.shape[1], tp, seed), diffusion.cosine_beta_schedule(r.T),
                                          loss_fn=diffusion.diffusion_loss, ddpm_sample=diffusion.ddpm_sample,
                                          ddim_sample=diffusion.ddim_sample, seed=seed, ddim_steps=r.ddim_steps,
-                                         clip_denoised=r.clip_denoised)
+                                         ddim_eta=r.ddim_eta, clip_denoised=r.clip_denoised)
             else:
                 policy = make_policy(diffusion, x.shape[1], y.shape[1], sized, seed)
             loss_fn = diffusion_bc_loss

@@ -24,7 +24,7 @@ also the final coverage and the success rate (coverage >= 0.95 within 300
 steps). Means are pooled over every episode of every training seed, with a 95 %
 normal interval; the per-seed means and the worst seed beside them.
 
-Claim **C8-PushT**: the diffusion head on chunks (U-Net, DDIM-10) reaches a pooled mean
+Claim **C8-PushT**: the diffusion head on chunks (U-Net, DDIM-10 at eta 1) reaches a pooled mean
 maximum coverage >= 0.90 with its worst training seed >= 0.85, and is above every other
 head measured beside it (MSE and the mixture, one step and on chunks, and diffusion with one
 action per step).
@@ -60,13 +60,13 @@ PUBLISHED = {"diffusion policy (state, CNN)": (0.95, 0.91), "LSTM-GMM (state)": 
 """Chi et al. (2023), PushT with state observations, max coverage: (best checkpoint, average of the last ten)"""
 
 GOALS = {
-    "C8-PushT": "on PushT (scripted demonstrations, keypoint observations) diffusion on action chunks (a 1-D temporal "
-                "U-Net, DDIM-10) reaches >= 0.90 mean maximum coverage over an episode, pooled over the training "
-                "seeds with a 95 % interval, worst seed >= 0.85, above MSE, a GMM and one-step diffusion; flow "
-                "matching on the same chunks measured beside it",
-    "C3-PushT": "on PushT action chunks diffusion (U-Net, DDIM-10) beats a Gaussian mixture on the same chunks "
-                "(K chosen by held-out NLL) on many-demonstrator data, pooled over the training seeds, and the gap "
-                "is larger than on one-demonstrator data",
+    "C8-PushT": "on PushT (scripted demonstrations, keypoint observations) diffusion on action chunks (a 1-D "
+                "temporal U-Net, DDIM-10 at eta 1) reaches >= 0.90 mean maximum coverage over an episode, pooled "
+                "over the training seeds with a 95 % interval, worst seed >= 0.85, above MSE and a GMM (one step "
+                "and on chunks) and one-step diffusion; flow matching on the same chunks measured beside it",
+    "C3-PushT": "on PushT action chunks diffusion (U-Net, DDIM-10 at eta 1) beats a Gaussian mixture on the "
+                "same chunks (K chosen by held-out NLL) on many-demonstrator data, pooled over the training seeds, "
+                "and the gap is larger than on one-demonstrator data",
 }
 ONE = "one"
 """the demonstrator mix C3-PushT compares against ("one": every demonstration the short way round)"""

@@ -284,7 +284,7 @@ class PushTRecipe(DiffusionRecipe):
         return (f"{self.n_demos} demos ('{self.demos}'), {self.n_steps} Adam steps (batch {self.batch_size}), "
                 f"MLPs {self.depth}x{self.hidden}"
                 + (f" (diffusion's eps-MLP {self.depth}x{self.diffusion_hidden})" if self.diffusion_hidden else "")
-                + f", diffusion T = {self.T} / DDIM {self.ddim_steps}, "
+                + f", diffusion T = {self.T} / DDIM {self.ddim_steps} at eta {self.ddim_eta:g}, "
                 f"chunks (To, Tp, Ta) = {self.chunk}"
                 + (f" with a U-Net {'/'.join(map(str, self.unet_channels))} ({self.chunk_steps} steps, lr "
                    f"{self.chunk_lr:g}" + (f", EMA {self.chunk_ema}" if self.chunk_ema else "") + ")"
@@ -293,7 +293,7 @@ class PushTRecipe(DiffusionRecipe):
 
 
 PUSHT_FULL = PushTRecipe(name="pusht-full", n_demos=1000, n_steps=15000, batch_size=256, lr=3e-3, hidden=256, depth=3,
-                         T=100, ddim_steps=10, n_eval=100, train_seeds=(0, 1, 2, 3, 4), heads=PushTRecipe.HEADS,
+                         T=100, ddim_steps=10, ddim_eta=1.0, n_eval=100, train_seeds=(0, 1, 2, 3, 4), heads=PushTRecipe.HEADS,
                          first_seed_only=("flow matching, chunks",), one_demo_heads=("GMM, chunks", "diffusion, chunks"),
                          chunk_components=(20,))
 """Notebook 07 and ``course-il reproduce`` (measured in ``benchmarks/pusht_imitation.py``; see docs/exercises.md).

@@ -359,11 +359,12 @@ DDIM samples at eta = 1 (``ddim_eta``): DDPM's posterior noise on the strided st
 eta 0.5 225, at eta 1 231; DDIM-20 at eta 1 236 (per seed in docs/exercises.md)."""
 
 DIFFUSION_FAST = DiffusionRecipe.from_recipe(FAST, name="diffusion-fast", hidden=256, depth=3, n_steps=3000, lr=3e-3,
-                                             n_demos=40, n_eval=20, train_seeds=(0,), T=20, ddim_steps=5, ddim_eta=1.0)
+                                             n_demos=40, n_eval=20, train_seeds=(0,), T=20, ddim_steps=5)
 """The fast profile (COURSE_IL_FAST=1): CI and nbgrader run the notebook with it. Its numbers point the way
 without reaching the claims' thresholds: calibrated on ObstacleAvoid, seeds 0-2, 20 episodes each, DDPM
 70 % and DDIM-5 55 % (MSE: 0 %); 1000 steps gave DDPM 0 %. Its eps-MLP stays 3 x 256 (the full recipe's is
-3 x 128) on purpose: that calibration was measured at 3 x 256."""
+3 x 128) on purpose: that calibration was measured at 3 x 256. DDIM stays deterministic here (eta 0): on seed 0
+(20 episodes) the barely trained network's DDIM-5 got 45 % at eta 1 against 65 % at eta 0 (DDPM 75 %)."""
 
 
 DIFFUSION_DEFAULT = DIFFUSION_FULL.replace(name="diffusion-default", train_seeds=(0, 1, 2))

@@ -137,11 +137,11 @@ def test_recipe_samples_ddim_at_its_eta(ex) -> None:
     # the profiles sample DDIM at eta = 1 (docs/exercises.md, C2-diffusion); make_policy hands it to the policy
     from course_il.policies.diffusion import DIFFUSION_DEFAULT, make_policy
 
-    assert DIFFUSION_FULL.ddim_eta == DIFFUSION_DEFAULT.ddim_eta == DIFFUSION_FAST.ddim_eta == 1.0
+    assert DIFFUSION_FULL.ddim_eta == DIFFUSION_DEFAULT.ddim_eta == 1.0 and DIFFUSION_FAST.ddim_eta == 0.0
     assert DiffusionRecipe().ddim_eta == 0.0 and DiffusionRecipe(ddim_eta=2).ddim_eta == 2
     assert "DDIM 10 steps at eta 1" in DIFFUSION_FULL.describe()
     assert "at eta 0" in DIFFUSION_FULL.replace(ddim_eta=0.0).describe()
-    policy = make_policy(ex, 3, 2, DIFFUSION_FAST.replace(hidden=16, depth=1), seed=0)
+    policy = make_policy(ex, 3, 2, DIFFUSION_FULL.replace(hidden=16, depth=1), seed=0)
     assert policy.ddim_eta == 1.0
 
 
