@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from autograder.core import (Check, close, fail, front_end, plain, probe_seed, type_name)
+from autograder.core import (Check, close, fail, front_end, isolated_rng, plain, probe_seed, type_name)
 
 NOTEBOOK = "06_dagger"
 
@@ -715,7 +715,6 @@ def probe_dagger_integration(dagger: Callable[..., Any], hidden: bool = False) -
     """Trains the kit's MLP classification policy with the student's ``dagger`` (beta = 0) on the lava corridor
     and evaluates it, and behavior cloning alone for comparison."""
     import gymnasium as gym
-    import torch
 
     from course_il.envs.gridworld import GridWorldEnv
     from course_il.experts.gridworld import GridWorldExpert
@@ -725,8 +724,7 @@ def probe_dagger_integration(dagger: Callable[..., Any], hidden: bool = False) -
 
     cfg = INTEGRATION
     t0 = time.perf_counter()
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(cfg["seed"])
+    with isolated_rng(cfg["seed"]):  # as every integration probe: the instructor's salt moves torch's seed too
         env = gym.make("course_il/GridWorld-v0", map_name=cfg["map"])
         expert = GridWorldExpert(env.unwrapped, "left")
         demos = expert_demos(env, expert, cfg["n_demos"], seed=cfg["seed"])

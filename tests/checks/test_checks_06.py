@@ -68,3 +68,29 @@ def test_dagger_integration_passes_with_the_reference_and_fails_without_aggregat
     bad = load(replace_cells(SOLUTION, tmp_path / f"{NOTEBOOK}.ipynb", {wrong.cell: wrong.source}), ["dagger"])
     with pytest.raises(AssertionError, match="threshold"):
         checks_06.judge_dagger_integration(checks_06.probe_dagger_integration(bad.dagger))
+
+
+def test_the_integration_probe_takes_torchs_seed_through_the_probe_salt() -> None:
+    """As every notebook's integration probe (``core.isolated_rng``): the instructor's salt moves the global torch
+    seed a student's dagger sees, the same salt gives the same draws, and the caller's RNG is left alone."""
+    import torch
+
+    from autograder import core
+
+    seen: list[list[float]] = []
+
+    def dagger(env, expert, policy, fit_fn, demos, n_rounds, episodes_per_round, beta_schedule, seed):
+        seen.append(torch.randn(3).tolist())  # a stray global draw
+        return type("Result", (), {"n_expert_labels": 0})()
+
+    torch.manual_seed(123)
+    before = torch.randn(3)
+    torch.manual_seed(123)
+    for salt in (0, 7, 7):
+        core.set_probe_salt(salt)
+        try:
+            checks_06.probe_dagger_integration(dagger)
+        finally:
+            core.set_probe_salt(0)
+    assert torch.equal(torch.randn(3), before)
+    assert seen[0] != seen[1] and seen[1] == seen[2]
