@@ -232,9 +232,13 @@ def c3_pusht(ctx: Context, r, per_seed: dict, rates: dict) -> Claim:
     ctx.sections.append(
         "## C3-PushT: diffusion against a Gaussian mixture on action chunks, many demonstrators and one\n\n"
         f"Both heads predict chunks of Tp = {r.pred_horizon} actions ({2 * r.pred_horizon} numbers) from To = "
-        f"{r.obs_horizon} observations. The mixture's K is chosen per seed among {r.chunk_components} by its NLL "
-        "on every tenth demonstration, held out (the winner is kept as trained on the other nine tenths). "
-        "Mean maximum coverage, pooled over the training seeds with 95 % intervals.\n\n"
+        f"{r.obs_horizon} observations. "
+        + (f"The mixture's K is chosen per seed among {r.chunk_components} by its NLL on every tenth "
+           "demonstration, held out (the winner is kept as trained on the other nine tenths). "
+           if len(r.chunk_components) > 1 else
+           f"The mixture has K = {r.chunk_components[0]} components, trained on every demonstration (the recipe's "
+           "one candidate: its docstring gives the held-out NLL of each K that was tried). ")
+        + "Mean maximum coverage, pooled over the training seeds with 95 % intervals.\n\n"
         + format_table(rows, list(rows[0]), markdown=True) + "\n")
     measured = {"gap": gaps, "K": ks,
                 "rates": {mix: {h: dict(p) for h, p in heads.items()} for mix, heads in by_mix.items()}}

@@ -305,6 +305,11 @@ chunk; mean max coverage, each K trained on the nine tenths of the demonstration
 about 210 CPU s of training. With chunks of Tp = 16, Ta = 8 (seed 0, many)
 diffusion fell to 0.83 and the mixture (K = 20) reached 0.85, so the chunks stay at Tp = 8.
 
+DDIM-10 samples at eta 1 (notebook 04's stochastic DDIM): on the trained U-Nets of seeds 10 and 11 (100 episodes
+each) eta 1 gave mean max coverage 0.93 / 0.93 against eta 0's 0.89 / 0.88 (the mixture on chunks: 0.89 / 0.87),
+the same gain as on ObstacleAvoid (``DIFFUSION_FULL``). Reported on the fresh seeds 10-14 with eta 1 (docs/exercises.md):
+0.92 [0.91, 0.93], worst seed 0.91.
+
 The chunked heads' U-Net (32/64 channels, kernel 5, 343k weights; 4000 steps of batch 256 at lr 2e-3 with 100
 warm-up steps, cosine decay and a moving average of the weights, decay 0.999) was calibrated on the default
 profile's seeds 0 and 1 (60 episodes each, mean max coverage, DDIM-10): 0.86 / 0.84 at lr 1e-3, 0.88 on seed 0
