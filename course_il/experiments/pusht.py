@@ -234,7 +234,8 @@ def c3_pusht(ctx: Context, r, per_seed: dict, rates: dict) -> Claim:
         f"Both heads predict chunks of Tp = {r.pred_horizon} actions ({2 * r.pred_horizon} numbers) from To = "
         f"{r.obs_horizon} observations. "
         + (f"The mixture's K is chosen per seed among {r.chunk_components} by its NLL on every tenth "
-           "demonstration, held out (the winner is kept as trained on the other nine tenths). "
+           "demonstration, held out (each trained on the other nine tenths; the winner is trained again on every "
+           "demonstration). "
            if len(r.chunk_components) > 1 else
            f"The mixture has K = {r.chunk_components[0]} components, trained on every demonstration (the recipe's "
            "one candidate: its docstring gives the held-out NLL of each K that was tried). ")

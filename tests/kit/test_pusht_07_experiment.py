@@ -113,6 +113,11 @@ def test_c3_pusht_compares_the_gaps_of_the_two_mixes(tmp_path: Path, many, one, 
     assert claim.measured["gap"] == pytest.approx({"many": gap_many, "one": gap_one})
     assert claim.measured["K"] == {"many": [5, 5], "one": [2, 2]}
     assert f"{gap_many:+.3f}" in claim.summary and "K per seed" in ctx.sections[0]
+    # PUSHT_FULL has one candidate K: the section says it was not chosen per seed
+    assert "K = 20 components, trained on every demonstration" in ctx.sections[0]
+    several = r.replace(chunk_components=(5, 20))
+    pusht.c3_pusht(ctx, several, per_seed, rates)
+    assert "chosen per seed among (5, 20)" in ctx.sections[1] and "trained again on every" in ctx.sections[1]
 
 
 def test_c3_pusht_says_when_the_recipe_does_not_measure_it(tmp_path: Path) -> None:
