@@ -331,11 +331,13 @@ PUSHT_DEFAULT = PUSHT_FULL.replace(name="pusht-default", train_seeds=(0, 1, 2), 
                                    heads=("MSE", "GMM", "diffusion, chunks"), first_seed_only=("MSE", "GMM"),
                                    one_demo_heads=())
 """The default profile (``course-il reproduce``, ``make demo``): the full budget on three seeds for the claim's
-head (diffusion on chunks, about 250 CPU s of training per seed); MSE and the mixture beside it on the first
-seed (the full profile runs them, and one-step diffusion, on every seed: on the fresh seeds 10-14 MSE 0.52-0.65,
-the mixture 0.83-0.88, one-step diffusion 0.68-0.76); flow matching, MSE and the mixture on chunks, and
-C3-PushT's second training on the one-demonstrator data (about 11 more CPU minutes per seed), left to the full
-profile."""
+head (diffusion on chunks, 250-450 CPU s of training per seed as the machine's speed drifts); MSE and the
+mixture beside it on the first seed (the full profile runs them, and one-step diffusion, on every seed: on the
+fresh seeds 10-14 MSE 0.52-0.65, the mixture 0.83-0.88, one-step diffusion 0.73-0.78); flow matching, MSE and
+the mixture on chunks, and C3-PushT's second training on the one-demonstrator data (about 11 more CPU minutes
+per seed), left to the full profile. Measured (``course-il reproduce --only pusht_heads``, 60 episodes per
+seed, DDIM-10 at eta 1): diffusion on chunks 0.92 / 0.95 / 0.92 on seeds 0-2, pooled 0.93 [0.92, 0.94], so
+C8-PushT holds here too; MSE 0.54 and the mixture 0.78 on seed 0; 1,551 CPU s in all."""
 
 
 __all__ = ["PUSHT_DEFAULT", "PUSHT_FAST", "PUSHT_FULL", "ChunkDataset", "ChunkedAgent", "PushTRecipe", "check_horizons",
