@@ -989,6 +989,9 @@ COEF_RTOL, COEF_ATOL = 1e-3, 1e-4
 """the step coefficients against the reference's (float32 sampling, exact least squares: the reference's own
 residual is about 1e-7)"""
 RESIDUAL_MAX = 1e-3
+RESIDUAL_FLOOR = 1e-5
+"""a step's relative least-squares residual is recorded as at least this: a correct step's (about 1e-7) is float32
+rounding, whose digits change with the CPU and the thread count, so the expected data keep none of them"""
 """a step whose new x is not sqrt-linear in (x, eps, z) up to this relative residual is not a DDIM step"""
 
 
@@ -1062,7 +1065,8 @@ def _step_coefficients(fn: Callable[..., Any], mix: dict[str, Any], case: dict[s
         sol = torch.linalg.lstsq(A, y).solution
         coefs.append([float(v) for v in sol[:, 0]])
         scale = float(y.pow(2).mean().sqrt()) or 1.0
-        resid.append(float((A @ sol - y).pow(2).mean().sqrt()) / scale if torch.all(torch.isfinite(y)) else 1e30)
+        r = float((A @ sol - y).pow(2).mean().sqrt()) / scale if torch.all(torch.isfinite(y)) else 1e30
+        resid.append(max(r, RESIDUAL_FLOOR))  # below it float32 rounding, which differs from CPU to CPU
     rec.update(coefficients=coefs, residuals=resid)
     return rec
 
@@ -1072,8 +1076,10 @@ def probe_ddim_eta(ddim_sample: Callable[..., Any], hidden: bool = False) -> dic
     eta; again under another global seed and with another generator seed; at eta = 1 with all T steps, which is
     DDPM), and each step's coefficients on (x, eps, z) read off with a noise predictor, at eta and at eta = 0."""
     takes, params = _takes_eta(ddim_sample)
-    if not takes:
-        return {"takes_eta": False, "params": params}
+    if not takes:  # every key the probe writes, so the grader sees this probe's data; the judge says what is wrong
+        return {"takes_eta": False, "params": params, **dict.fromkeys(
+            ("mixture", "eta", "strided", "full", "eta0_values", "repeat_values", "other_values", "steps",
+             "steps_eta0"))}
     mix = _MIXTURES["hidden" if hidden else "visible"]
     case = _ETA_CASES["hidden" if hidden else "visible"]
     seed_a, seed_b = mix["gen_seeds"]
@@ -1095,7 +1101,7 @@ def judge_ddim_eta(data: dict[str, Any], expected: dict[str, Any] | None, hidden
     (x, eps, z) those of the reference, the reference's samples for the same generator, and with eta = 1 on all T
     steps the mixture recovered with DDPM's spread."""
     if not data.get("takes_eta", True):
-        fail("ddim_sample has no parameter eta", expected=ETA_SIGNATURE,
+        fail("ddim_sample takes no argument eta", expected=ETA_SIGNATURE,
              got=f"ddim_sample({', '.join(data.get('params') or [])})",
              hint="add eta=0.0 to the signature (with eta = 0 it is the deterministic DDIM you have); for eta > 0 "
                   + ETA_FORMULA)

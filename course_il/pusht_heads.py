@@ -115,7 +115,7 @@ def select_components(demos, r, seed: int, *, chunks: Any, gmm: Any, progress: b
 
     to, tp, _ = r.chunk
 
-    def fit(k: int, data):
+    def train_k(k: int, data):
         x, y = data.tensors()
         policy = make_policy(gmm, x.shape[1], y.shape[1], r.replace(n_components=k), seed, actions=y)
         train_loop(policy, nll_loss, data, r.n_steps, r.batch_size, r.gmm_lr, torch.Generator().manual_seed(seed),
@@ -130,11 +130,11 @@ def select_components(demos, r, seed: int, *, chunks: Any, gmm: Any, progress: b
         train = chunk_dataset(demos.subset(np.flatnonzero(~held)), to, tp, chunk_fn=chunks.chunk_demos)
         val = chunk_dataset(demos.subset(np.flatnonzero(held)), to, tp, chunk_fn=chunks.chunk_demos)
         for k in r.chunk_components:
-            policy = fit(k, train).eval()
+            policy = train_k(k, train).eval()
             with torch.no_grad():
                 scores[k] = float(nll_loss(policy, *val.tensors()))
     best = min(scores, key=scores.get) if scores else r.chunk_components[0]
-    return fit(best, chunk_dataset(demos, to, tp, chunk_fn=chunks.chunk_demos)), {"K": best, "val_nll": scores}
+    return train_k(best, chunk_dataset(demos, to, tp, chunk_fn=chunks.chunk_demos)), {"K": best, "val_nll": scores}
 
 
 def train_head(head: str, demos, r, seed: int, *, chunks: Any, diffusion: Any = None, gmm: Any = None,

@@ -162,10 +162,11 @@ def test_the_timeouts_keep_a_run_inside_gradescopes_ten_minutes(tmp_path: Path, 
         else:
             assert "lowered to" in note, notebook
         assert fits or notebook == "04_diffusion", f"{notebook}'s own timeouts no longer fit the budget"
-    # 04 (seven exercises, one training for half a minute) is the one lowered; its training keeps the most time
+    # 04 (eight exercises, one training for half a minute) is the one lowered; its training keeps the most time,
+    # and every other check keeps about six times the 6 s a correct solution takes
     timeouts, note = gradescope.bundle_timeouts("04_diffusion")
     assert max(timeouts, key=timeouts.get) == "04.diffusion_integration"
-    assert timeouts["04.diffusion_integration"] >= 90 and min(timeouts.values()) >= 40, timeouts
+    assert timeouts["04.diffusion_integration"] >= 90 and min(timeouts.values()) >= 35, timeouts
     guide = " ".join((ROOT / "docs" / "instructors.md").read_text(encoding="utf-8").split())
     assert (f"to {timeouts['04.cosine_beta_schedule']:g} s, and {timeouts['04.diffusion_integration']:g} s for its "
             "diffusion training") in guide, "docs/instructors.md states 04's bundle timeouts"
